@@ -1,0 +1,167 @@
+"""Forward kinematics and kinematic influence coefficients (report Ch. 2, eqs 2.8-2.21, Tables 2.1-2.4).
+
+* ``forward_kinematics`` places every segment frame and computes, for every motion entry (a coordinate
+  acting through a segment), its world screw: rotation axis w and the linear velocity field at the origin
+  v0, so a point x moves with v0 + w x x per unit rate.
+* ``g_functions`` fills the first-order influence coefficients of every body's centre of mass:
+  TG columns (Table 2.1: S x r for R, S for P, 0 for distal joints) and RG columns (Table 2.2: S or 0).
+* ``h_functions`` returns the second-order coefficients TH, RH (Tables 2.3-2.4) explicitly, by the compact
+  rule of models-ch2-4.md §1.4: (TH)_ki = w_a x TG_b with a the more proximal and b the more distal of
+  (k, i); (RH)_ki = w_k x w_i for k strictly proximal to i. The dynamics never form H: the contraction
+  qdot' H qdot is computed directly in :func:`bias_accelerations`.
+
+Arrays are batched over bodies (einsum), per design §3.2; the only Python loop is the frame recursion.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .model import Data, Model
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def screw_exp(w: np.ndarray, u: np.ndarray, q: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid motion exp(q [w; u]) of a twist with angular part w and origin velocity u (Rodrigues)."""
+    nw = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    if nw == 0.0:
+        return np.eye(3), q * u
+    th = q * nw
+    k = _skew(w / nw)
+    s, c = math.sin(th), math.cos(th)
+    k2 = k @ k
+    R = np.eye(3) + s * k + (1.0 - c) * k2
+    V = q * np.eye(3) + ((1.0 - c) / nw) * k + ((th - s) / nw) * k2
+    return R, V @ u
+
+
+def forward_kinematics(model: Model, data: Data, q: np.ndarray) -> Data:
+    """Frames of every segment and world screws of every motion entry at configuration q."""
+    q = np.asarray(q, dtype=float)
+    R, p = data.R, data.p
+    ew, ev = data.entry_w, data.entry_v0
+    e = 0
+    eye = np.eye(3)
+    zero = np.zeros(3)
+    for s, seg in enumerate(model.segments):
+        if seg.parent < 0:
+            Rp, pp = eye, zero
+        else:
+            Rp, pp = R[seg.parent], p[seg.parent]
+        Rpl = Rp @ seg.R0
+        ppl = pp + Rp @ seg.p0
+        if seg.kind == "screw":
+            Rm, pm = screw_exp(seg.w, seg.u, q[seg.coords[0]])
+            R[s] = Rpl @ Rm
+            p[s] = ppl + Rpl @ pm
+            wv = Rpl @ seg.w
+            ew[e] = wv
+            ev[e] = Rpl @ seg.u - np.cross(wv, ppl)
+            e += 1
+        else:  # points: translation by T q, no rotation
+            R[s] = Rpl
+            p[s] = ppl + Rpl @ (seg.T @ q[list(seg.coords)])
+            m = len(seg.coords)
+            ew[e:e + m] = 0.0
+            ev[e:e + m] = (Rpl @ seg.T).T
+            e += m
+    bs = model.body_segment
+    data.body_R = R[bs]
+    data.body_x = p[bs] + np.einsum("bij,bj->bi", data.body_R, model.body_com)
+    data.q = q
+    return data
+
+
+def g_functions(model: Model, data: Data) -> Data:
+    """First-order influence coefficients of every body CoM (Tables 2.1-2.2), shape (bodies, 3, nq)."""
+    idx = np.where(model.body_mask, model.body_entry, 0)
+    mask = model.body_mask[:, None, :]
+    w = np.transpose(data.entry_w[idx], (0, 2, 1))  # (b, 3, nq)
+    v0 = np.transpose(data.entry_v0[idx], (0, 2, 1))
+    x = data.body_x[:, :, None]
+    # velocity of the CoM per unit rate: v0 + w x x
+    tg = v0 + np.cross(w, x, axis=1)
+    data.RG = np.where(mask, w, 0.0)
+    data.TG = np.where(mask, tg, 0.0)
+    return data
+
+
+def kinematics(model: Model, data: Data, q: np.ndarray) -> Data:
+    """Forward kinematics followed by the G functions."""
+    forward_kinematics(model, data, q)
+    return g_functions(model, data)
+
+
+def h_functions(model: Model, data: Data) -> tuple[np.ndarray, np.ndarray]:
+    """Second-order influence coefficients TH, RH of every body CoM, shape (bodies, 3, nq, nq).
+
+    (H)_{ki} = d(G)_i / d q_k (models-ch2-4.md A4). TH is symmetric in (k, i); RH is strictly upper
+    triangular in path order (lines 551-553).
+    """
+    TG, RG, prox = data.TG, data.RG, model.proximal
+    nb, _, nq = TG.shape
+    # pairwise cross products w_k x TG_i and w_k x w_i: (b, 3, k, i)
+    wk = RG[:, :, :, None]
+    cross_wt = np.cross(wk, TG[:, :, None, :], axis=1)
+    cross_ww = np.cross(wk, RG[:, :, None, :], axis=1)
+    P = prox[:, None, :, :]
+    PT = np.transpose(prox, (0, 2, 1))[:, None, :, :]
+    diag = np.eye(nq, dtype=bool)[None, None, :, :] & model.body_mask[:, None, None, :]
+    TH = np.where(P | diag, cross_wt, 0.0) + np.where(PT, np.transpose(cross_wt, (0, 1, 3, 2)), 0.0)
+    RH = np.where(P, cross_ww, 0.0)
+    return TH, RH
+
+
+def bias_accelerations(model: Model, data: Data, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """qdot' TH qdot and qdot' RH qdot for every body (eqs 2.13, 2.20) without forming H.
+
+    With W_i = sum over k proximal to i of qdot_k w_k (angular velocity of the frame coordinate i is
+    carried by), the compact rule gives  qd'TH qd = sum_i qd_i (2 W_i + qd_i w_i) x TG_i  and
+    qd'RH qd = sum_i qd_i W_i x w_i.
+    """
+    TG, RG = data.TG, data.RG
+    W = np.einsum("bki,bjk,k->bji", model.proximal, RG, qd, optimize=True)  # (b, 3, i)
+    aT = np.einsum("bji,i->bj", np.cross(2.0 * W + RG * qd, TG, axis=1), qd)
+    aR = np.einsum("bji,i->bj", np.cross(W, RG, axis=1), qd)
+    return aT, aR
+
+
+def tool_pose(model: Model, data: Data) -> tuple[np.ndarray, np.ndarray]:
+    """World position and rotation of the tool point (after forward_kinematics)."""
+    R = data.R[model.tool_segment]
+    return data.p[model.tool_segment] + R @ model.tool_point, R
+
+
+def tool_jacobian(model: Model, data: Data) -> tuple[np.ndarray, np.ndarray]:
+    """Translational and rotational Jacobians (3 x nq) of the tool point (after forward_kinematics)."""
+    x, _ = tool_pose(model, data)
+    nq = model.nq
+    JT = np.zeros((3, nq))
+    JR = np.zeros((3, nq))
+    s = model.tool_segment
+    e_of_seg = {}
+    for e, (seg, c, _) in enumerate(model.entries):
+        e_of_seg.setdefault(seg, []).append((e, c))
+    while s >= 0:
+        for e, c in e_of_seg.get(s, []):
+            JR[:, c] = data.entry_w[e]
+            JT[:, c] = data.entry_v0[e] + np.cross(data.entry_w[e], x)
+        s = model.segments[s].parent
+    return JT, JR
+
+
+def tip_position(model: Model, q: np.ndarray, data: Data | None = None) -> np.ndarray:
+    data = data or model.create_data()
+    forward_kinematics(model, data, q)
+    return tool_pose(model, data)[0]
+
+
+def tip_velocity(model: Model, q: np.ndarray, qd: np.ndarray, data: Data | None = None) -> np.ndarray:
+    data = data or model.create_data()
+    forward_kinematics(model, data, q)
+    JT, _ = tool_jacobian(model, data)
+    return JT @ np.asarray(qd, dtype=float)

@@ -1,0 +1,267 @@
+"""Compile a :class:`~plant.description.RobotDescription` into the kinematic tree the algorithms use.
+
+Every generalized coordinate moves a *segment* of a tree of frames (report §3.2: "the compliant arm is then
+kinematically a rigid serial chain", lines 1061-1063; and §3.1 for assumed modes):
+
+* ``screw`` segments carry one coordinate and move by the exponential of a constant twist (w, u) given in
+  the segment's *placed* frame (after its fixed placement R0, p0 in the parent frame): actual joints
+  (R: w = axis; P: u = axis), joint springs (collinear with their joint), link springs (translation along or
+  rotation about an axis through a point: u = o x w), and the tip motion of each assumed mode (the tip
+  deflection phi(L) e and slope phi'(L) about the bending axis, through the tip point; report eqs 3.14-3.19
+  with an exact rotation in place of the first-order W);
+* ``points`` segments carry the quadrature points of a flexible link (report recipe §2.2, steps 1-2): a
+  point at r_g on the neutral axis translated by sum_i beta_i phi_i(r_g) e_i; no rotation.
+
+Because every segment's motion is an exponential of a twist carried rigidly by its ancestors, the influence
+coefficients obey the compact rule of models-ch2-4.md §1.4 exactly: the H column pair (k, i) is the rotation
+axis of the more proximal coordinate crossed with the G column of the more distal one. :mod:`plant.kinematics`
+and :mod:`plant.lagrange` use this; :mod:`plant.rnea` walks the same tree with spatial algebra.
+
+The model is immutable; algorithms fill a :class:`Data` work object (Pinocchio's Model/Data split).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .description import RobotDescription
+from .modes import mode_shapes
+
+
+@dataclass(frozen=True)
+class Segment:
+    parent: int  # -1: base
+    R0: np.ndarray  # placement rotation in the parent frame
+    p0: np.ndarray  # placement translation in the parent frame
+    kind: str  # "screw" or "points"
+    coords: tuple[int, ...]  # one coordinate (screw) or the modes of a flexible link (points)
+    w: np.ndarray  # screw: angular part (placed frame); points: zeros
+    u: np.ndarray  # screw: linear velocity of the placed-frame origin per unit rate
+    T: np.ndarray  # points: (3, m) translation per unit coordinate, placed frame; screw: (3, 0)
+    label: str
+
+
+@dataclass(frozen=True)
+class BodyRecord:
+    segment: int
+    mass: float
+    com: np.ndarray  # in the segment frame
+    inertia: np.ndarray  # about the CoM, segment-frame axes
+    label: str
+
+
+class Model:
+    """The compiled tree: segments, bodies, stiffness, damping and actuator matrices, coordinate names."""
+
+    def __init__(self, desc: RobotDescription):
+        self.description = desc
+        self.name = desc.name
+        self.n_theta = desc.n_theta
+        self.n_beta = desc.n_beta
+        self.nq = self.n_theta + self.n_beta
+        self.gravity = np.asarray(desc.gravity, dtype=float)
+        self.joint_types = tuple(link.joint_type for link in desc.links)
+
+        segments: list[Segment] = []
+        bodies: list[BodyRecord] = []
+        names = [f"theta[{j + 1}]" for j in range(self.n_theta)]
+        labels = [f"joint {j + 1}" for j in range(self.n_theta)]
+        beta_names: list[str] = []
+        beta_labels: list[str] = []
+        n_b = self.nq
+        K = np.zeros((n_b, n_b))
+        Ds = np.zeros((n_b, n_b))
+
+        def new_beta(label: str) -> int:
+            beta_names.append(f"beta[{len(beta_names) + 1}]")
+            beta_labels.append(label)
+            return self.n_theta + len(beta_names) - 1
+
+        # Joint springs come first in beta (design: the Ch. 5 ordering); reserve their indices.
+        joint_spring_index = {}
+        for j, link in enumerate(desc.links):
+            if link.joint_spring is not None:
+                c = new_beta(f"joint {j + 1} spring")
+                joint_spring_index[j] = c
+                K[c, c] = link.joint_spring
+                Ds[c, c] = link.joint_spring_damping
+
+        zeros3 = np.zeros(3)
+        frame = -1  # the segment whose frame children of the current link are placed in
+        for j, link in enumerate(desc.links):
+            axis = np.asarray(link.axis)
+            w, u = (axis, zeros3) if link.joint_type == "R" else (zeros3, axis)
+            segments.append(Segment(frame, np.asarray(link.placement_rotation), np.asarray(link.placement_translation),
+                                    "screw", (j,), w.copy(), u.copy(), np.zeros((3, 0)), f"joint {j + 1}"))
+            frame = len(segments) - 1
+            if j in joint_spring_index:
+                segments.append(Segment(frame, np.eye(3), zeros3.copy(), "screw", (joint_spring_index[j],),
+                                        w.copy(), u.copy(), np.zeros((3, 0)), f"joint {j + 1} spring"))
+                frame = len(segments) - 1
+            link_frame = frame
+            b = link.body
+            if b.mass > 0 or np.any(np.asarray(b.inertia)):
+                bodies.append(BodyRecord(link_frame, b.mass, np.asarray(b.com), np.asarray(b.inertia), f"link {j + 1}"))
+
+            if link.flexible is not None:
+                frame = self._add_flexible(j, link.flexible, link_frame, segments, bodies, K, Ds, new_beta)
+
+            for k, spring in enumerate(link.springs):
+                c = new_beta(spring.name or f"link {j + 1} spring {k + 1}")
+                K[c, c] = spring.stiffness
+                Ds[c, c] = spring.damping
+                sa = np.asarray(spring.axis)
+                if spring.kind == "translation":
+                    sw, su = zeros3.copy(), sa.copy()
+                else:
+                    sw, su = sa.copy(), np.cross(np.asarray(spring.position), sa)
+                segments.append(Segment(frame, np.eye(3), zeros3.copy(), "screw", (c,), sw, su,
+                                        np.zeros((3, 0)), beta_labels[-1]))
+                frame = len(segments) - 1
+
+        last = desc.links[-1]
+        if desc.payload is not None and (desc.payload.mass > 0 or np.any(np.asarray(desc.payload.inertia))):
+            p = desc.payload
+            bodies.append(BodyRecord(frame, p.mass, np.asarray(last.tip) + np.asarray(p.com),
+                                     np.asarray(p.inertia), "payload"))
+        self.tool_segment = frame
+        self.tool_point = np.asarray(desc.tool if desc.tool is not None else last.tip, dtype=float)
+        self.payload_body = next((i for i, br in enumerate(bodies) if br.label == "payload"), None)
+
+        self.segments = tuple(segments)
+        self.bodies = tuple(bodies)
+        self.coordinate_names = tuple(names + beta_names)
+        self.coordinate_labels = tuple(labels + beta_labels)
+        self.K = K[self.n_theta:, self.n_theta:].copy()
+        self.structural_damping = Ds[self.n_theta:, self.n_theta:].copy()
+
+        # Actuators (eq 3.56): reflected inertia J, damping D, shaft stiffness Kc, input gain Kt.
+        if desc.has_actuators:
+            motors = desc.motors
+            self.J = np.array([m.reflected_inertia for m in motors])
+            self.Dm = np.array([m.reflected_damping for m in motors])
+            self.Kc = np.array([m.reflected_stiffness for m in motors])
+            self.Kt = np.array([m.voltage_gain for m in motors])
+        else:
+            self.J = self.Dm = self.Kc = self.Kt = np.zeros(self.n_theta)
+        self.armature = self.J.copy() if desc.rotor_inertia else np.zeros(self.n_theta)
+
+        self._precompute_paths()
+
+    # ---------------------------------------------------------------------------------- flexible links
+    def _add_flexible(self, j, flex, link_frame, segments, bodies, K, Ds, new_beta) -> int:
+        L = flex.length
+        n = flex.n_modes
+        coords: list[tuple[int, str]] = []
+        for direction in flex.bending:
+            for m in range(n):
+                coords.append((new_beta(f"link {j + 1} mode {direction}{m + 1}"), direction))
+        # Stiffness K_ab = int EI phi_a'' phi_b'' dr (eqs 3.27-3.29), exact Gauss quadrature.
+        xs, ws = np.polynomial.legendre.leggauss(max(2 * n + 4, 12))
+        s = 0.5 * (xs + 1.0)
+        ws = 0.5 * ws
+        _, _, d2 = mode_shapes(flex.shapes, n, s)
+        k_block = (d2 * ws) @ d2.T / L**3
+        for d_i, direction in enumerate(flex.bending):
+            EI = flex.EI if direction == "y" or flex.EI_z is None else flex.EI_z
+            idx = [c for c, dd in coords if dd == direction]
+            K[np.ix_(idx, idx)] = EI * k_block
+            Ds[np.ix_(idx, idx)] = flex.damping * EI * k_block
+
+        e_dir = {"y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
+        slope_axis = {"y": np.array([0.0, 0.0, 1.0]), "z": np.array([0.0, -1.0, 0.0])}  # eq 3.8
+        # Quadrature bodies along the neutral axis (report recipe, step 1).
+        xq, wq = np.polynomial.legendre.leggauss(flex.quadrature_points)
+        sq = 0.5 * (xq + 1.0)
+        wq = 0.5 * wq
+        phi_q, _, _ = mode_shapes(flex.shapes, n, sq)
+        for g in range(flex.quadrature_points):
+            T = np.zeros((3, len(coords)))
+            for col, (c, direction) in enumerate(coords):
+                T[:, col] = phi_q[col % n, g] * e_dir[direction]
+            segments.append(Segment(link_frame, np.eye(3), np.array([sq[g] * L, 0.0, 0.0]), "points",
+                                    tuple(c for c, _ in coords), np.zeros(3), np.zeros(3), T,
+                                    f"link {j + 1} point {g + 1}"))
+            bodies.append(BodyRecord(len(segments) - 1, flex.mass_per_length * L * wq[g], np.zeros(3),
+                                     np.zeros((3, 3)), f"link {j + 1} point {g + 1}"))
+        # Tip motion of each mode acting on everything distal (recipe step 3): a screw through the tip.
+        phi1, dphi1, _ = mode_shapes(flex.shapes, n, np.array([1.0]))
+        tip = np.array([L, 0.0, 0.0])
+        frame = link_frame
+        for col, (c, direction) in enumerate(coords):
+            t = phi1[col % n, 0] * e_dir[direction]
+            w = dphi1[col % n, 0] / L * slope_axis[direction]
+            segments.append(Segment(frame, np.eye(3), np.zeros(3), "screw", (c,), w, t + np.cross(tip, w),
+                                    np.zeros((3, 0)), f"link {j + 1} tip {direction}{col % n + 1}"))
+            frame = len(segments) - 1
+        return frame
+
+    # ------------------------------------------------------------------------------ path bookkeeping
+    def _precompute_paths(self) -> None:
+        """Constant structure: which motion entry moves which body, and which entry is more proximal."""
+        entries: list[tuple[int, int, int]] = []  # (segment, coordinate, column within segment)
+        seg_entries: list[list[int]] = []
+        for s, seg in enumerate(self.segments):
+            ids = []
+            for col, c in enumerate(seg.coords):
+                ids.append(len(entries))
+                entries.append((s, c, col))
+            seg_entries.append(ids)
+        self.entries = tuple(entries)
+        self.entry_segment = np.array([e[0] for e in entries], dtype=int)
+        self.entry_coord = np.array([e[1] for e in entries], dtype=int)
+
+        nb, nq = len(self.bodies), self.nq
+        eidx = np.full((nb, nq), -1, dtype=int)
+        depth = np.full((nb, nq), -1, dtype=int)
+        for b, body in enumerate(self.bodies):
+            s = body.segment
+            while s >= 0:
+                for e in seg_entries[s]:
+                    c = entries[e][1]
+                    if eidx[b, c] >= 0:
+                        raise ValueError(f"coordinate {c} reaches body {body.label} twice")
+                    eidx[b, c] = e
+                    depth[b, c] = s  # segments are created parents first: lower index = more proximal
+                s = self.segments[s].parent
+        self.body_entry = eidx
+        self.body_mask = eidx >= 0
+        # proximal[b, k, i]: coordinate k acts on body b through a segment strictly proximal to i's.
+        dk = depth[:, :, None]
+        di = depth[:, None, :]
+        self.proximal = (dk >= 0) & (di >= 0) & (dk < di)
+        self.body_mass = np.array([b.mass for b in self.bodies])
+        self.body_com = np.array([b.com for b in self.bodies]).reshape(nb, 3)
+        self.body_inertia = np.array([b.inertia for b in self.bodies]).reshape(nb, 3, 3)
+        self.body_segment = np.array([b.segment for b in self.bodies], dtype=int)
+
+    # --------------------------------------------------------------------------------------- helpers
+    def create_data(self) -> "Data":
+        return Data(self)
+
+    def split(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return q[: self.n_theta], q[self.n_theta:]
+
+    def neutral(self) -> np.ndarray:
+        return np.zeros(self.nq)
+
+    def __repr__(self) -> str:
+        return (f"Model({self.name!r}, n_theta={self.n_theta}, n_beta={self.n_beta}, "
+                f"segments={len(self.segments)}, bodies={len(self.bodies)})")
+
+
+class Data:
+    """Work arrays filled by the algorithms (frames, G columns); one per thread of use."""
+
+    def __init__(self, model: Model):
+        ns, nb, ne, nq = len(model.segments), len(model.bodies), len(model.entries), model.nq
+        self.R = np.zeros((ns, 3, 3))
+        self.p = np.zeros((ns, 3))
+        self.entry_w = np.zeros((ne, 3))  # world rotation axis (x rate) of each motion entry
+        self.entry_v0 = np.zeros((ne, 3))  # world linear velocity field at the origin (x rate)
+        self.body_x = np.zeros((nb, 3))
+        self.body_R = np.zeros((nb, 3, 3))
+        self.TG = np.zeros((nb, 3, nq))
+        self.RG = np.zeros((nb, 3, nq))
+        self.q = None
