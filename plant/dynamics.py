@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
 
 from . import lagrange
 from .description import RobotDescription
@@ -117,7 +116,7 @@ class Dynamics:
 
     # --------------------------------------------------------------------------- forward / inverse
     def forward_dynamics(self, q, qd, tau=None, voltage=None, tau_ext=None) -> np.ndarray:
-        """q_dd from I* q_dd = [v; 0] + tau_ext - f - passive (Cholesky; I* is SPD for a proper model).
+        """q_dd from I* q_dd = [v; 0] + tau_ext - f - passive.
 
         Give ``tau`` (joint-side v, motors not folded) or ``voltage`` (motors folded in, eq 3.59).
         ``tau_ext`` is an optional generalized force on all coordinates (disturbances).
@@ -129,10 +128,8 @@ class Dynamics:
         rhs = self.generalized_input(tau, voltage) - f - self.passive_forces(q, qd, motors=voltage is not None)
         if tau_ext is not None:
             rhs += np.asarray(tau_ext, dtype=float)
-        try:
-            return cho_solve(cho_factor(M), rhs)
-        except np.linalg.LinAlgError:
-            return np.linalg.solve(M, rhs)
+        # LU through numpy: for these small matrices scipy's Cholesky wrappers cost more than the solve.
+        return np.linalg.solve(M, rhs)
 
     def inverse_dynamics(self, q, qd, qdd, motors: bool = False) -> np.ndarray:
         """Generalized force on every coordinate producing qdd (its beta part is 0 for feasible qdd)."""

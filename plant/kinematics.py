@@ -25,17 +25,49 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
-def screw_exp(w: np.ndarray, u: np.ndarray, q: float) -> tuple[np.ndarray, np.ndarray]:
-    """Rigid motion exp(q [w; u]) of a twist with angular part w and origin velocity u (Rodrigues)."""
-    nw = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+def cross3(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+    """a x b along ``axis`` (which must have length 3), broadcasting the rest.
+
+    numpy.cross spends tens of microseconds in axis bookkeeping per call; the dynamics call it a dozen
+    times per evaluation, so the components are written out.
+    """
+    if axis == 1:
+        a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+        b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    elif axis == -1:
+        a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+        b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    else:
+        a0, a1, a2 = np.moveaxis(a, axis, 0)
+        b0, b1, b2 = np.moveaxis(b, axis, 0)
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=axis)
+
+
+def _cross_vec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array((a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]))
+
+
+_EYE = np.eye(3)
+
+
+def screw_exp(w: np.ndarray, u: np.ndarray, q: float, k=None, k2=None, nw=None) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid motion exp(q [w; u]) of a twist with angular part w and origin velocity u (Rodrigues).
+
+    ``k`` = skew(w/|w|), ``k2`` = k @ k and ``nw`` = |w| may be passed precomputed (the model stores them).
+    """
+    if nw is None:
+        nw = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
     if nw == 0.0:
-        return np.eye(3), q * u
+        return _EYE, q * u
+    if k is None:
+        k = _skew(w / nw)
+        k2 = k @ k
     th = q * nw
-    k = _skew(w / nw)
     s, c = math.sin(th), math.cos(th)
-    k2 = k @ k
-    R = np.eye(3) + s * k + (1.0 - c) * k2
-    V = q * np.eye(3) + ((1.0 - c) / nw) * k + ((th - s) / nw) * k2
+    R = _EYE + s * k + (1.0 - c) * k2
+    if not (u[0] or u[1] or u[2]):
+        return R, np.zeros(3)
+    V = q * _EYE + ((1.0 - c) / nw) * k + ((th - s) / nw) * k2
     return R, V @ u
 
 
@@ -55,12 +87,12 @@ def forward_kinematics(model: Model, data: Data, q: np.ndarray) -> Data:
         Rpl = Rp @ seg.R0
         ppl = pp + Rp @ seg.p0
         if seg.kind == "screw":
-            Rm, pm = screw_exp(seg.w, seg.u, q[seg.coords[0]])
+            Rm, pm = screw_exp(seg.w, seg.u, q[seg.coords[0]], seg.k, seg.k2, seg.nw)
             R[s] = Rpl @ Rm
             p[s] = ppl + Rpl @ pm
             wv = Rpl @ seg.w
             ew[e] = wv
-            ev[e] = Rpl @ seg.u - np.cross(wv, ppl)
+            ev[e] = Rpl @ seg.u - _cross_vec(wv, ppl)
             e += 1
         else:  # points: translation by T q, no rotation
             R[s] = Rpl
@@ -84,7 +116,7 @@ def g_functions(model: Model, data: Data) -> Data:
     v0 = np.transpose(data.entry_v0[idx], (0, 2, 1))
     x = data.body_x[:, :, None]
     # velocity of the CoM per unit rate: v0 + w x x
-    tg = v0 + np.cross(w, x, axis=1)
+    tg = v0 + cross3(w, x, axis=1)
     data.RG = np.where(mask, w, 0.0)
     data.TG = np.where(mask, tg, 0.0)
     return data
@@ -106,7 +138,7 @@ def h_functions(model: Model, data: Data) -> tuple[np.ndarray, np.ndarray]:
     nb, _, nq = TG.shape
     # pairwise cross products w_k x TG_i and w_k x w_i: (b, 3, k, i)
     wk = RG[:, :, :, None]
-    cross_wt = np.cross(wk, TG[:, :, None, :], axis=1)
+    cross_wt = np.cross(wk, TG[:, :, None, :], axis=1)  # not on the hot path: clarity over speed
     cross_ww = np.cross(wk, RG[:, :, None, :], axis=1)
     P = prox[:, None, :, :]
     PT = np.transpose(prox, (0, 2, 1))[:, None, :, :]
@@ -124,9 +156,10 @@ def bias_accelerations(model: Model, data: Data, qd: np.ndarray) -> tuple[np.nda
     qd'RH qd = sum_i qd_i W_i x w_i.
     """
     TG, RG = data.TG, data.RG
-    W = np.einsum("bki,bjk,k->bji", model.proximal, RG, qd, optimize=True)  # (b, 3, i)
-    aT = np.einsum("bji,i->bj", np.cross(2.0 * W + RG * qd, TG, axis=1), qd)
-    aR = np.einsum("bji,i->bj", np.cross(W, RG, axis=1), qd)
+    RGqd = RG * qd  # (b, 3, k): w_k qd_k
+    W = RGqd @ model.proximal_f  # (b, 3, i): sum over k proximal to i
+    aT = cross3(2.0 * W + RGqd, TG, axis=1) @ qd
+    aR = cross3(W, RG, axis=1) @ qd
     return aT, aR
 
 
@@ -149,7 +182,7 @@ def tool_jacobian(model: Model, data: Data) -> tuple[np.ndarray, np.ndarray]:
     while s >= 0:
         for e, c in e_of_seg.get(s, []):
             JR[:, c] = data.entry_w[e]
-            JT[:, c] = data.entry_v0[e] + np.cross(data.entry_w[e], x)
+            JT[:, c] = data.entry_v0[e] + _cross_vec(data.entry_w[e], x)
         s = model.segments[s].parent
     return JT, JR
 

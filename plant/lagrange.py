@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import bias_accelerations, kinematics
+from .kinematics import bias_accelerations, cross3, kinematics
 from .model import Data, Model
 
 
 def _world_inertia(model: Model, data: Data) -> np.ndarray:
     R = data.body_R
-    return np.einsum("bij,bjk,blk->bil", R, model.body_inertia, R, optimize=True)
+    return R @ model.body_inertia @ np.transpose(R, (0, 2, 1))
 
 
 def mass_matrix(model: Model, data: Data, q: np.ndarray) -> np.ndarray:
@@ -34,8 +34,11 @@ def mass_matrix(model: Model, data: Data, q: np.ndarray) -> np.ndarray:
 def _mass_matrix(model: Model, data: Data) -> np.ndarray:
     TG, RG = data.TG, data.RG
     data.Ig = Ig = _world_inertia(model, data)
-    M = np.einsum("b,bic,bid->cd", model.body_mass, TG, TG, optimize=True)
-    M += np.einsum("bic,bij,bjd->cd", RG, Ig, RG, optimize=True)
+    nq = TG.shape[2]
+    # sum_b m_b TG_b' TG_b and sum_b RG_b' Ig_b RG_b as two stacked (3B x n) products
+    mTG = (TG * model.body_mass[:, None, None]).reshape(-1, nq)
+    M = mTG.T @ TG.reshape(-1, nq)
+    M += RG.reshape(-1, nq).T @ (Ig @ RG).reshape(-1, nq)
     return M
 
 
@@ -49,11 +52,12 @@ def nonlinear_effects(model: Model, data: Data, q: np.ndarray, qd: np.ndarray) -
 def _nonlinear_effects(model: Model, data: Data, qd: np.ndarray) -> np.ndarray:
     TG, RG, Ig, m = data.TG, data.RG, data.Ig, model.body_mass
     aT, aR = bias_accelerations(model, data, qd)
-    w = np.einsum("bic,c->bi", RG, qd)
-    Iw = np.einsum("bij,bj->bi", Ig, w)
-    torque = np.einsum("bij,bj->bi", Ig, aR) + np.cross(w, Iw)
+    w = RG @ qd
+    Iw = (Ig @ w[:, :, None])[:, :, 0]
+    torque = (Ig @ aR[:, :, None])[:, :, 0] + cross3(w, Iw)
     force = m[:, None] * (aT - model.gravity[None, :])
-    return np.einsum("bic,bi->c", TG, force) + np.einsum("bic,bi->c", RG, torque)
+    nq = TG.shape[2]
+    return force.reshape(-1) @ TG.reshape(-1, nq) + torque.reshape(-1) @ RG.reshape(-1, nq)
 
 
 def mass_and_nle(model: Model, data: Data, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

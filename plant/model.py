@@ -41,6 +41,17 @@ class Segment:
     T: np.ndarray  # points: (3, m) translation per unit coordinate, placed frame; screw: (3, 0)
     label: str
 
+    def __post_init__(self):
+        # Precomputed Rodrigues factors of the screw's rotation axis (forward kinematics is the hot loop).
+        nw = float(np.linalg.norm(self.w))
+        k = np.zeros((3, 3))
+        if nw > 0:
+            a = self.w / nw
+            k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+        object.__setattr__(self, "nw", nw)
+        object.__setattr__(self, "k", k)
+        object.__setattr__(self, "k2", k @ k)
+
 
 @dataclass(frozen=True)
 class BodyRecord:
@@ -231,6 +242,7 @@ class Model:
         dk = depth[:, :, None]
         di = depth[:, None, :]
         self.proximal = (dk >= 0) & (di >= 0) & (dk < di)
+        self.proximal_f = self.proximal.astype(float)  # for batched matmul in the bias accelerations
         self.body_mass = np.array([b.mass for b in self.bodies])
         self.body_com = np.array([b.com for b in self.bodies]).reshape(nb, 3)
         self.body_inertia = np.array([b.inertia for b in self.bodies]).reshape(nb, 3, 3)
