@@ -1,0 +1,133 @@
+"""The controller contract shared by every control law (and wrapped by the controller FMUs).
+
+A controller is a continuous-time system with an optional discrete part:
+
+    xc' = derivative(t, xc, m, r)          (integral actions, estimator states, time-integrated regressors)
+    y   = output(t, xc, m, r)              (generalized torque u and armature voltages u' = Kt^-1 u)
+    xc  = on_sample(t, xc, m, r)           (discrete events at update instants: estimation termination,
+                                            the parameter hold of report §6.5)
+
+where ``m`` is the measurement (theta, theta_dot, beta, beta_dot) and ``r`` the reference (theta_r and its
+first two derivatives). Written this way the same object serves the monolithic reference (the controller's
+states integrated with the plant's, the report's "continuous" controller, adaptive-ch6.md §9 F6) and a
+sampled FMU (``step`` advances xc over one communication interval and holds the output).
+
+Model-based controllers hold their own :class:`plant.dynamics.Dynamics` built from the *assumed*
+description (e.g. the Ch. 5 controller's 68 kg payload), never the true plant.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class Measurement:
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    beta: np.ndarray
+    beta_dot: np.ndarray
+
+    @classmethod
+    def from_state(cls, x: np.ndarray, n_theta: int, n_beta: int) -> "Measurement":
+        nq = n_theta + n_beta
+        return cls(x[:n_theta], x[nq:nq + n_theta], x[n_theta:nq], x[nq + n_theta:2 * nq])
+
+
+@dataclass
+class Reference:
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    theta_ddot: np.ndarray
+
+
+@dataclass
+class ControlOutput:
+    u: np.ndarray  # generalized joint-side torque (N m or N) the law asks for
+    voltage: np.ndarray | None = None  # armature voltages u' = Kt^-1 u (after clipping), None without motors
+    info: dict[str, Any] = field(default_factory=dict)  # diagnostics (e.g. guard active, trace R)
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A declared controller parameter: value, unit and a one-line description (become FMU parameters)."""
+
+    value: Any
+    unit: str = ""
+    description: str = ""
+
+
+class Controller:
+    """Base class. Subclasses declare ``parameters`` and implement ``output`` (and the state parts if any)."""
+
+    name = "controller"
+
+    def __init__(self, n_theta: int, n_beta: int, Kt: np.ndarray | None = None,
+                 voltage_limit: np.ndarray | float | None = None):
+        self.n_theta = n_theta
+        self.n_beta = n_beta
+        self.Kt = None if Kt is None else np.asarray(Kt, dtype=float)
+        self.voltage_limit = voltage_limit
+        self.parameters: dict[str, Parameter] = {}
+        self.xc = self.initial_state()
+        self._t_last_sample: float | None = None
+
+    # ----------------------------------------------------------------------------- the contract
+    @property
+    def n_states(self) -> int:
+        return 0
+
+    def initial_state(self) -> np.ndarray:
+        return np.zeros(self.n_states)
+
+    def derivative(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
+        return np.zeros(0)
+
+    def output(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> ControlOutput:
+        raise NotImplementedError
+
+    def on_sample(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
+        return xc
+
+    # ------------------------------------------------------------------------------- helpers
+    def reset(self) -> None:
+        self.xc = self.initial_state()
+        self._t_last_sample = None
+
+    def to_voltage(self, u: np.ndarray) -> np.ndarray | None:
+        """u' = Kt^-1 u (eq 3.59), clipped to +-voltage_limit when set (the report's +-50 V run)."""
+        if self.Kt is None:
+            return None
+        v = u / self.Kt
+        if self.voltage_limit is not None:
+            lim = np.broadcast_to(np.asarray(self.voltage_limit, dtype=float), v.shape)
+            v = np.clip(v, -lim, lim)
+        return v
+
+    def finish(self, u: np.ndarray, **info) -> ControlOutput:
+        return ControlOutput(u=u, voltage=self.to_voltage(u), info=info)
+
+    def step(self, t: float, h: float, m: Measurement, r: Reference) -> ControlOutput:
+        """Sampled use: fire the discrete events at t, take the output at t, then advance xc to t + h
+        with the measurement and reference held (RK4 on the controller states only)."""
+        self.xc = self.on_sample(t, self.xc, m, r)
+        out = self.output(t, self.xc, m, r)
+        if self.n_states:
+            f = lambda tt, x: self.derivative(tt, x, m, r)  # noqa: E731
+            x = self.xc
+            k1 = f(t, x)
+            k2 = f(t + h / 2, x + h / 2 * k1)
+            k3 = f(t + h / 2, x + h / 2 * k2)
+            k4 = f(t + h, x + h * k3)
+            self.xc = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return out
+
+    def get_state(self) -> dict:
+        """Everything needed to restore this controller bitwise (FMU state save/restore)."""
+        return {"xc": self.xc.copy(), "t_last_sample": self._t_last_sample}
+
+    def set_state(self, state: dict) -> None:
+        self.xc = np.array(state["xc"], dtype=float)
+        self._t_last_sample = state["t_last_sample"]
