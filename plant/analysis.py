@@ -25,8 +25,8 @@ this module evaluates:
 
 Rank tolerance (stated once, used by :func:`controllability_rank`): singular values are compared with
 ``tol = 1e-7`` relative to |A|_2 (each Krylov step) or |B|_2 (the first block). Central differences with
-the default steps give A with a relative error of about 1e-9; the genuine couplings of the report's examples
-are above 1e-2 relative, so the decision has a wide margin (the tests check it).
+the default steps give A with a relative error of 1e-9 at worst; the genuine couplings of the report's
+examples are above 1e-2 relative, so the decision has a wide margin (the tests check it).
 """
 from __future__ import annotations
 
@@ -48,9 +48,11 @@ __all__ = [
     "controllability_minor",
     "controllability_minors",
     "controllability_rank",
+    "length_scale",
     "linearize",
     "natural_frequencies",
     "quasi_static_deflection",
+    "translational_coordinates",
 ]
 
 
@@ -122,12 +124,14 @@ class AccessibilityResult:
 
     ``D`` = Lambda2^-1 Sigma and, when I* is invertible, ``A1``, ``C``, ``A2`` of eq 4.7 (else None).
 
-    Zero test. Since I* is positive semidefinite, |Sigma_ki| <= sqrt(Lambda2_kk Lambda1'_ii) (Cauchy-Schwarz,
-    Lambda1' the tree part without rotor inertia), so ``D_scale[j, i]`` = sum_k |Lambda2^-1|_jk
-    sqrt(Lambda2_kk Lambda1'_ii) bounds the terms whose cancellation makes D_ji vanish, in D_ji's own units
-    (a row mixes m/rad and rad/rad). Row j is zero when every |D_ji| <= tol * D_scale[j, i];
-    ``row_ratio[j]`` = max_i |D_ji| / D_scale[j, i] is the margin. The same test on C uses
-    ``C_scale[j, i]`` = sum_k |Lambda2^-1|_jk sqrt(Lambda2_kk) sum_l sqrt(Lambda1'_ll) |A1_li|.
+    Zero test. D_ji has the units [beta_j] / [theta_i] (m/rad, rad/rad, m/m or rad/m), so it is compared with
+    ``D_scale[j, i]`` = L^(t_j - t_i), where t = 1 for a translational coordinate (prismatic joint,
+    translation spring, modal amplitude) and 0 for a rotational one, and L is the arm's length scale
+    (:func:`length_scale`). Row j is zero when every |D_ji| <= tol * D_scale[j, i]; ``row_ratio[j]`` =
+    max_i |D_ji| / D_scale[j, i] is the margin. An absolute scale in natural units is used on purpose: a
+    scale built from the same products that vanish (e.g. Lambda1'_ii, which is 0 when a link lies on the
+    joint-1 axis) would hide exactly the zero-moment-arm cases the test is for. The same test on C uses
+    ``C_scale`` = D_scale |A1|.
     """
 
     theta: np.ndarray
@@ -175,14 +179,37 @@ def _row_ratio(X: np.ndarray, scale: np.ndarray) -> np.ndarray:
     return r.max(axis=1) if r.size else np.zeros(X.shape[0])
 
 
-def accessibility(dyn_or_desc, theta, beta=None, tol: float = 1e-9, cond_max: float = 1e12) -> AccessibilityResult:
+def translational_coordinates(model: Model) -> np.ndarray:
+    """Bool per generalized coordinate: True for translations (P joints, translation springs, modal amplitudes)."""
+    out = np.zeros(model.nq, dtype=bool)
+    for seg in model.segments:
+        if seg.kind == "points":
+            out[list(seg.coords)] = True
+        elif not np.any(seg.w):
+            out[seg.coords[0]] = True
+    return out
+
+
+def length_scale(model: Model) -> float:
+    """A configuration-independent length of the arm: the sum of its joint offsets, the last tip offset and the
+    flexible lengths (1 m if that is zero). Used only to give the accessibility tolerance its units."""
+    desc = model.description
+    L = sum(float(np.linalg.norm(link.placement_translation)) for link in desc.links)
+    L += float(np.linalg.norm(desc.links[-1].tip))
+    L += sum(link.flexible.length for link in desc.links if link.flexible is not None)
+    return L if L > 0 else 1.0
+
+
+def accessibility(dyn_or_desc, theta, beta=None, tol: float = 1e-9, cond_max: float = 1e12,
+                  length: float | None = None) -> AccessibilityResult:
     """Per-mode accessibility at (theta, beta) from D = Lambda2^-1 Sigma (eqs 4.7-4.12; claim C20).
 
-    A mode is inaccessible when its row of D is zero within the relative tolerance ``tol`` (see
-    :class:`AccessibilityResult`); the default 1e-9 sits well above round-off (~1e-16) and far below any
-    genuine entry. C, A1, A2 are also returned when the Schur complement Lambda1 - Sigma' D has a
-    condition number below ``cond_max`` (it is singular in the report's massless examples, §3.4 and §3.8).
-    Labels come from :attr:`plant.model.Model.coordinate_labels` (the spring names when given).
+    A mode is inaccessible when its row of D is zero within ``tol`` relative to the natural scale of each
+    entry (see :class:`AccessibilityResult`; ``length`` overrides :func:`length_scale`). The default 1e-9 sits
+    well above round-off (~1e-16, cos(90 deg) = 6e-17) and far below any genuine entry. C, A1, A2 are also
+    returned when the Schur complement Lambda1 - Sigma' D has a condition number below ``cond_max`` (it is
+    singular in the report's massless examples, §3.4 and §3.8). Labels come from
+    :attr:`plant.model.Model.coordinate_labels` (the spring names when given).
     """
     dyn = _dynamics(dyn_or_desc)
     nt, nb = dyn.nt, dyn.nb
@@ -196,10 +223,9 @@ def accessibility(dyn_or_desc, theta, beta=None, tol: float = 1e-9, cond_max: fl
             "Lambda2 is singular at this configuration (a vibratory coordinate moves no mass); "
             "accessibility is undefined") from None
     D = cho_solve(fac, Sigma)
-    L2inv = cho_solve(fac, np.eye(nb))
-    w = np.abs(L2inv) @ np.sqrt(np.clip(np.diag(Lambda2), 0.0, None))  # sum_k |Linv_jk| sqrt(L2_kk)
-    tree1 = np.sqrt(np.clip(np.diag(Lambda1) - dyn.model.armature, 0.0, None))  # sqrt(Lambda1'_ii)
-    D_scale = np.outer(w, tree1)
+    L = length_scale(dyn.model) if length is None else float(length)
+    t = translational_coordinates(dyn.model).astype(float)
+    D_scale = L ** (t[nt:, None] - t[None, :nt])
     accessible = ~(_row_ratio(D, D_scale) <= tol)
 
     A1 = C = A2 = C_scale = None
@@ -208,9 +234,9 @@ def accessibility(dyn_or_desc, theta, beta=None, tol: float = 1e-9, cond_max: fl
         A1 = np.linalg.inv(schur)
         A1 = 0.5 * (A1 + A1.T)
         C = -D @ A1
-        A2 = L2inv + D @ A1 @ D.T
+        A2 = cho_solve(fac, np.eye(nb)) + D @ A1 @ D.T
         A2 = 0.5 * (A2 + A2.T)
-        C_scale = np.outer(w, tree1 @ np.abs(A1))
+        C_scale = D_scale @ np.abs(A1)
     return AccessibilityResult(
         theta=q[:nt].copy(), beta=q[nt:].copy(), labels=_beta_labels(dyn), Lambda2=Lambda2, Sigma=Sigma, D=D,
         D_scale=D_scale, accessible=accessible, tol=tol, A1=A1, C=C, A2=A2, C_scale=C_scale)
@@ -289,15 +315,16 @@ def controllability_rank(A, B, tol: float = 1e-7, method: str = "staircase", ret
     arithmetic (A^2 B of a double integrator) is round-off from the finite-difference A; scaling columns to
     unit length would turn that noise into a spurious direction. Two scale-aware variants:
 
-    * ``"staircase"`` (default; Van Dooren's controllability staircase): orthonormal basis of B, then of the
-      part of A V orthogonal to the basis so far, block by block. A new direction is kept when its singular
-      value exceeds ``tol * max(|A|_2, |B|_2 / |B|_2 = 1)``, i.e. relative to |A|_2 for the A steps and to
-      |B|_2 for the first block. Never forms powers of A.
+    * ``"staircase"`` (default; the controllability staircase of Van Dooren): an orthonormal basis of B, then
+      of the part of A V orthogonal to the basis so far, block by block. A new direction is kept when its
+      singular value exceeds ``tol`` relative to |B|_2 (first block) or |A|_2 (each A step). Never forms
+      powers of A.
     * ``"psi"``: Psi itself with block k divided by |A|_2^k |B|_2 (so round-off keeps its relative size), then
       the number of singular values above ``tol`` times the largest.
 
-    The default tol = 1e-7 lies between the relative error of a central-difference A (~1e-9) and the genuine
-    couplings of the report's examples (> 1e-2 relative). ``return_singular_values`` also returns the
+    The default tol = 1e-7 lies between the relative error of a central-difference A (1e-9 at worst; the
+    discarded singular values measure ~1e-16 on the report's examples) and the genuine couplings there (the
+    smallest kept value is ~1e-2 with the staircase, ~3e-6 with "psi", at operating values of order 1). ``return_singular_values`` also returns the
     normalised singular values the decision was made on (per staircase step, concatenated; or of Psi).
     """
     A = np.asarray(A, dtype=float)

@@ -29,7 +29,7 @@ Readings chosen (each also listed in ``RobotDescription.readings``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np

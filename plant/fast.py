@@ -30,7 +30,6 @@ Coordinate order: ours is q = [theta; beta] (joint springs, then link springs), 
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -222,6 +221,32 @@ class PinocchioKernel:
             return self._aba(m, d, q, qd, tau_full).copy()
         p = self.perm
         return self._aba(m, d, q[p], qd[p], tau_full[p])[self.pos]
+
+    def linear_forward_dynamics(self, A: np.ndarray):
+        """A closure ``fd(q, qd, u) -> qdd`` for a generalized force linear in (u, q, qd).
+
+        Solves (I* + diag(armature)) qdd = A @ [u; q; qd] - c - g by ABA, where ``A`` (nq x (m + 2 nq), rows
+        and q/qd columns in our coordinate order) is the facade's constant map: input selection or gain,
+        -K on beta, structural and motor damping, shaft stiffness. The rows are permuted once here, so a call
+        is one small matmul, three gathers and ABA: the lean path of ``Dynamics.forward_dynamics`` on this
+        backend (arguments must already be float arrays).
+        """
+        A = np.asarray(A, dtype=float)
+        nq = self.nq
+        if A.ndim != 2 or A.shape[0] != nq or A.shape[1] < 2 * nq:
+            raise ValueError(f"A must be {nq} x (m + {2 * nq}), got shape {A.shape}")
+        Ap = np.ascontiguousarray(A if self.identity else A[self.perm])
+        aba, cat = self._aba, np.concatenate
+        m, d = self.pin_model_armature, self.pin_data_armature
+        if self.identity:
+            def fd(q, qd, u):
+                return aba(m, d, q, qd, Ap @ cat((u, q, qd))).copy()
+        else:
+            perm, pos = self.perm, self.pos
+
+            def fd(q, qd, u):
+                return aba(m, d, q[perm], qd[perm], Ap @ cat((u, q, qd)))[pos]
+        return fd
 
     def __repr__(self) -> str:
         return (f"PinocchioKernel({self.model.name!r}, joints={self.pin_model.njoints - 1}, "
