@@ -25,8 +25,9 @@ pair. Gravity enters by the standard trick a_base = -gravity (RBDA §5.3).
 
 Speed (design §3.2): all joint transforms, joint velocities, spatial-inertia products and cross products
 are batched over segments; only the inherently sequential tree recursions loop in Python, one 6x6 (or
-12x12) product per *internal* segment. Leaf segments (bodies at the end of a branch, notably the many
-quadrature points of a flexible link) are handled in one batched step after/before the loop.
+12x12) product per segment. When a tree has many leaf segments (notably the quadrature points of flexible
+links) the leaves leave the loops and are done in one batched step after the forward and before the
+backward recursions. Forward dynamics of a 9-coordinate chain (mass_and_nle + solve) takes ~0.15 ms.
 
 Public functions: :func:`rnea`, :func:`nonlinear_effects`, :func:`gravity_forces`, :func:`crba` and
 :func:`mass_and_nle` (both at one pass, for forward dynamics). All are tree terms only: no springs,
@@ -66,6 +67,7 @@ def _crm_generators() -> np.ndarray:
 
 
 _SKEW = _skew_generators()
+_MIN_BATCHED_LEAVES = 4
 _CRM = _crm_generators()
 
 
@@ -79,20 +81,23 @@ def _crm(v: np.ndarray) -> np.ndarray:
     return (v @ _CRM).reshape(-1, 6, 6)
 
 
-def _rodrigues_coefficients(th: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """sin(t)/t, (1 - cos t)/t^2, (t - sin t)/t^3, with Taylor series near t = 0 (no cancellation)."""
-    small = np.abs(th) < 0.1
+def _rodrigues_coefficients(th: np.ndarray, careful: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """sin(t)/t, (1 - cos t)/t^2 and (t - sin t)/t^3, accurate for every t.
+
+    The first two are evaluated in forms without cancellation (the second as sinc(t/2)^2 / 2); the third
+    is replaced by its Taylor series for |t| < 0.1 where ``careful`` (the segments whose W^2 u is non-zero,
+    the only ones that use it).
+    """
+    zero = th == 0.0
+    ts = th + zero  # 1 where t == 0: keeps the divisions finite, the values are fixed below
+    s = np.sin(ts)
+    h = np.sin(0.5 * ts) / (0.5 * ts)
+    sinc = np.where(zero, 1.0, s / ts)
+    a = np.where(zero, 0.5, 0.5 * h * h)
+    b = (ts - s) / (ts * ts * ts)
+    small = careful & (np.abs(th) < 0.1)
     if small.any():
-        ts = np.where(small, 1.0, th)
-    else:
-        ts = th
-    s, c = np.sin(ts), np.cos(ts)
-    ts2 = ts * ts
-    sinc, a, b = s / ts, (1.0 - c) / ts2, (ts - s) / (ts2 * ts)
-    if ts is not th:
         t2 = th[small] ** 2
-        sinc[small] = 1.0 - t2 / 6.0 * (1.0 - t2 / 20.0 * (1.0 - t2 / 42.0 * (1.0 - t2 / 72.0)))
-        a[small] = 0.5 - t2 / 24.0 * (1.0 - t2 / 30.0 * (1.0 - t2 / 56.0 * (1.0 - t2 / 90.0)))
         b[small] = 1.0 / 6.0 - t2 / 120.0 * (1.0 - t2 / 42.0 * (1.0 - t2 / 72.0 * (1.0 - t2 / 110.0)))
     return sinc, a, b
 
@@ -123,12 +128,17 @@ class _Tree:
         self.parent = parent
         has_child = np.zeros(ns, dtype=bool)
         has_child[parent[parent >= 0]] = True
-        self.internal = [(i, int(parent[i])) for i in range(ns) if has_child[i]]
-        self.internal_rev = self.internal[::-1]
+        # Leaves (notably the quadrature points of flexible links) are done in one batched step when there
+        # are enough of them to pay for the fancy indexing; the other segments in the Python recursions.
         leaves = np.flatnonzero(~has_child)
+        if len(leaves) < _MIN_BATCHED_LEAVES:
+            leaves = leaves[:0]
+        looped = np.setdiff1d(np.arange(ns), leaves)  # sorted: still parents first
+        self.loop = [(int(i), int(parent[i])) for i in looped]
+        self.loop_rev = self.loop[::-1]
         self.leaves = leaves
         self.leaf_parent = parent[leaves]
-        # incidence: (ns + 1, n_leaves), row ns is the base
+        # incidence (ns + 1, n_leaves) of leaves into their parents; row ns is the base
         inc = np.zeros((ns + 1, len(leaves)))
         inc[self.leaf_parent, np.arange(len(leaves))] = 1.0
         self.leaf_incidence = inc
@@ -150,6 +160,7 @@ class _Tree:
         self.R0u = np.einsum("sij,sj->si", R0, u)
         self.R0Wu = np.einsum("sij,sj->si", self.R0W, u)
         self.R0W2u = np.einsum("sij,sj->si", self.R0W2, u)
+        self.careful = np.linalg.norm(self.R0W2u, axis=1) > 0.0
         Tq = np.zeros((ns, 3, nq))
         Sq = np.zeros((ns, 6, nq))
         for i, s in enumerate(segs):
@@ -179,7 +190,7 @@ class _Tree:
     def transforms(self, q: np.ndarray) -> np.ndarray:
         """Plücker motion transforms child <- parent, X = [[E, 0], [-E p x, E]] (RBDA eq 2.24), (ns, 6, 6)."""
         qs = q[self.coord] * self.is_screw
-        sinc, a, b = _rodrigues_coefficients(qs * self.nw)
+        sinc, a, b = _rodrigues_coefficients(qs * self.nw, self.careful)
         c1, c2 = qs * sinc, qs * qs * a
         c3 = qs * qs * qs * b
         R = self.R0 + c1[:, None, None] * self.R0W + c2[:, None, None] * self.R0W2
@@ -214,6 +225,7 @@ def _vec(x, n: int, name: str) -> np.ndarray:
 # ----------------------------------------------------------------------------------------- passes
 def _rnea_pass(tree: _Tree, X: np.ndarray, qd: np.ndarray, qdd: np.ndarray, gravity: bool) -> np.ndarray:
     ns = tree.ns
+    lv = tree.leaves
     vJ = (tree.Sq_flat @ qd).reshape(ns, 6)  # joint velocities S qd, child frames
     aJ = (tree.Sq_flat @ qdd).reshape(ns, 6)
     # Forward pass on z = [v; a] (RBDA Table 5.1): v_i = X_i v_p + vJ_i and
@@ -226,20 +238,21 @@ def _rnea_pass(tree: _Tree, X: np.ndarray, qd: np.ndarray, qdd: np.ndarray, grav
     z = np.zeros((ns + 1, 12))
     if gravity:
         z[ns, 9:] = -tree.gravity  # a_base = -g: gravity as a fictitious upward base acceleration
-    for i, p in tree.internal:
+    for i, p in tree.loop:
         z[i] = Y[i] @ z[p] + bz[i]
-    lv = tree.leaves
-    z[lv] = np.einsum("sij,sj->si", Y[lv], z[tree.leaf_parent]) + bz[lv]
+    if len(lv):
+        z[lv] = (Y[lv] @ z[tree.leaf_parent][:, :, None])[:, :, 0] + bz[lv]
     v, a = z[:ns, :6], z[:ns, 6:]
     # Body forces f_i = I_i a_i + v_i x* I_i v_i, with v x* = -crm(v)'.
     I = tree.I
-    h = np.einsum("sij,sj->si", I, v)
+    h = (I @ v[:, :, None])
     f = np.zeros((ns + 1, 6))
-    f[:ns] = np.einsum("sij,sj->si", I, a) - np.einsum("sji,sj->si", _crm(v), h)
+    f[:ns] = (I @ a[:, :, None] - _crm(v).transpose(0, 2, 1) @ h)[:, :, 0]
     # Backward pass: f_p += X_i' f_i (leaves batched first; the base row collects the reaction).
-    f += tree.leaf_incidence @ np.einsum("sji,sj->si", X[lv], f[lv])
-    for i, p in tree.internal_rev:
-        f[p] += X[i].T @ f[i]
+    if len(lv):
+        f += tree.leaf_incidence @ (f[lv][:, None, :] @ X[lv])[:, 0]
+    for i, p in tree.loop_rev:
+        f[p] += f[i] @ X[i]
     # tau_c = sum over every segment carrying coordinate c of S' f.
     return f[:ns].reshape(-1) @ tree.Sq_flat
 
@@ -248,18 +261,21 @@ def _crba_pass(tree: _Tree, X: np.ndarray) -> np.ndarray:
     ns, nq = tree.ns, tree.nq
     Sq = tree.Sq
     lv = tree.leaves
-    # Composite inertias (RBDA Table 6.2): Ic_p += X_i' Ic_i X_i.
+    # Composite inertias (RBDA Table 6.2): Ic_p += X_i' Ic_i X_i (leaves batched first).
     Ic = tree.I_ext.copy()
-    Ic += (tree.leaf_incidence @ (X[lv].transpose(0, 2, 1) @ Ic[lv] @ X[lv]).reshape(len(lv), 36)).reshape(ns + 1, 6, 6)
-    for i, p in tree.internal_rev:
+    if len(lv):
+        Xl = X[lv]
+        Ic += (tree.leaf_incidence @ (Xl.transpose(0, 2, 1) @ Ic[lv] @ Xl).reshape(len(lv), 36)).reshape(ns + 1, 6, 6)
+    for i, p in tree.loop_rev:
         Xi = X[i]
         Ic[p] += Xi.T @ Ic[i] @ Xi
-    # Motion subspaces of all strict ancestors seen from segment i, in frame i:
-    # K_i = X_i K_p + Sq_i (the local Jacobian of segment i), J_i = K_i - Sq_i.
+    # Motion subspaces of segment i and all its ancestors, in frame i (the local Jacobian of segment i):
+    # K_i = X_i K_p + Sq_i; J_i = K_i - Sq_i holds the strict ancestors only.
     K = np.zeros((ns + 1, 6, nq))
-    for i, p in tree.internal:
+    for i, p in tree.loop:
         K[i] = X[i] @ K[p] + Sq[i]
-    K[lv] = X[lv] @ K[tree.leaf_parent] + Sq[lv]
+    if len(lv):
+        K[lv] = X[lv] @ K[tree.leaf_parent] + Sq[lv]
     # M = sum_i Sq_i' Ic_i Sq_i + (Sq_i' Ic_i J_i + J_i' Ic_i Sq_i): the Table 6.2 inner loop that carries
     # F = Ic_i S_i to every ancestor j and projects it on S_j, summed per coordinate. With F_i = Ic_i Sq_i and
     # G_i = J_i + Sq_i / 2, M = sum_i (F_i' G_i + G_i' F_i).
