@@ -1,0 +1,933 @@
+"""FMI 2.0 mechanics shared by every flexarm FMU (design §3.3), on top of pythonfmu 0.7.0.
+
+A concrete slave reads like a Reference FMU: declarations in ``__init__``, then hooks that each call
+one plant/ or controllers/ function::
+
+    class Oscillator(FlexarmSlave):
+        description = "..."
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.add_input("force", size=2, unit="N", start=0.0, description="applied force")
+            self.add_parameter("stiffness", size=2, unit="N/m", start=40.0, description="spring rate")
+            self.add_output("position", size=2, unit="m", start=0.0, description="displacement")
+            self.add_state("_x", np.zeros((2, 2)))          # integrator state, saved and restored
+        def validate_parameters(self):                       # exit_initialization_mode
+            self.require_positive("stiffness")
+        def initialize(self): ...                            # after validation
+        def step(self, t, h): ...                            # advance [t, t+h], set outputs
+        def update_outputs(self): ...                        # direct-feedthrough outputs only
+
+The base class supplies what pythonfmu leaves out: vector variables with 1-based structured names
+(``theta[1]``), units (``UnitDefinitions`` + ``unit``), descriptions, ``initial``, a complete
+``ModelStructure`` (output dependencies, ``InitialUnknowns``), parameter checks, a guarded ``do_step``
+and a full save/restore of the internal state. ``fmus/builder.py`` packs a slave into an FMU.
+
+pythonfmu 0.7.0 / FMPy 0.3.32 behaviour found while building this (checked against the binary in the
+wheel, not only the sources; tests/fmus/test_base.py exercises each workaround), and what is done:
+
+1. No fmi2Error from Python. Any exception escaping a callback (do_step, exit_initialization_mode,
+   get/set, state functions) becomes **fmi2Fatal**; ``do_step`` returning False gives fmi2Discard
+   (``fmi2GetRealStatus(fmi2LastSuccessfulTime)`` = start of the step). -> ``do_step`` never raises:
+   a non-finite input, a non-finite result, ``step`` returning False or raising are logged (naming the
+   variable, the time and the exception), the instance is rolled back to the start of the step, and
+   the step reports fmi2Discard, so a master may retry (``step_failure_status = Fmi2Status.fatal`` on a
+   class raises instead). Initialization has no Discard: an invalid parameter is logged, naming the
+   parameter, and raised -> fmi2Fatal.
+2. The exception text is lost: the wrapper calls into Python (flushing the log queue) before it
+   fetches the exception and logs ``Fatal py exception encountered: [doStep] ... unknown error``.
+   -> every failure is logged through ``self.log`` first; queued messages do reach the host.
+   (An exception in ``__init__`` keeps its text: there is no log queue yet then.)
+3. After an exception the wrapper releases its references to the instance, the class and the log
+   queue, and ``fmi2FreeInstance`` releases them again (measured with sys.getrefcount). Dead
+   instances then stay alive, the class loses a reference per failure, and the process segfaults
+   later (reproduced). -> before raising inside an FMU, ``_fatal`` adds one reference to each of the
+   three (ctypes ``Py_IncRef``): counts stay balanced, freeing is safe, the host keeps running. Should
+   a later pythonfmu stop the double release, this leaks one instance per fatal error, nothing worse.
+4. With ``loggingOn = fmi2False`` (FMPy's default ``debug_logging=False``) the wrapper drops *every*
+   message, errors and fatals included. -> masters must instantiate with loggingOn=True and filter by
+   status themselves; the tests do.
+5. After any Discard pythonfmu reports ``fmi2Terminated`` = true, and keeps doing so after later good
+   steps; ``fmpy.simulate_fmu`` then ends early and returns a truncated result *without raising*.
+   -> the harness master checks each doStep status itself; tests drive FMPy's FMU2Slave directly.
+6. pythonfmu writes no units, no output dependencies (an ``Outputs`` entry without ``dependencies``
+   means "depends on every input") and no ``InitialUnknowns``; outputs registered without ``initial``
+   default to "calculated" and fail ``fmpy validate``. -> ``to_xml`` adds ``UnitDefinitions`` (the units
+   used, with SI base exponents and display units), ``unit``/``min``/``max`` on each ``Real``, and rebuilds
+   ModelStructure from the declarations (``dependencies``/``dependenciesKind`` per output,
+   ``InitialUnknowns`` for calculated outputs). Outputs default to initial="exact" with a start value.
+7. Start values in the XML are read back from the instance the builder creates (``get_real`` after
+   ``__init__``). -> declarations take ``start=``; the builder's ``start_values`` (written to
+   ``resources/flexarm_fmu.json``) override them at declaration; unknown names or start values that
+   fail ``validate_parameters`` fail the build.
+8. ``canGetAndSetFMUstate``/``canSerializeFMUstate`` default to false; when switched on, the default
+   state is the registered variables only, JSON-encoded (integrator state silently lost). -> the
+   capabilities follow ``can_save_state``; the state is every variable's storage plus every
+   ``add_state`` attribute, copied (arrays restored in place, bit for bit), serialised in a small
+   binary format (floats as hex, arrays raw; no pickle, a blob may come from anywhere). ``_fmu_state_*``
+   are called on the class, so a bad blob is reported by ``_set_fmu_state``. ``uncovered_attributes()``
+   lists instance attributes that are neither variables nor declared state/constants, for tests.
+   FMPy 0.3.32 has ``getFMUState``-style aliases but no ``deSerializeFMUState``: use the FMI 2 names
+   (``getFMUstate``, ``deSerializeFMUstate``).
+9. Module names are process-global (pythonfmu issue #228): the wrapper imports the slave by the name in
+   ``resources/slavemodule.txt`` and reuses a module of that name already in ``sys.modules`` (another
+   FMU, or the host's own import). The same holds for every package in resources/ (plant, controllers,
+   fmus, pythonfmu): the first copy imported in a process serves all FMUs. -> the builder gives each
+   FMU a unique module name; at instantiation this class refuses (instantiation error naming #228) a
+   slave module of its name loaded elsewhere with different source, and logs a warning when a bundled
+   package already imported from elsewhere differs from the bundled copy (sha256 in the manifest).
+   Identical copies are fine: ``fmpy.simulate_fmu`` extracts the FMU afresh on every call.
+10. The wrapper puts ``resources/`` at ``sys.path[0]`` on every instantiation (``sys.path`` grows by one
+    entry per instance) and passes it as ``resources=`` (``self.resources``); it strips ``file://`` and
+    decodes only ``%20``, so a ``file:/x`` URI or other %-escapes break the path (``self.resources`` is
+    normalised here, the wrapper's own import is not). At build time ``resources`` is the builder's
+    temporary folder, laid out like the FMU's resources/.
+11. The wrapper finds the class by importing the module and then *executing its source a second
+    time* in the module's namespace; it takes the class deepest below Fmi2Slave. -> slave scripts have
+    no import-time side effects and define (or import) exactly one concrete slave class.
+12. Python hosts share their interpreter with the FMU: same GIL, ``sys.modules``, numpy and warning
+    filters (numpy overflow warnings inside a step would reach the host, so ``step`` runs under
+    ``np.errstate(all="ignore")`` and non-finite results are reported instead). Each FMU's binary is
+    loaded separately (by path, though all share the SONAME ``libpythonfmu-export.so``); two FMUs and two
+    instances of one FMU work in one process; per-instance state lives on ``self``, never in globals.
+13. Fixed parameters set after initialization are accepted by pythonfmu; here they are ignored with a
+    warning. Tunable parameters set between steps are validated before the next step (Discard if bad).
+14. Every FMU also carries pythonfmu's own sources (builder and CLI included) and a win64 DLL, and
+    declares ``needsExecutionTool="true"`` (it needs a Python with numpy). Cost on this machine: a
+    trivial FlexarmSlave doStep is 5-7 us under FMPy (bare pythonfmu 1.5-3 us; the difference is the
+    rollback snapshot and finiteness checks), set+doStep+get 13 us, instantiation 3-5 ms.
+"""
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import json
+import math
+import os
+import struct
+import sys
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, ClassVar, Iterable, Mapping, Sequence
+from urllib.parse import unquote, urlparse
+from xml.etree.ElementTree import Element, SubElement
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
+
+__all__ = [
+    "FlexarmSlave", "ParameterError", "FmuFatalError", "UNITS", "DISPLAY_UNITS", "CONFIG_FILE",
+    "encode_state", "decode_state", "package_manifest",
+]
+
+CONFIG_FILE = "flexarm_fmu.json"
+"""Build manifest the builder writes into resources/: model and module name, start values, bundle hashes."""
+
+UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "s": {"s": 1},
+    "Hz": {"s": -1},
+    "kg": {"kg": 1},
+    "kg.m": {"kg": 1, "m": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N/m": {"kg": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "J": {"kg": 1, "m": 2, "s": -2},
+    "W": {"kg": 1, "m": 2, "s": -3},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "A": {"A": 1},
+    "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+    "H": {"kg": 1, "m": 2, "s": -2, "A": -2},
+    "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
+    "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
+}
+"""SI units a variable may carry, with their base-unit exponents (FMI 2.0 BaseUnit)."""
+
+DISPLAY_UNITS: dict[str, dict[str, float]] = {
+    "rad": {"deg": 180.0 / math.pi},
+    "rad/s": {"deg/s": 180.0 / math.pi, "rpm": 30.0 / math.pi},
+    "rad/s2": {"deg/s2": 180.0 / math.pi},
+}
+"""Display units offered to tools (display value = factor * value)."""
+
+_CAUSALITY = {c.name: c for c in Fmi2Causality}
+_VARIABILITY = {v.name: v for v in Fmi2Variability}
+_INITIAL = {i.name: i for i in Fmi2Initial}
+_DEPENDENCY_KINDS = {"dependent", "constant", "fixed", "tunable", "discrete"}
+
+
+class ParameterError(ValueError):
+    """A parameter value is invalid; ``name`` is the FMU variable (``stiffness[2]``)."""
+
+    def __init__(self, name: str, value: Any, reason: str):
+        self.name, self.value, self.reason = name, value, reason
+        super().__init__(f"parameter '{name}' = {value!r} {reason}")
+
+
+class FmuFatalError(RuntimeError):
+    """Raised to the pythonfmu wrapper after the reason was logged; the master sees fmi2Fatal."""
+
+
+@dataclass
+class _Group:
+    """One declared variable: a scalar (size None) or a vector of FMU scalars name[1..size]."""
+
+    name: str
+    size: int | None
+    causality: str
+    variability: str
+    initial: str | None
+    unit: str
+    descriptions: list[str]
+    minimum: float | None = None
+    maximum: float | None = None
+    depends_on: dict[str, str] | None = None  # output: input (group or element) name -> kind
+    elementwise: bool = False  # output element i depends on element i of each vector input
+
+    def element_names(self) -> list[str]:
+        if self.size is None:
+            return [self.name]
+        return [f"{self.name}[{i + 1}]" for i in range(self.size)]
+
+
+def _describe(exc: BaseException) -> str:
+    """Exception type, message and the innermost frame, for one log line."""
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno} in {tb[-1].name})" if tb else ""
+    return f"{type(exc).__name__}: {exc}{where}"
+
+
+def _compensate_wrapper_release(slave: "FlexarmSlave") -> None:
+    """Balance the double release the pythonfmu 0.7.0 wrapper does after an exception (quirk 3)."""
+    try:
+        incref = ctypes.pythonapi.Py_IncRef
+        incref.argtypes = [ctypes.py_object]
+        incref.restype = None
+        for obj in (slave, type(slave), slave.log_queue):
+            incref(obj)
+    except Exception:  # pragma: no cover - only without a usable libpython symbol table
+        pass
+
+
+def _fmi_callback(func: Callable) -> Callable:
+    """Wrap a method the C++ wrapper calls: any exception is logged, then raised as FmuFatalError."""
+
+    @functools.wraps(func)
+    def wrapper(self, *args):
+        try:
+            return func(self, *args)
+        except FmuFatalError:
+            raise
+        except Exception as exc:
+            self._fatal(f"{func.__name__}: {_describe(exc)}")
+
+    return wrapper
+
+
+def _resource_dir(resources: str | None) -> str | None:
+    """The resources folder as a plain path, whatever URI form the host passed (quirk 10)."""
+    if not resources:
+        return None
+    if resources.startswith("file:"):
+        resources = unquote(urlparse(resources).path)
+    return resources
+
+
+def _read_config(resources: str | None) -> dict:
+    if resources is None:
+        return {}
+    path = Path(resources) / CONFIG_FILE
+    if not path.is_file():
+        return {}
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def package_manifest(root: Path) -> dict[str, str]:
+    """sha256 of every file below a package folder, keyed by its relative POSIX path."""
+    root = Path(root)
+    out = {}
+    for f in sorted(root.rglob("*")):
+        if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
+            out[f.relative_to(root).as_posix()] = hashlib.sha256(f.read_bytes()).hexdigest()
+    return out
+
+
+_SEEN_SOURCES: dict[tuple[str, str], dict[str, str | None]] = {}
+"""(top-level module, folder it was loaded from) -> sha256 per file, as first seen in this process."""
+
+
+def _is_inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:
+    try:
+        Path(os.path.realpath(path)).relative_to(os.path.realpath(folder))
+        return True
+    except ValueError:
+        return False
+
+
+# ---------------------------------------------------------------------------------------------
+# state encoding: no pickle (a state blob may come from anywhere), exact for floats and arrays
+# ---------------------------------------------------------------------------------------------
+_STATE_MAGIC = b"FLXS1"
+
+
+def _check_state_value(name: str, value: Any) -> None:
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "biuf":
+            raise TypeError(f"state '{name}': arrays must be numeric, not dtype {value.dtype}")
+    elif not (value is None or isinstance(value, (bool, int, float, str, np.generic))):
+        raise TypeError(f"state '{name}': {type(value).__name__} cannot be saved; use numpy arrays "
+                        "or scalars")
+
+
+def _copy_value(value: Any) -> Any:
+    return value.copy() if isinstance(value, np.ndarray) else value
+
+
+def encode_state(state: Mapping[str, Any]) -> bytes:
+    """Serialise a state dict of scalars and numeric arrays; floats round-trip bit for bit."""
+    items: dict[str, Any] = {}
+    blobs: list[bytes] = []
+    offset = 0
+    for name, value in state.items():
+        _check_state_value(name, value)
+        if isinstance(value, np.ndarray):
+            raw = np.ascontiguousarray(value).tobytes()
+            items[name] = {"t": "array", "dtype": value.dtype.str, "shape": list(value.shape),
+                           "offset": offset, "nbytes": len(raw)}
+            blobs.append(raw)
+            offset += len(raw)
+        elif value is None:
+            items[name] = {"t": "none"}
+        elif isinstance(value, (bool, np.bool_)):
+            items[name] = {"t": "bool", "v": bool(value)}
+        elif isinstance(value, (int, np.integer)):
+            items[name] = {"t": "int", "v": int(value)}
+        elif isinstance(value, (float, np.floating)):
+            items[name] = {"t": "float", "v": float(value).hex()}
+        else:
+            items[name] = {"t": "str", "v": str(value)}
+    header = json.dumps(items, separators=(",", ":")).encode("utf-8")
+    return _STATE_MAGIC + struct.pack("<Q", len(header)) + header + b"".join(blobs)
+
+
+def decode_state(data: bytes) -> dict[str, Any]:
+    """Inverse of encode_state."""
+    data = bytes(data)
+    if not data.startswith(_STATE_MAGIC):
+        raise ValueError("not a flexarm FMU state (bad magic)")
+    n = len(_STATE_MAGIC)
+    (hlen,) = struct.unpack("<Q", data[n:n + 8])
+    items = json.loads(data[n + 8:n + 8 + hlen].decode("utf-8"))
+    body = memoryview(data)[n + 8 + hlen:]
+    state: dict[str, Any] = {}
+    for name, spec in items.items():
+        t = spec["t"]
+        if t == "array":
+            raw = body[spec["offset"]:spec["offset"] + spec["nbytes"]]
+            state[name] = np.frombuffer(raw, dtype=np.dtype(spec["dtype"])).reshape(spec["shape"]).copy()
+        elif t == "none":
+            state[name] = None
+        elif t == "bool":
+            state[name] = bool(spec["v"])
+        elif t == "int":
+            state[name] = int(spec["v"])
+        elif t == "float":
+            state[name] = float.fromhex(spec["v"])
+        elif t == "str":
+            state[name] = str(spec["v"])
+        else:
+            raise ValueError(f"unknown state item type {t!r} for '{name}'")
+    return state
+
+
+class FlexarmSlave(Fmi2Slave):
+    """Base of every flexarm FMU slave. Subclasses declare variables, then override the hooks
+    ``validate_parameters``, ``initialize``, ``step`` and, for direct feedthrough, ``update_outputs``."""
+
+    author = "flexarm"
+    license = "MIT"
+    can_save_state: ClassVar[bool] = True
+    """Declare canGetAndSetFMUstate/canSerializeFMUstate (the state is complete by construction)."""
+    step_failure_status: ClassVar[Fmi2Status] = Fmi2Status.discard
+    """What a failed do_step reports: discard (state rolled back, recoverable) or fatal."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._in_fmu = "logger" in kwargs  # only the C++ wrapper passes a logger
+        self.resources = _resource_dir(self.resources)
+        self._config = _read_config(self.resources)
+        if self._config.get("model_name"):
+            self.modelName = self._config["model_name"]
+        self._start_overrides: dict[str, Any] = dict(self._config.get("start_values", {}))
+        self._used_overrides: set[str] = set()
+        self._groups: dict[str, _Group] = {}
+        self._state_names: list[str] = []
+        self._constant_names: list[str] = []
+        self._feedthrough: list[str] = []
+        self._initialized = False
+        self._params_dirty = False
+        self._outputs_stale = False
+        self._current_time = 0.0
+        self._name_cache: dict[tuple, list[str]] = {}
+        if self._in_fmu:
+            self._check_origins()
+        self._base_attrs = frozenset(self.__dict__) | {"_base_attrs"}
+
+    # ------------------------------------------------------------------ declarations
+    def add_input(self, name: str, *, unit: str, description: str | Sequence[str], start: Any = 0.0,
+                  size: int | None = None, variability: str = "continuous",
+                  min: float | None = None, max: float | None = None):
+        """Declare an input (continuous by default); returns its storage (float or array)."""
+        return self._declare(name, "input", variability, None, size, unit, description, start, min, max)
+
+    def add_parameter(self, name: str, *, unit: str, description: str | Sequence[str], start: Any,
+                      size: int | None = None, variability: str = "fixed",
+                      min: float | None = None, max: float | None = None):
+        """Declare a parameter (fixed or tunable) with its start value; checked at initialization."""
+        if variability not in ("fixed", "tunable"):
+            raise ValueError(f"parameter '{name}': variability must be fixed or tunable")
+        return self._declare(name, "parameter", variability, None, size, unit, description, start, min, max)
+
+    def add_output(self, name: str, *, unit: str, description: str | Sequence[str], start: Any = 0.0,
+                   size: int | None = None, initial: str = "exact",
+                   depends_on: Iterable[str] | Mapping[str, str] = (), elementwise: bool = False,
+                   variability: str = "continuous"):
+        """Declare an output. ``depends_on`` names the inputs (whole or ``name[i]``) it depends on
+        directly at the same communication point (default none: a state-like output); a mapping
+        gives the dependenciesKind per input (default "dependent"; "fixed" for a linear dependence
+        through fixed parameters...). ``elementwise``: element i depends only on element i of each
+        named vector input. Outputs with dependencies are recomputed by ``update_outputs`` when read
+        after an input changed."""
+        if initial not in ("exact", "calculated", "approx"):
+            raise ValueError(f"output '{name}': initial must be exact, calculated or approx")
+        deps = dict(depends_on) if isinstance(depends_on, Mapping) else {d: "dependent" for d in depends_on}
+        for dep, kind in deps.items():
+            if kind not in _DEPENDENCY_KINDS:
+                raise ValueError(f"output '{name}': dependenciesKind {kind!r} for '{dep}' is not one of "
+                                 f"{sorted(_DEPENDENCY_KINDS)}")
+        value = self._declare(name, "output", variability, initial, size, unit, description,
+                              0.0 if start is None else start, None, None, deps)
+        self._groups[name].elementwise = bool(elementwise)
+        if deps:
+            self._feedthrough.append(name)
+        return value
+
+    def add_local(self, name: str, *, unit: str, description: str | Sequence[str], start: Any = 0.0,
+                  size: int | None = None, variability: str = "continuous"):
+        """Declare a local (diagnostic) variable, readable by tools, initial="calculated"."""
+        return self._declare(name, "local", variability, "calculated", size, unit, description, start,
+                             None, None)
+
+    def add_state(self, name: str, value: Any):
+        """Declare an internal attribute (integrator state, estimator, hold buffer...) that is part of
+        the FMU state: saved, restored and rolled back. Numeric arrays or scalars only."""
+        self._check_new_name(name)
+        value = np.array(value) if isinstance(value, (list, tuple)) else value
+        _check_state_value(name, value)
+        setattr(self, name, value)
+        self._state_names.append(name)
+        return value
+
+    def add_constant(self, name: str, value: Any):
+        """Declare an attribute that never changes after __init__ (model description, tables), so it
+        is neither saved nor reported by ``uncovered_attributes``."""
+        self._check_new_name(name)
+        setattr(self, name, value)
+        self._constant_names.append(name)
+        return value
+
+    def _check_new_name(self, name: str) -> None:
+        if not name.isidentifier():
+            raise ValueError(f"'{name}' is not a Python identifier")
+        if name in self._groups or name in self._state_names or name in self._constant_names:
+            raise ValueError(f"'{name}' is declared twice")
+        if name in getattr(self, "_base_attrs", ()) or hasattr(type(self), name):
+            raise ValueError(f"'{name}' clashes with an attribute of the slave class")
+
+    def _declare(self, name, causality, variability, initial, size, unit, description, start,
+                 minimum, maximum, depends_on=None):
+        self._check_new_name(name)
+        if name.startswith("_"):
+            raise ValueError(f"FMU variable '{name}' must not start with '_'")
+        if variability not in _VARIABILITY:
+            raise ValueError(f"'{name}': unknown variability {variability!r}")
+        if unit not in UNITS:
+            raise ValueError(f"'{name}': unit {unit!r} is not in fmus.base.UNITS")
+        if size is not None and (not isinstance(size, (int, np.integer)) or size < 1):
+            raise ValueError(f"'{name}': size must be a positive integer or None")
+        n = 1 if size is None else int(size)
+        if isinstance(description, str):
+            descriptions = [description] * n
+        else:
+            descriptions = list(description)
+            if len(descriptions) != n:
+                raise ValueError(f"'{name}': {len(descriptions)} descriptions for {n} elements")
+        if not all(isinstance(d, str) and d.strip() for d in descriptions):
+            raise ValueError(f"'{name}': every variable needs a description")
+        group = _Group(name, None if size is None else n, causality, variability, initial, unit,
+                       descriptions, minimum, maximum, depends_on)
+        value = self._start_value(group, start)
+        setattr(self, name, value)
+        self._groups[name] = group
+        self._register_group(group)
+        return value
+
+    def _start_value(self, group: _Group, start: Any):
+        name = group.name
+        if name in self._start_overrides:
+            start = self._start_overrides[name]
+            self._used_overrides.add(name)
+        if group.size is None:
+            return float(start)
+        arr = np.array(np.broadcast_to(np.asarray(start, dtype=float), (group.size,)), dtype=float)
+        for i, elem in enumerate(group.element_names()):
+            if elem in self._start_overrides:
+                arr[i] = float(self._start_overrides[elem])
+                self._used_overrides.add(elem)
+        return arr
+
+    def _register_group(self, g: _Group) -> None:
+        name = g.name
+        index: list[int | None] = [None] if g.size is None else list(range(g.size))
+        for elem, i, desc in zip(g.element_names(), index, g.descriptions):
+            getter = self._make_getter(name, i, bool(g.depends_on))
+            setter = self._make_setter(g, i)
+            start = None if g.initial == "calculated" else 0.0  # the real start is read back in to_xml
+            self.register_variable(Real(
+                elem, start=start, causality=_CAUSALITY[g.causality],
+                variability=_VARIABILITY[g.variability],
+                initial=_INITIAL[g.initial] if g.initial else None,
+                description=desc, getter=getter, setter=setter))
+
+    def _make_getter(self, name: str, i: int | None, feedthrough: bool):
+        if feedthrough:
+            return lambda: self._read_feedthrough(name, i)
+        if i is None:
+            return lambda: getattr(self, name)
+        return lambda: getattr(self, name)[i]
+
+    def _make_setter(self, g: _Group, i: int | None):
+        name = g.name
+        label = name if i is None else f"{name}[{i + 1}]"
+        if g.causality in ("output", "local") or g.variability == "constant":
+            def refuse(value):  # FMI forbids it; raising would be fmi2Fatal (quirk 1), so refuse softly
+                self.log(f"{g.causality} '{label}' cannot be set; {value!r} ignored", Fmi2Status.error)
+            return refuse
+
+        def store(value):
+            if i is None:
+                setattr(self, name, float(value))
+            else:
+                getattr(self, name)[i] = value
+
+        if g.causality == "input":
+            def set_input(value):
+                store(value)
+                self._outputs_stale = True
+            return set_input
+
+        fixed = g.variability == "fixed"
+
+        def set_parameter(value):
+            if fixed and self._initialized:
+                self.log(f"fixed parameter '{label}' cannot change after initialization; "
+                         f"{value!r} ignored", Fmi2Status.warning)
+                return
+            store(value)
+            self._params_dirty = True
+            self._outputs_stale = True
+        return set_parameter
+
+    # ------------------------------------------------------------------ hooks for subclasses
+    def validate_parameters(self) -> None:
+        """Raise ParameterError (or any ValueError naming the parameter) for an invalid parameter."""
+
+    def initialize(self) -> None:
+        """Set the internal state and outputs from validated parameters (end of initialization)."""
+
+    def step(self, current_time: float, step_size: float) -> bool | None:
+        """Advance the internal state over [t, t+h] with inputs held, set the outputs at t+h.
+        Return False (after logging why) to discard the step."""
+        raise NotImplementedError
+
+    def update_outputs(self) -> None:
+        """Recompute the direct-feedthrough outputs (those declared with depends_on) from the
+        current state and inputs. Called after initialize, after each step, and when such an
+        output is read after an input changed."""
+
+    def parameters_changed(self) -> None:
+        """Tunable parameters changed between steps and passed validation."""
+
+    # ------------------------------------------------------------------ helpers for subclasses
+    def require_positive(self, *names: str) -> None:
+        """ParameterError naming the first element of the given parameters that is not > 0."""
+        for name in names:
+            self._require(name, lambda v: v > 0, "must be > 0")
+
+    def require_nonnegative(self, *names: str) -> None:
+        for name in names:
+            self._require(name, lambda v: v >= 0, "must be >= 0")
+
+    def _require(self, name: str, ok: Callable[[np.ndarray], np.ndarray], reason: str) -> None:
+        g = self._groups[name]
+        values = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
+        bad = np.flatnonzero(~ok(values))
+        if bad.size:
+            i = int(bad[0])
+            raise ParameterError(g.element_names()[i], float(values[i]), reason)
+
+    def log_error(self, message: str) -> None:
+        self.log(message, Fmi2Status.error)
+
+    def log_warning(self, message: str) -> None:
+        self.log(message, Fmi2Status.warning)
+
+    def uncovered_attributes(self) -> list[str]:
+        """Instance attributes that are neither variables, declared state nor declared constants:
+        each one is a piece of state that save/restore and rollback would silently miss."""
+        known = self._base_attrs | set(self._groups) | set(self._state_names) | set(self._constant_names)
+        return sorted(k for k in self.__dict__ if k not in known)
+
+    # ------------------------------------------------------------------ failure paths
+    def _fatal(self, message: str):
+        """Log, make the wrapper's double release harmless, raise: the master gets fmi2Fatal."""
+        self.log(message, Fmi2Status.error)
+        if self._in_fmu:
+            _compensate_wrapper_release(self)
+        raise FmuFatalError(message)
+
+    def _step_failed(self, t: float, h: float, reason: str, snapshot: dict | None) -> bool:
+        """Roll back, log 'do_step(t=..., h=...): reason', report Discard (or Fatal, by policy)."""
+        if snapshot is not None:
+            self._restore(snapshot)
+        message = f"do_step(t={t:.9g}, h={h:.9g}): {reason}"
+        if self.step_failure_status >= Fmi2Status.fatal:
+            self._fatal(message)
+        self.log(message, Fmi2Status.error)
+        return False
+
+    # ------------------------------------------------------------------ checks
+    def _first_nonfinite(self, names: Iterable[str]) -> tuple[str, Any] | None:
+        for name in names:
+            value = getattr(self, name)
+            if isinstance(value, np.ndarray):
+                if value.dtype.kind == "f" and not np.isfinite(value).all():
+                    flat = np.flatnonzero(~np.isfinite(value))[0]
+                    if name in self._groups:
+                        return self._groups[name].element_names()[int(flat)], float(value.flat[flat])
+                    idx = np.unravel_index(flat, value.shape)
+                    return f"{name}{list(map(int, idx))}", float(value.flat[flat])
+            elif isinstance(value, float) and not math.isfinite(value):
+                return name, value
+        return None
+
+    def _names(self, *causalities: str, states: bool = False) -> list[str]:
+        """Declared names by causality (plus the declared state), cached: do_step asks every step."""
+        key = (len(self._groups), len(self._state_names), causalities, states)
+        names = self._name_cache.get(key)
+        if names is None:  # declarations only ever grow, so the sizes identify them
+            names = [g.name for g in self._groups.values() if g.causality in causalities]
+            names += self._state_names if states else []
+            self._name_cache[key] = names
+        return names
+
+    def _checked_after_step(self) -> list[str]:
+        return self._names("output", "local", states=True)
+
+    def _parameter_problem(self) -> str | None:
+        bad = self._first_nonfinite(self._names("parameter", "input"))
+        if bad:
+            kind = self._groups[bad[0].split("[")[0]].causality
+            return f"{kind} '{bad[0]}' is {bad[1]} (not finite)"
+        for g in self._groups.values():
+            if g.minimum is None and g.maximum is None:
+                continue
+            values = np.atleast_1d(getattr(self, g.name)).astype(float).tolist()
+            for elem, v in zip(g.element_names(), values):
+                if g.minimum is not None and v < g.minimum:
+                    return f"{g.causality} '{elem}' = {v!r} is below its minimum {g.minimum!r}"
+                if g.maximum is not None and v > g.maximum:
+                    return f"{g.causality} '{elem}' = {v!r} is above its maximum {g.maximum!r}"
+        try:
+            self.validate_parameters()
+        except ValueError as exc:
+            return f"invalid parameter: {exc}"
+        return None
+
+    # ------------------------------------------------------------------ FMI callbacks
+    enter_initialization_mode = _fmi_callback(Fmi2Slave.enter_initialization_mode)
+    terminate = _fmi_callback(Fmi2Slave.terminate)
+    get_real = _fmi_callback(Fmi2Slave.get_real)
+    get_integer = _fmi_callback(Fmi2Slave.get_integer)
+    get_boolean = _fmi_callback(Fmi2Slave.get_boolean)
+    get_string = _fmi_callback(Fmi2Slave.get_string)
+    set_real = _fmi_callback(Fmi2Slave.set_real)
+    set_integer = _fmi_callback(Fmi2Slave.set_integer)
+    set_boolean = _fmi_callback(Fmi2Slave.set_boolean)
+    set_string = _fmi_callback(Fmi2Slave.set_string)
+
+    @_fmi_callback
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._current_time = float(start_time)
+
+    @_fmi_callback
+    def exit_initialization_mode(self):
+        problem = self._parameter_problem()
+        if problem:
+            self._fatal(f"exit_initialization_mode: {problem}")
+        try:
+            self.initialize()
+            self._initialized = True
+            self._params_dirty = False
+            self.update_outputs()
+            self._outputs_stale = False
+        except Exception as exc:
+            self._fatal(f"exit_initialization_mode: initialize failed: {_describe(exc)}")
+        bad = self._first_nonfinite(self._checked_after_step())
+        if bad:
+            self._fatal(f"exit_initialization_mode: '{bad[0]}' is {bad[1]} after initialization")
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        snapshot = None
+        try:
+            if not (math.isfinite(step_size) and step_size > 0.0):
+                return self._step_failed(current_time, step_size,
+                                         "communication step size must be finite and > 0", None)
+            bad = self._first_nonfinite(self._names("input"))
+            if bad:
+                return self._step_failed(current_time, step_size, f"input '{bad[0]}' is {bad[1]} (not "
+                                         "finite); step rejected, state unchanged", None)
+            if self._params_dirty:
+                problem = self._parameter_problem()
+                if problem:
+                    return self._step_failed(current_time, step_size,
+                                             f"{problem}; step rejected, state unchanged", None)
+                self.parameters_changed()
+                self._params_dirty = False
+            snapshot = self._capture()
+            with np.errstate(all="ignore"):  # overflow shows up as non-finite results, reported below
+                accepted = self.step(current_time, step_size)
+                if accepted is not False:
+                    self.update_outputs()
+            if accepted is False:
+                return self._step_failed(current_time, step_size,
+                                         "step rejected by the model; state rolled back", snapshot)
+            self._outputs_stale = False
+            bad = self._first_nonfinite(self._checked_after_step())
+            if bad:
+                return self._step_failed(current_time, step_size, f"'{bad[0]}' became {bad[1]} (not "
+                                         "finite); step rejected, state rolled back", snapshot)
+            self._current_time = current_time + step_size
+            return True
+        except FmuFatalError:
+            raise
+        except Exception as exc:
+            return self._step_failed(current_time, step_size,
+                                     f"{_describe(exc)}; step rejected, state rolled back", snapshot)
+
+    def _read_feedthrough(self, name: str, i: int | None):
+        if self._outputs_stale and self._initialized:
+            self._outputs_stale = False
+            try:
+                self.update_outputs()
+            except Exception as exc:
+                self.log(f"update_outputs failed: {_describe(exc)}; outputs set to NaN", Fmi2Status.error)
+                for out in self._feedthrough:
+                    value = getattr(self, out)
+                    if isinstance(value, np.ndarray):
+                        value[...] = np.nan
+                    else:
+                        setattr(self, out, math.nan)
+        value = getattr(self, name)
+        return value if i is None else value[i]
+
+    # ------------------------------------------------------------------ state
+    _FLAGS = ("_initialized", "_params_dirty", "_outputs_stale", "_current_time")
+
+    def _capture(self) -> dict[str, Any]:
+        names = self._names("input", "parameter", "output", "local", states=True)
+        state = {n: _copy_value(getattr(self, n)) for n in names}
+        for flag in self._FLAGS:
+            state[flag] = getattr(self, flag)
+        return state
+
+    def _restore(self, state: Mapping[str, Any]) -> None:
+        for name, value in state.items():
+            current = getattr(self, name, None)
+            if (isinstance(current, np.ndarray) and isinstance(value, np.ndarray)
+                    and current.shape == value.shape and current.dtype == value.dtype):
+                current[...] = value
+            else:
+                setattr(self, name, _copy_value(value))
+
+    @_fmi_callback
+    def _get_fmu_state(self):
+        if not self.can_save_state:
+            raise RuntimeError("this FMU does not declare canGetAndSetFMUstate")
+        state = self._capture()
+        state["__model__"] = type(self).__name__
+        return state
+
+    @_fmi_callback
+    def _set_fmu_state(self, state):
+        if not isinstance(state, dict):
+            raise TypeError(f"FMU state must be a dict, got {type(state).__name__}")
+        if "__error__" in state:
+            raise ValueError(state["__error__"])
+        if state.get("__model__") != type(self).__name__:
+            raise ValueError(f"state of model {state.get('__model__')!r} given to {type(self).__name__}")
+        expected = set(self._capture())
+        got = set(state) - {"__model__"}
+        if got != expected:
+            raise ValueError(f"state does not match this model: missing {sorted(expected - got)}, "
+                             f"unexpected {sorted(got - expected)}")
+        self._restore({k: v for k, v in state.items() if k != "__model__"})
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return encode_state(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        # Called on the class, so an exception could not be reported properly: defer it to
+        # _set_fmu_state, which logs and fails with the reason.
+        try:
+            return decode_state(data)
+        except Exception as exc:
+            return {"__error__": f"cannot deserialize FMU state: {_describe(exc)}"}
+
+    # ------------------------------------------------------------------ bundle / module checks
+    def _check_origins(self) -> None:
+        """Quirk 9: the slave module and every bundled package resolve by name, once per process.
+
+        Fails (instantiation error) when the slave module in ``sys.modules`` was loaded from
+        elsewhere with other source (a module name collision); warns when a bundled package was
+        loaded from elsewhere and differs from the bundled copy. Identical copies are fine: the
+        same FMU extracted twice (fmpy.simulate_fmu extracts afresh each call) shares one module.
+        """
+        module = type(self).__module__
+        checks = [(module, {f"{module}.py": self._config.get("module_sha256")}, True)]
+        checks += [(pkg, files, False) for pkg, files in self._config.get("packages", {}).items()]
+        for name, files, is_slave in checks:
+            origin = getattr(sys.modules.get(name), "__file__", None)
+            if origin is None or not self.resources:
+                continue
+            folder = os.path.realpath(Path(origin).parent)
+            key = (name, folder)
+            if _is_inside(origin, self.resources):
+                _SEEN_SOURCES.setdefault(key, dict(files))  # what was loaded is what was bundled
+                continue
+            if key not in _SEEN_SOURCES:
+                seen = {}
+                for rel in files:
+                    f = Path(folder) / rel
+                    seen[rel] = hashlib.sha256(f.read_bytes()).hexdigest() if f.is_file() else None
+                _SEEN_SOURCES[key] = seen
+            differing = [rel for rel, digest in files.items() if _SEEN_SOURCES[key].get(rel) != digest]
+            if not differing:
+                continue
+            if is_slave:
+                raise ImportError(
+                    f"module name collision (pythonfmu issue #228): module '{name}' is already loaded "
+                    f"from {origin} with other source, so this FMU's own copy in {self.resources} would "
+                    "be ignored; rebuild one of the FMUs with a unique module name")
+            self.log(f"package '{name}' was already imported in this process from {folder}, and "
+                     f"{', '.join(differing[:5])}{' ...' if len(differing) > 5 else ''} differ(s) from the "
+                     "copy bundled in this FMU; the already imported copy is used", Fmi2Status.warning)
+
+    # ------------------------------------------------------------------ model description
+    def to_xml(self, model_options: dict | None = None) -> Element:
+        unknown = set(self._start_overrides) - self._used_overrides
+        if unknown:
+            raise ValueError(f"start_values name no variable of {type(self).__name__}: {sorted(unknown)}")
+        problem = self._parameter_problem()
+        if problem:
+            raise ValueError(f"{type(self).__name__}: start values are invalid: {problem}")
+        root = super().to_xml(model_options or {})
+
+        cosim = root.find("CoSimulation")
+        capability = "true" if self.can_save_state else "false"
+        cosim.set("canGetAndSetFMUstate", capability)
+        cosim.set("canSerializeFMUstate", capability)
+
+        elements: list[tuple[str, _Group]] = []
+        for g in self._groups.values():
+            elements.extend((e, g) for e in g.element_names())
+        by_name = dict(elements)
+        index = {}
+        variables = root.find("ModelVariables")
+        for position, sv in enumerate(variables, start=1):
+            name = sv.get("name")
+            index[name] = position
+            g = by_name[name]
+            real = sv.find("Real")
+            real.set("unit", g.unit)
+            if g.minimum is not None:
+                real.set("min", f"{g.minimum:.16g}")
+            if g.maximum is not None:
+                real.set("max", f"{g.maximum:.16g}")
+            if g.initial == "calculated" and "start" in real.attrib:
+                del real.attrib["start"]
+
+        used_units = sorted({g.unit for g in self._groups.values()})
+        if used_units:
+            unit_defs = Element("UnitDefinitions")
+            for unit in used_units:
+                u = SubElement(unit_defs, "Unit", name=unit)
+                SubElement(u, "BaseUnit", {k: str(v) for k, v in UNITS[unit].items()})
+                for display, factor in DISPLAY_UNITS.get(unit, {}).items():
+                    SubElement(u, "DisplayUnit", name=display, factor=f"{factor:.16g}")
+            root.insert(list(root).index(cosim) + 1, unit_defs)
+
+        old = root.find("ModelStructure")
+        structure = Element("ModelStructure")
+        root.insert(list(root).index(old), structure)
+        root.remove(old)
+        outputs = [(e, g) for e, g in elements if g.causality == "output"]
+        if outputs:
+            node = SubElement(structure, "Outputs")
+            for elem, g in outputs:
+                deps, kinds = self._dependencies(g, g.element_names().index(elem), index)
+                attrib = {"index": str(index[elem]), "dependencies": " ".join(deps)}
+                if kinds:
+                    attrib["dependenciesKind"] = " ".join(kinds)
+                SubElement(node, "Unknown", attrib)
+        initial_unknowns = [e for e, g in outputs if g.initial in ("calculated", "approx")]
+        if initial_unknowns:
+            node = SubElement(structure, "InitialUnknowns")
+            for elem in initial_unknowns:  # no dependencies attribute: depends on all knowns
+                SubElement(node, "Unknown", index=str(index[elem]))
+        return root
+
+    def _dependencies(self, g: _Group, k: int, index: Mapping[str, int]) -> tuple[list[str], list[str]]:
+        """ModelStructure indices and kinds of the inputs that element k of output g depends on."""
+        deps: list[tuple[int, str]] = []
+        for dep, kind in (g.depends_on or {}).items():
+            base = dep.split("[")[0]
+            source = self._groups.get(base)
+            if source is None or source.causality != "input":
+                raise ValueError(f"output '{g.name}' depends on '{dep}', which is not an input")
+            names = source.element_names() if dep == base else [dep]
+            if g.elementwise and dep == base and source.size is not None:
+                if source.size != (g.size or 1):
+                    raise ValueError(f"output '{g.name}': elementwise dependence on '{dep}' "
+                                     "needs equal sizes")
+                names = [names[k]]
+            for n in names:
+                if n not in index:
+                    raise ValueError(f"output '{g.name}' depends on unknown element '{n}'")
+                deps.append((index[n], kind))
+        deps.sort()
+        return [str(i) for i, _ in deps], [k for _, k in deps]

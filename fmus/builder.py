@@ -1,0 +1,194 @@
+"""Pack a flexarm slave script into an FMU with pythonfmu's builder, under a unique module name.
+
+``build_fmu`` stages everything in a temporary folder and runs ``pythonfmu.builder.FmuBuilder`` in a
+child Python, because pythonfmu's builder imports the slave in the calling process and leaves its
+temporary folder on ``sys.path`` and the slave's modules in ``sys.modules`` (which would then shadow
+the copies inside every FMU loaded later in that process; see quirk 9 in fmus/base.py).
+
+What an FMU built here contains (checked by ``verify_fmu`` after every build)::
+
+    modelDescription.xml                 units, dependencies, InitialUnknowns (fmus/base.py to_xml)
+    binaries/linux64/<Model>.so          pythonfmu's generic wrapper (also win64/<Model>.dll)
+    resources/slavemodule.txt            the module name the wrapper imports
+    resources/<module_name>.py           the slave script, renamed (pythonfmu issue #228)
+    resources/flexarm_fmu.json           manifest: model/module name, start values, sha256 per file
+    resources/fmus/{__init__,base}.py    the FMI mechanics
+    resources/<package>/...              each package given in ``resources`` (plant/, controllers/...)
+    resources/pythonfmu/...              pythonfmu's own Python sources (added by pythonfmu)
+
+The wrapper puts ``resources/`` first on ``sys.path`` before importing the slave, so the FMU runs in any
+Python that has numpy (and scipy if the packages use it); flexarm need not be installed.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import keyword
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from .base import CONFIG_FILE, package_manifest
+
+__all__ = ["build_fmu", "verify_fmu", "read_manifest", "BuildError", "RUNTIME_FILES"]
+
+FMUS_DIR = Path(__file__).resolve().parent
+RUNTIME_FILES = ("__init__.py", "base.py")
+"""Files of fmus/ that every FMU carries as its package ``fmus`` (keep fmus/__init__.py import-free)."""
+
+_RESERVED = {"pythonfmu", "fmus", "slavemodule.txt", CONFIG_FILE}
+_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo", "*.fmu", ".pytest_cache", "*.egg-info",
+                                 "build")
+
+_BUILD_SNIPPET = """
+import json, sys
+sys.dont_write_bytecode = True
+from pythonfmu.builder import FmuBuilder
+script, dest, files = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
+print(FmuBuilder.build_FMU(script, dest=dest, project_files=files))
+"""
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built, or the built FMU lacks something it must contain."""
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _check_module_name(name: str, bundled: Iterable[str]) -> None:
+    if not name.isidentifier() or keyword.iskeyword(name):
+        raise ValueError(f"module name {name!r} is not a valid Python identifier")
+    if name in _RESERVED or name in set(bundled) or name in sys.stdlib_module_names:
+        raise ValueError(f"module name {name!r} collides with a bundled package or the standard library")
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        spec = None
+    if spec is not None:
+        raise ValueError(f"module name {name!r} is importable here ({spec.origin}); an FMU with that module "
+                         "name would load that module instead of its own (pythonfmu issue #228)")
+
+
+def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, module_name: str | None = None,
+              resources: Iterable[str | os.PathLike] = (), *, model_name: str | None = None,
+              start_values: Mapping[str, Any] | None = None, timeout: float = 600.0) -> Path:
+    """Build ``<model_name>.fmu`` in ``out_dir`` from a slave script; returns its path.
+
+    slave_script  a file defining one FlexarmSlave subclass (it may import fmus.base and ``resources``)
+    module_name   the Python module name inside the FMU; must be unique among FMUs loaded in one process,
+                  and is refused if importable here (including modules this process already loaded).
+                  Default: script stem + a hash of everything bundled, so different builds never share one.
+    resources     package folders (or files) copied into the FMU's resources/, e.g. plant/, controllers/.
+    model_name    model name and identifier (FMU file name, binary name); default: the class name.
+    start_values  start value overrides by variable name (``"stiffness"`` for all elements, or
+                  ``"stiffness[2]"``); unknown names or values failing validation fail the build.
+    """
+    script = Path(slave_script).resolve()
+    if not script.is_file() or script.suffix != ".py":
+        raise ValueError(f"slave script {script} is not a .py file")
+    sources = [Path(r).resolve() for r in resources]
+    bundled = [p.name for p in sources]
+    for p, name in zip(sources, bundled):
+        if not p.exists():
+            raise ValueError(f"resource {p} does not exist")
+        if name in _RESERVED or bundled.count(name) > 1:
+            raise ValueError(f"resource name {name!r} is reserved or given twice")
+    if model_name is not None and not model_name.isidentifier():
+        raise ValueError(f"model name {model_name!r} must be an identifier (it names the binary)")
+    start_values = {str(k): ([float(x) for x in v] if isinstance(v, (list, tuple)) or getattr(v, "ndim", 0)
+                             else float(v))
+                    for k, v in dict(start_values or {}).items()}
+    out_dir = Path(out_dir).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    with tempfile.TemporaryDirectory(prefix="flexarm_fmu_") as tmp:
+        staging = Path(tmp) / "src"
+        (staging / "fmus").mkdir(parents=True)
+        for f in RUNTIME_FILES:
+            shutil.copy2(FMUS_DIR / f, staging / "fmus" / f)
+        for p in sources:
+            if p.is_dir():
+                shutil.copytree(p, staging / p.name, ignore=_IGNORE)
+            else:
+                shutil.copy2(p, staging / p.name)
+        packages = {d.name: package_manifest(d) for d in sorted(staging.iterdir()) if d.is_dir()}
+        script_sha = _sha256(script)
+        if module_name is None:
+            digest = hashlib.sha256(json.dumps(
+                [script_sha, model_name, start_values, packages], sort_keys=True).encode()).hexdigest()
+            module_name = f"{script.stem}_{digest[:12]}"
+        _check_module_name(module_name, list(packages) + bundled)
+        staged_script = staging / f"{module_name}.py"
+        shutil.copy2(script, staged_script)
+        config = {
+            "format": 1,
+            "model_name": model_name,
+            "module_name": module_name,
+            "module_sha256": script_sha,
+            "source": script.name,
+            "start_values": start_values,
+            "packages": packages,
+        }
+        (staging / CONFIG_FILE).write_text(json.dumps(config, indent=1, sort_keys=True), encoding="utf-8")
+
+        project_files = [str(p) for p in sorted(staging.iterdir()) if p != staged_script]
+        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+        build_out = Path(tmp) / "out"
+        proc = subprocess.run(
+            [sys.executable, "-c", _BUILD_SNIPPET, str(staged_script), str(build_out),
+             json.dumps(project_files)],
+            cwd=staging, env=env, capture_output=True, text=True, timeout=timeout)
+        if proc.returncode != 0:
+            tail = "\n".join(proc.stderr.strip().splitlines()[-15:])
+            raise BuildError(f"pythonfmu could not build {script.name} (module {module_name}):\n{tail}")
+        built = Path(proc.stdout.strip().splitlines()[-1])
+        dest = out_dir / built.name
+        shutil.copyfile(built, dest)
+
+    verify_fmu(dest)
+    return dest
+
+
+def read_manifest(fmu: str | os.PathLike) -> dict:
+    """The build manifest (resources/flexarm_fmu.json) of an FMU built by build_fmu."""
+    with zipfile.ZipFile(fmu) as z:
+        return json.loads(z.read(f"resources/{CONFIG_FILE}").decode("utf-8"))
+
+
+def verify_fmu(fmu: str | os.PathLike) -> dict:
+    """Check that a built FMU holds what it must (see the module docstring); returns the manifest."""
+    import xml.etree.ElementTree as ET
+
+    fmu = Path(fmu)
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+        manifest = json.loads(z.read(f"resources/{CONFIG_FILE}").decode("utf-8"))
+        module = manifest["module_name"]
+        md = ET.fromstring(z.read("modelDescription.xml"))
+        identifier = md.find("CoSimulation").get("modelIdentifier")
+        slavemodule = z.read("resources/slavemodule.txt").decode("utf-8").strip()
+        script = z.read(f"resources/{module}.py")
+    required = {"modelDescription.xml", f"binaries/linux64/{identifier}.so", f"resources/{module}.py",
+                "resources/pythonfmu/fmi2slave.py"}
+    required |= {f"resources/fmus/{f}" for f in RUNTIME_FILES}
+    for pkg, files in manifest["packages"].items():
+        required |= {f"resources/{pkg}/{rel}" for rel in files}
+    missing = sorted(required - names)
+    problems = [f"missing {m}" for m in missing]
+    if slavemodule != module:
+        problems.append(f"slavemodule.txt names {slavemodule!r}, manifest {module!r}")
+    if manifest.get("model_name") and manifest["model_name"] != identifier:
+        problems.append(f"modelIdentifier {identifier!r} is not the requested model name")
+    if hashlib.sha256(script).hexdigest() != manifest["module_sha256"]:
+        problems.append("the slave module differs from the script it was built from")
+    if problems:
+        raise BuildError(f"{fmu.name}: " + "; ".join(problems))
+    return manifest
