@@ -1,0 +1,157 @@
+"""The monolithic reference: a scenario's equations integrated in one process (design §2, §3.5).
+
+This is the oracle co-simulation results are judged against. It uses the same plant/ and controllers/
+objects the FMUs wrap, but no FMI: the DC motors are folded into the arm (report eq 3.59), so the
+electrical damping is part of one ODE, and the controller is sampled exactly as the chosen update mode
+says:
+
+* ``mode="continuous"``: the controller output is recomputed at every right-hand-side evaluation and its
+  states are integrated with the plant's (the report's "update effect omitted" reading, adaptive-ch6.md
+  §9 F6; Ch. 5 A10);
+* ``mode="A"`` (parameter hold): the controller is sampled at every base step ``h``; its own
+  ``model_update_interval`` holds the model-based quantities;
+* ``mode="B"`` (full hold): sampled every ``control_interval``, output held in between (zero-order hold);
+* ``mode="C"`` (hold plus latency): as B, but the command computed from the samples at t_k is applied from
+  t_(k+1); before the first computed command arrives the output computed at t_0 is applied (the same
+  initial value a delayed connection in the master starts from).
+
+Integer step counting throughout (t_k = t0 + k h). Plant integration: fixed-step RK4 or SDIRK2 with
+``substeps`` per base step, the plant input held over each base step.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from controllers.base import Controller, ControlOutput, Measurement, Reference
+from plant.dynamics import Dynamics
+from plant.integrators import Stepper
+from plant.kinematics import tip_position
+
+MODES = ("continuous", "A", "B", "C")
+
+
+@dataclass
+class ReferenceResult:
+    time: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    voltage: np.ndarray | None
+    torque: np.ndarray
+    reference: np.ndarray  # theta_ref at the recorded times
+    tip: np.ndarray
+    info: list[dict] = field(default_factory=list)
+    status: str = "ok"
+    message: str = ""
+
+
+def _ratio(interval: float, h: float, what: str) -> int:
+    m = round(interval / h)
+    if m < 1 or abs(m * h - interval) > 1e-9 * max(1.0, interval):
+        raise ValueError(f"{what} = {interval} s is not an integer multiple of the base step {h} s")
+    return m
+
+
+def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np.ndarray, t_end: float, h: float,
+                       mode: str = "A", control_interval: float | None = None, integrator: str = "rk4",
+                       substeps: int = 1, disturbance: Callable[[float], np.ndarray] | None = None,
+                       record_interval: float | None = None, t0: float = 0.0,
+                       bound: float = 1e6) -> ReferenceResult:
+    """Integrate plant + folded motors + controller + trajectory from ``x0`` = [q; qd] to ``t_end``.
+
+    ``disturbance(t)`` is an optional joint-side torque (the paper's step load). ``bound`` ends the run
+    with status "diverged" when |x| exceeds it or a state is not finite.
+    """
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    nt, nb, nq = dyn.nt, dyn.nb, dyn.nq
+    n_steps = _ratio(t_end - t0, h, "duration")
+    m_ctrl = 1 if mode in ("A", "continuous") else _ratio(control_interval or h, h, "control_interval")
+    m_rec = _ratio(record_interval or h, h, "record_interval")
+    folded = dyn.model.description.has_actuators
+
+    def measure(x):
+        return Measurement.from_state(x, nt, nb)
+
+    def ref_at(t):
+        p, v, a = trajectory.evaluate(t)
+        return Reference(np.asarray(p, float), np.asarray(v, float), np.asarray(a, float))
+
+    def plant_rhs(t, x, cmd: ControlOutput):
+        ext = None
+        if disturbance is not None:
+            ext = np.zeros(nq)
+            ext[:nt] = disturbance(t)
+        if folded:
+            return dyn.state_derivative(x, voltage=cmd.voltage, tau_ext=ext)
+        return dyn.state_derivative(x, tau=cmd.u, tau_ext=ext)
+
+    controller.reset()
+    x = np.asarray(x0, dtype=float).copy()
+    rec_t, rec_x, rec_v, rec_u, rec_r, rec_tip, rec_info = [], [], [], [], [], [], []
+    status, message = "ok", ""
+
+    if mode == "continuous":
+        def rhs(t, z):
+            xp, xc = z[: 2 * nq], z[2 * nq:]
+            m, r = measure(xp), ref_at(t)
+            cmd = controller.output(t, xc, m, r)
+            return np.concatenate([plant_rhs(t, xp, cmd), controller.derivative(t, xc, m, r)])
+
+        stepper = Stepper(rhs, integrator, h / substeps)
+        z = np.concatenate([x, controller.xc])
+    else:
+        held: ControlOutput | None = None
+        pending: ControlOutput | None = None
+        stepper_cache: dict = {}
+
+    for k in range(n_steps + 1):
+        t = t0 + k * h
+        if mode == "continuous":
+            x = z[: 2 * nq]
+            cmd = controller.output(t, z[2 * nq:], measure(x), ref_at(t))
+        else:
+            if k % m_ctrl == 0:
+                fresh = controller.step(t, m_ctrl * h, measure(x), ref_at(t))
+                if mode == "C":
+                    held, pending = (fresh if pending is None else pending), fresh
+                else:
+                    held = fresh
+            cmd = held
+        if k % m_rec == 0:
+            rec_t.append(t)
+            rec_x.append(x.copy())
+            rec_v.append(None if cmd.voltage is None else np.array(cmd.voltage, dtype=float))
+            rec_u.append(np.array(cmd.u, dtype=float))
+            rec_r.append(ref_at(t).theta)
+            rec_tip.append(tip_position(dyn.model, x[:nq]))
+            rec_info.append(cmd.info)
+        if k == n_steps:
+            break
+        if not np.all(np.isfinite(x)) or np.abs(x).max() > bound:
+            status, message = "diverged", f"state left the bound {bound:g} (or became non-finite) at t = {t:.6g} s"
+            break
+        try:
+            if mode == "continuous":
+                z = stepper.advance(t, z, h)
+                x = z[: 2 * nq]
+            else:
+                key = id(cmd)
+                if key not in stepper_cache:
+                    stepper_cache.clear()
+                    stepper_cache[key] = Stepper(lambda tt, xx, c=cmd: plant_rhs(tt, xx, c), integrator, h / substeps)
+                x = stepper_cache[key].advance(t, x, h)
+        except Exception as exc:  # an integration failure is a divergence of this run, not a crash
+            status, message = "diverged", f"integration failed at t = {t:.6g} s: {exc}"
+            break
+    if not np.all(np.isfinite(x)):
+        status, message = "diverged", message or f"non-finite state at t = {rec_t[-1]:.6g} s"
+
+    X = np.array(rec_x)
+    has_v = all(v is not None for v in rec_v)
+    return ReferenceResult(
+        time=np.array(rec_t), q=X[:, :nq], qd=X[:, nq:2 * nq],
+        voltage=np.array(rec_v) if has_v else None, torque=np.array(rec_u),
+        reference=np.array(rec_r), tip=np.array(rec_tip), info=rec_info, status=status, message=message)
