@@ -199,14 +199,15 @@ class Spring:
     """A massless lumped spring as a pseudo-joint of a link (report §3.2).
 
     ``kind`` is ``"translation"`` (pseudo-prismatic along ``axis``) or ``"rotation"`` (pseudo-revolute about
-    ``axis`` through ``position``); ``axis`` and ``position`` are in the link frame. ``damping`` is an
-    optional structural damping coefficient (off by default, as in the report).
+    ``axis`` through ``position``); ``axis`` and ``position`` are in the link frame. ``position=None`` (the
+    default) means the link's ``tip``, filled in by :meth:`Link.validated`. ``damping`` is an optional
+    structural damping coefficient (off by default, as in the report).
     """
 
     kind: str
     axis: Vec3
     stiffness: float
-    position: Vec3 = (0.0, 0.0, 0.0)
+    position: Vec3 | None = None  # None: the link's tip
     damping: float = 0.0
     name: str = ""
 
@@ -219,7 +220,7 @@ class Spring:
             self,
             axis=_axis(f"{where}.axis", self.axis),
             stiffness=_positive(f"{where}.stiffness", self.stiffness),
-            position=_vec3(f"{where}.position", self.position),
+            position=None if self.position is None else _vec3(f"{where}.position", self.position),
             damping=_nonneg(f"{where}.damping", self.damping),
             name=str(self.name),
         )
@@ -325,6 +326,9 @@ class Link:
         actuator = self.actuator
         if actuator is not None and not isinstance(actuator, DCMotor):
             raise DescriptionError(f"{where}.actuator must be a DCMotor")
+        tip = _vec3(f"{where}.tip", self.tip)
+        springs = tuple(s.validated(f"{where}.springs[{i}]") for i, s in enumerate(self.springs))
+        springs = tuple(s if s.position is not None else replace(s, position=tip) for s in springs)
         return replace(
             self,
             name=str(self.name),
@@ -335,9 +339,9 @@ class Link:
             joint_spring=None if self.joint_spring is None
             else _positive(f"{where}.joint_spring", self.joint_spring),
             joint_spring_damping=_nonneg(f"{where}.joint_spring_damping", self.joint_spring_damping),
-            springs=tuple(s.validated(f"{where}.springs[{i}]") for i, s in enumerate(self.springs)),
+            springs=springs,
             flexible=None if self.flexible is None else self.flexible.validated(f"{where}.flexible"),
-            tip=_vec3(f"{where}.tip", self.tip),
+            tip=tip,
         )
 
     @classmethod

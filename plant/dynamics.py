@@ -4,20 +4,29 @@
     [Sigma  Lambda2 ] [beta_dd ] + [f2 + K beta] = [0]          (3.59)
 
 where Lambda1 = Lambda1' + J (reflected rotor inertia), f1 = f1' + D theta_d + Kc theta when the motors are
-folded in (3.58), u = Kt u'. The tree part (I* and [f1'; f2]) comes from one of two independent kernels:
+folded in (3.58), u = Kt u'. The tree part (I* and [f1'; f2]) comes from one of three kernels:
 
-* ``"lagrange"``: the report's influence-coefficient form (:mod:`plant.lagrange`), the default and oracle;
+* ``"lagrange"``: the report's influence-coefficient form (:mod:`plant.lagrange`);
 * ``"rnea"``: recursive Newton-Euler and composite-rigid-body (:mod:`plant.rnea`);
 * ``"pinocchio"``: Pinocchio for lumped models when the ``fast`` extra is installed (:mod:`plant.fast`).
 
+``backend="auto"`` (the default) picks ``"pinocchio"`` when the extra is installed and the model is lumped
+(:func:`plant.fast.supports`), else ``"lagrange"``; :attr:`Dynamics.backend_name` tells which one it got. The
+numpy paths (``lagrange`` and ``rnea``) are the oracle that the Pinocchio path is tested against, and
+``lagrange`` is the default wherever the ``fast`` extra is absent or the model has assumed-mode links; code
+that compares paths must name its backends explicitly.
+
 Spring forces K beta, optional structural damping, motor damping and rotor inertia are added here, once, so
-every kernel sees the same physics.
+every kernel sees the same physics. On the Pinocchio backend, forward dynamics with a torque or a voltage
+input (and no ``tau_ext``) goes straight to ABA through the constant linear map of the generalized force
+(:meth:`plant.fast.PinocchioKernel.linear_forward_dynamics`); the other calls assemble I* and solve it.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
 
 from . import lagrange
 from .description import RobotDescription
@@ -36,6 +45,9 @@ class Blocks:
     A2: np.ndarray | None = None
 
 
+COND_MAX = 1e12  # condition number above which I* (or a block of it) is treated as singular
+
+
 def available_backends() -> tuple[str, ...]:
     names = ["lagrange", "rnea"]
     try:
@@ -48,46 +60,94 @@ def available_backends() -> tuple[str, ...]:
     return tuple(names)
 
 
+def resolve_backend(model: Model, backend: str = "auto") -> str:
+    """The kernel ``backend`` names for ``model``: ``"auto"`` is Pinocchio when installed and the model is
+    lumped, else the Lagrange path; other names are returned unchanged."""
+    if backend != "auto":
+        return backend
+    try:
+        from . import fast
+    except ImportError:  # pragma: no cover - plant.fast only imports numpy besides the optional pinocchio
+        return "lagrange"
+    return "pinocchio" if fast.available() and fast.supports(model) else "lagrange"
+
+
 class Dynamics:
     """Equations of motion of one compiled model with a chosen tree kernel.
 
     ``motors=True`` folds the DC motors in as in eq 3.59 (rotor inertia on theta, D and Kc in f1, voltage
     input); with ``motors=False`` the input is the joint-side generalized force v of eq 3.50 and only the
     rotor inertia (when the description keeps it) stays on theta, as the split arm/motor FMUs need.
+
+    ``backend``: ``"auto"`` (default; see the module docstring), ``"lagrange"``, ``"rnea"`` or
+    ``"pinocchio"``. ``backend`` keeps the name asked for, ``backend_name`` the kernel in use.
     """
 
-    def __init__(self, model: Model | RobotDescription, backend: str = "lagrange"):
+    def __init__(self, model: Model | RobotDescription, backend: str = "auto"):
         if isinstance(model, RobotDescription):
             model = Model(model)
         self.model = model
         self.data = model.create_data()
         self.backend = backend
-        self.nt, self.nb, self.nq = model.n_theta, model.n_beta, model.nq
-        if backend == "lagrange":
+        self.backend_name = name = resolve_backend(model, backend)
+        self.nt, self.nb, self.nq = nt, nb, nq = model.n_theta, model.n_beta, model.nq
+        self._fd_torque = self._fd_voltage = None
+        if name == "lagrange":
             self._m = lambda q: lagrange.mass_matrix(model, self.data, q)
             self._f = lambda q, qd: lagrange.nonlinear_effects(model, self.data, q, qd)
             self._mf = lambda q, qd: lagrange.mass_and_nle(model, self.data, q, qd)
-        elif backend == "rnea":
+        elif name == "rnea":
             from . import rnea
 
             self._m = lambda q: rnea.crba(model, q)
             self._f = lambda q, qd: rnea.nonlinear_effects(model, q, qd)
-            self._mf = lambda q, qd: (rnea.crba(model, q), rnea.nonlinear_effects(model, q, qd))
-        elif backend == "pinocchio":
+            if hasattr(rnea, "mass_and_nle"):  # one set of joint transforms for both
+                self._mf = lambda q, qd: rnea.mass_and_nle(model, q, qd)
+            else:  # pragma: no cover - older plant.rnea
+                self._mf = lambda q, qd: (rnea.crba(model, q), rnea.nonlinear_effects(model, q, qd))
+        elif name == "pinocchio":
             from . import fast
 
             kern = fast.PinocchioKernel(model)
             self._m, self._f, self._mf = kern.mass_matrix, kern.nonlinear_effects, kern.mass_and_nle
+            # Lean forward dynamics: the generalized force is linear in [u; q; qd] (eq 3.59), so ABA takes
+            # A @ [u; q; qd] directly. Torque input: [v; -K beta - Ds beta_d]; voltage input (motors folded):
+            # [Kt u' - Dm theta_d - Kc theta; -K beta - Ds beta_d].
+            beta = np.zeros((nb, nt + 2 * nq))
+            beta[:, 2 * nt:nt + nq] = -model.K
+            beta[:, nt + nq + nt:] = -model.structural_damping
+            A_torque = np.zeros((nq, nt + 2 * nq))
+            A_torque[:nt, :nt] = np.eye(nt)
+            A_torque[nt:] = beta
+            A_voltage = A_torque.copy()
+            A_voltage[:nt, :nt] = np.diag(model.Kt)
+            A_voltage[:nt, nt:2 * nt] = -np.diag(model.Kc)
+            A_voltage[:nt, nt + nq:nt + nq + nt] = -np.diag(model.Dm)
+            self._fd_torque = kern.linear_forward_dynamics(A_torque)
+            self._fd_voltage = kern.linear_forward_dynamics(A_voltage)
+            self._zero_input = np.zeros(nt)
+            self.kernel = kern
         else:
-            raise ValueError(f"unknown dynamics backend {backend!r}; available: {available_backends()}")
-        arm = np.zeros(self.nq)
-        arm[: self.nt] = model.armature
+            raise ValueError(f"unknown dynamics backend {backend!r}; available: {available_backends()} or 'auto'")
+        # Kernels whose I* and f are fresh arrays the facade may change in place (plant.rnea may cache).
+        self._fresh = name in ("lagrange", "pinocchio")
+        arm = np.zeros(nq)
+        arm[:nt] = model.armature
         self._armature = arm
+        self._armature_diag = np.diag(arm)
+        self._has_structural_damping = bool(np.any(model.structural_damping))
+        self._pe_data = None  # work data of potential_energy (kept apart from the kernel's)
+
+    def _with_armature(self, M: np.ndarray) -> np.ndarray:
+        if self._fresh:
+            M += self._armature_diag
+            return M
+        return M + self._armature_diag
 
     # ---------------------------------------------------------------------------------- the pieces
     def mass_matrix(self, q) -> np.ndarray:
         """I*(q) including the reflected rotor inertia on theta (Lambda1 = Lambda1' + J, eq 3.58)."""
-        return self._m(np.asarray(q, dtype=float)) + np.diag(self._armature)
+        return self._with_armature(self._m(np.asarray(q, dtype=float)))
 
     def nonlinear_effects(self, q, qd) -> np.ndarray:
         """[f1'; f2]: Coriolis, centrifugal, gyroscopic and gravity terms (3.33)."""
@@ -123,20 +183,51 @@ class Dynamics:
         """
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
+        if self._fd_torque is not None and tau_ext is None and (tau is None or voltage is None):
+            if voltage is None:
+                fd, u = self._fd_torque, (self._zero_input if tau is None else tau)
+            else:
+                fd, u = self._fd_voltage, voltage
+            u = np.asarray(u, dtype=float)
+            if u.shape != (self.nt,):
+                u = np.broadcast_to(u, (self.nt,))
+            return fd(q, qd, u)
         M, f = self._mf(q, qd)
-        M = M + np.diag(self._armature)
-        rhs = self.generalized_input(tau, voltage) - f - self.passive_forces(q, qd, motors=voltage is not None)
+        if not self._fresh:
+            f = f.copy()
+        M = self._with_armature(M)
+        rhs = np.negative(f, out=f)
+        nt = self.nt
+        m = self.model
+        if tau is not None:
+            rhs[:nt] += np.asarray(tau, dtype=float)
+        if voltage is not None:
+            rhs[:nt] += m.Kt * np.asarray(voltage, dtype=float)
+            rhs[:nt] -= m.Dm * qd[:nt] + m.Kc * q[:nt]
+        if self.nb:
+            rhs[nt:] -= m.K @ q[nt:]
+            if self._has_structural_damping:
+                rhs[nt:] -= m.structural_damping @ qd[nt:]
         if tau_ext is not None:
             rhs += np.asarray(tau_ext, dtype=float)
-        # LU through numpy: for these small matrices scipy's Cholesky wrappers cost more than the solve.
-        return np.linalg.solve(M, rhs)
+        if not M.flags.c_contiguous:
+            M = np.ascontiguousarray(M)
+        # Cholesky in place (M.T is the same symmetric matrix in Fortran order, so LAPACK needs no copy);
+        # an I* that is not numerically positive definite falls back to LU, which raises when singular.
+        _, x, info = _dposv(M.T, rhs, lower=0, overwrite_a=1, overwrite_b=1)
+        if info == 0:
+            return x
+        M, f = self._mf(q, qd)
+        return np.linalg.solve(M + self._armature_diag, self.generalized_input(tau, voltage) - f
+                               - self.passive_forces(q, qd, motors=voltage is not None)
+                               + (0.0 if tau_ext is None else np.asarray(tau_ext, dtype=float)))
 
     def inverse_dynamics(self, q, qd, qdd, motors: bool = False) -> np.ndarray:
         """Generalized force on every coordinate producing qdd (its beta part is 0 for feasible qdd)."""
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
         M, f = self._mf(q, qd)
-        M = M + np.diag(self._armature)
+        M = self._with_armature(M)
         return M @ np.asarray(qdd, dtype=float) + f + self.passive_forces(q, qd, motors)
 
     def state_derivative(self, x, tau=None, voltage=None, tau_ext=None) -> np.ndarray:
@@ -162,7 +253,9 @@ class Dynamics:
     def potential_energy(self, q, motors: bool = True) -> float:
         """Gravity (2.46) + springs 1/2 beta' K beta (3.44) + motor shaft springs 1/2 Kc theta^2."""
         q = np.asarray(q, dtype=float)
-        pe = lagrange.gravity_potential(self.model, self.model.create_data(), q)
+        if self._pe_data is None:
+            self._pe_data = self.model.create_data()
+        pe = lagrange.gravity_potential(self.model, self._pe_data, q)
         beta = q[self.nt:]
         pe += 0.5 * float(beta @ self.model.K @ beta)
         if motors:
@@ -182,16 +275,35 @@ class Dynamics:
         return p
 
 
-def inverse_blocks(Lambda1, Sigma, Lambda2):
+def _require_regular(name: str, X: np.ndarray, cond_max: float, hint: str) -> None:
+    c = np.linalg.cond(X) if X.size else 0.0
+    if not c < cond_max:  # also catches inf / nan
+        raise np.linalg.LinAlgError(
+            f"I* singular at this configuration: {name} has condition number {c:.3g} (>= {cond_max:.0e}); "
+            f"{hint}; the inverse blocks A1, C, A2 of eq 4.7 are undefined")
+
+
+def inverse_blocks(Lambda1, Sigma, Lambda2, cond_max: float = COND_MAX):
     """A1, C, A2 of eq 4.7 by the Schur complement of Lambda2.
 
     A1 = (Lambda1 - Sigma' Lambda2^-1 Sigma)^-1, C = -Lambda2^-1 Sigma A1,
     A2 = Lambda2^-1 + Lambda2^-1 Sigma A1 Sigma' Lambda2^-1.
+
+    Raises ``numpy.linalg.LinAlgError`` when I* is singular at this configuration (Lambda2 or the Schur
+    complement with a condition number of ``cond_max`` or more) rather than returning round-off inverses.
     """
     if Lambda2.size == 0:
+        _require_regular("Lambda1", Lambda1, cond_max,
+                         "some joint moves no inertia (a massless link without rotor inertia)")
         return np.linalg.inv(Lambda1), np.zeros((0, Lambda1.shape[0])), np.zeros((0, 0))
+    _require_regular("Lambda2", Lambda2, cond_max,
+                     "some vibratory coordinate moves no mass (a massless pseudo-joint at this pose)")
     L2inv_S = np.linalg.solve(Lambda2, Sigma)
-    A1 = np.linalg.inv(Lambda1 - Sigma.T @ L2inv_S)
+    schur = Lambda1 - Sigma.T @ L2inv_S
+    _require_regular("the Schur complement Lambda1 - Sigma' Lambda2^-1 Sigma", schur, cond_max,
+                     "the joint accelerations are not determined by the torques (e.g. joint springs or massless "
+                     "links without rotor inertia, or a pose where the tree loses rank)")
+    A1 = np.linalg.inv(schur)
     A1 = 0.5 * (A1 + A1.T)
     C = -L2inv_S @ A1
     A2 = np.linalg.inv(Lambda2) + L2inv_S @ A1 @ L2inv_S.T

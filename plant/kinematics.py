@@ -71,54 +71,100 @@ def screw_exp(w: np.ndarray, u: np.ndarray, q: float, k=None, k2=None, nw=None) 
     return R, V @ u
 
 
+_I1 = np.array([1, 2, 0])  # cyclic index pairs: (a x b)_j = a[I1_j] b[I2_j] - a[I2_j] b[I1_j]
+_I2 = np.array([2, 0, 1])
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of (n, 3) arrays (two fancy gathers each instead of numpy.cross's bookkeeping)."""
+    return a[:, _I1] * b[:, _I2] - a[:, _I2] * b[:, _I1]
+
+
+def _vee(C: np.ndarray) -> np.ndarray:
+    """For a stack C (b, 3, 3) the vector (b, 3) with vee(C)_j = C[I1_j, I2_j] - C[I2_j, I1_j].
+
+    With C = A B' for A, B (b, 3, n): vee(C) = sum_i A[:, :, i] x B[:, :, i], the sum of column cross
+    products in one batched matmul.
+    """
+    return C[:, _I1, _I2] - C[:, _I2, _I1]
+
+
 def forward_kinematics(model: Model, data: Data, q: np.ndarray) -> Data:
-    """Frames of every segment and world screws of every motion entry at configuration q."""
+    """Frames of every segment and world screws of every motion entry at configuration q.
+
+    Batched (design §3.2): the local transforms of all segments at once (Rodrigues on vectors of sin/cos,
+    constants of :meth:`plant.model.Model._precompute_kinematics`), one 4 x 4 product per segment in the
+    frame recursion, then the world screws of all entries and the body poses at once.
+    """
     q = np.asarray(q, dtype=float)
-    R, p = data.R, data.p
-    ew, ev = data.entry_w, data.entry_v0
-    e = 0
-    eye = np.eye(3)
-    zero = np.zeros(3)
-    for s, seg in enumerate(model.segments):
-        if seg.parent < 0:
-            Rp, pp = eye, zero
+    Tw, Tl = data.Tw, data.Tl
+    ss = model.screw_segment
+    if len(ss):
+        qs = q[model.screw_coord]
+        th = qs * model.screw_nw
+        sn = np.sin(th)
+        coef = np.empty((len(ss), 1, 5))
+        coef[:, 0, 0] = 1.0
+        coef[:, 0, 1] = sn
+        coef[:, 0, 2] = 1.0 - np.cos(th)
+        coef[:, 0, 3] = qs
+        coef[:, 0, 4] = th - sn
+        local = (coef @ model.screw_local_basis).reshape(-1, 3, 4)
+        if model.all_screws:
+            Tl[:, :3, :] = local
         else:
-            Rp, pp = R[seg.parent], p[seg.parent]
-        Rpl = Rp @ seg.R0
-        ppl = pp + Rp @ seg.p0
-        if seg.kind == "screw":
-            Rm, pm = screw_exp(seg.w, seg.u, q[seg.coords[0]], seg.k, seg.k2, seg.nw)
-            R[s] = Rpl @ Rm
-            p[s] = ppl + Rpl @ pm
-            wv = Rpl @ seg.w
-            ew[e] = wv
-            ev[e] = Rpl @ seg.u - _cross_vec(wv, ppl)
-            e += 1
-        else:  # points: translation by T q, no rotation
-            R[s] = Rpl
-            p[s] = ppl + Rpl @ (seg.T @ q[list(seg.coords)])
-            m = len(seg.coords)
-            ew[e:e + m] = 0.0
-            ev[e:e + m] = (Rpl @ seg.T).T
-            e += m
-    bs = model.body_segment
-    data.body_R = R[bs]
-    data.body_x = p[bs] + np.einsum("bij,bj->bi", data.body_R, model.body_com)
+            Tl[ss, :3, :] = local
+    ps = model.points_segment
+    if len(ps):  # translation p0 + R0 T q of the quadrature points
+        Tl[ps, :3, 3] = model.points_p0 + (model.points_R0T @ q[model.points_coords][:, :, None])[:, :, 0]
+    matmul = np.matmul
+    for parent, local, out in data.fk_steps:
+        matmul(parent, local, out=out)
+    lp = model.leaf_points
+    if len(lp):
+        Tw[lp] = Tw[model.leaf_points_parent_slot] @ Tl[lp]
+
+    ew, ev = data.entry_w, data.entry_v0
+    if len(ss):  # world screw of each screw entry from its segment's frame: w = R w, v0 = R u - w x p
+        Ts = Tw[: len(ss)] if model.all_screws else Tw[ss]
+        X = Ts[:, :3, :3] @ model.screw_wu
+        wv = X[:, :, 0]
+        v0 = X[:, :, 1] - _cross_rows(wv, Ts[:, :3, 3])
+        if model.all_screws:
+            ew[: len(ss)] = wv
+            ev[: len(ss)] = v0
+        else:
+            ew[model.screw_entry] = wv
+            ev[model.screw_entry] = v0
+    if len(model.points_entry):  # points entries translate only: w = 0, v0 = Rp R0 T[:, col]
+        Rp = Tw[model.points_entry_parent_slot, :3, :3]
+        ev[model.points_entry] = (Rp @ model.points_entry_R0T)[:, :, 0]
+    Tb = Tw[model.body_segment]
+    data.body_R = Tb[:, :3, :3]
+    data.body_x = Tb[:, :3, 3] + (data.body_R @ model.body_com[:, :, None])[:, :, 0]
     data.q = q
     return data
 
 
 def g_functions(model: Model, data: Data) -> Data:
-    """First-order influence coefficients of every body CoM (Tables 2.1-2.2), shape (bodies, 3, nq)."""
-    idx = np.where(model.body_mask, model.body_entry, 0)
-    mask = model.body_mask[:, None, :]
-    w = np.transpose(data.entry_w[idx], (0, 2, 1))  # (b, 3, nq)
-    v0 = np.transpose(data.entry_v0[idx], (0, 2, 1))
-    x = data.body_x[:, :, None]
-    # velocity of the CoM per unit rate: v0 + w x x
-    tg = v0 + cross3(w, x, axis=1)
-    data.RG = np.where(mask, w, 0.0)
-    data.TG = np.where(mask, tg, 0.0)
+    """First-order influence coefficients of every body CoM (Tables 2.1-2.2), shape (bodies, 3, nq).
+
+    One gather of the entry screws per (body, coordinate), the extra zero row standing for coordinates that
+    do not move the body; TG = v0 + w x x is formed in (b, nq, 3) layout as v0 + w skew(x) (rows times a
+    3 x 3) and exposed transposed.
+    """
+    idx = model.body_entry_or_zero
+    w = data.entry_w[idx]  # (b, nq, 3)
+    v0 = data.entry_v0[idx]
+    x = data.body_x
+    S = np.empty((len(x), 3, 3))  # skew(x): row w @ skew(x) = w x x
+    S[:, 0, 0] = S[:, 1, 1] = S[:, 2, 2] = 0.0
+    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -x[:, 2], x[:, 1], -x[:, 0]
+    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = x[:, 2], -x[:, 1], x[:, 0]
+    tg = w @ S
+    tg += v0
+    data.RG = np.transpose(w, (0, 2, 1))
+    data.TG = np.transpose(tg, (0, 2, 1))
     return data
 
 
@@ -158,8 +204,13 @@ def bias_accelerations(model: Model, data: Data, qd: np.ndarray) -> tuple[np.nda
     TG, RG = data.TG, data.RG
     RGqd = RG * qd  # (b, 3, k): w_k qd_k
     W = RGqd @ model.proximal_f  # (b, 3, i): sum over k proximal to i
-    aT = cross3(2.0 * W + RGqd, TG, axis=1) @ qd
-    aR = cross3(W, RG, axis=1) @ qd
+    # sum_i qd_i A_i x B_i = vee((A qd) B') as one batched (3 x nq)(nq x 3) product per body
+    A = 2.0 * W
+    A += RGqd
+    A *= qd
+    aT = _vee(A @ np.transpose(TG, (0, 2, 1)))
+    W *= qd
+    aR = _vee(W @ np.transpose(RG, (0, 2, 1)))
     return aT, aR
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import bias_accelerations, cross3, kinematics
+from .kinematics import _I1, _I2, bias_accelerations, kinematics
 from .model import Data, Model
 
 
@@ -36,32 +36,41 @@ def _mass_matrix(model: Model, data: Data) -> np.ndarray:
     data.Ig = Ig = _world_inertia(model, data)
     nq = TG.shape[2]
     # sum_b m_b TG_b' TG_b and sum_b RG_b' Ig_b RG_b as two stacked (3B x n) products
-    mTG = (TG * model.body_mass[:, None, None]).reshape(-1, nq)
-    M = mTG.T @ TG.reshape(-1, nq)
-    M += RG.reshape(-1, nq).T @ (Ig @ RG).reshape(-1, nq)
+    TG2 = TG.reshape(-1, nq)
+    RG2 = RG.reshape(-1, nq)
+    mTG = TG * model.body_mass[:, None, None]
+    M = mTG.reshape(-1, nq).T @ TG2
+    data.IgRG = IgRG = Ig @ RG  # kept for the nonlinear effects at the same configuration
+    M += RG2.T @ IgRG.reshape(-1, nq)
+    data.TG2, data.RG2 = TG2, RG2
     return M
 
 
 def nonlinear_effects(model: Model, data: Data, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """Velocity coupling plus gravity, f = c(q, qd) + g(q) of eq 2.49 (the tree part of [f1'; f2])."""
     kinematics(model, data, q)
-    data.Ig = _world_inertia(model, data)
+    data.Ig = Ig = _world_inertia(model, data)
+    data.IgRG = Ig @ data.RG
+    nq = model.nq
+    data.TG2, data.RG2 = data.TG.reshape(-1, nq), data.RG.reshape(-1, nq)
     return _nonlinear_effects(model, data, np.asarray(qd, dtype=float))
 
 
 def _nonlinear_effects(model: Model, data: Data, qd: np.ndarray) -> np.ndarray:
-    TG, RG, Ig, m = data.TG, data.RG, data.Ig, model.body_mass
+    """Needs data.Ig, data.IgRG = Ig RG and the (3B x nq) forms data.TG2, data.RG2 of this configuration."""
+    RG, Ig, m = data.RG, data.Ig, model.body_mass
     aT, aR = bias_accelerations(model, data, qd)
     w = RG @ qd
-    Iw = (Ig @ w[:, :, None])[:, :, 0]
-    torque = (Ig @ aR[:, :, None])[:, :, 0] + cross3(w, Iw)
-    force = m[:, None] * (aT - model.gravity[None, :])
-    nq = TG.shape[2]
-    return force.reshape(-1) @ TG.reshape(-1, nq) + torque.reshape(-1) @ RG.reshape(-1, nq)
+    Iw = data.IgRG @ qd  # Ig w
+    torque = (Ig @ aR[:, :, None])[:, :, 0]
+    torque += w[:, _I1] * Iw[:, _I2] - w[:, _I2] * Iw[:, _I1]  # w x Ig w
+    aT -= model.gravity
+    aT *= m[:, None]  # force m (a - g)
+    return aT.reshape(-1) @ data.TG2 + torque.reshape(-1) @ data.RG2
 
 
 def mass_and_nle(model: Model, data: Data, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Both at one kinematics pass (what forward dynamics needs)."""
+    """Both at one kinematics pass (what forward dynamics needs), sharing Ig RG."""
     kinematics(model, data, q)
     M = _mass_matrix(model, data)
     return M, _nonlinear_effects(model, data, np.asarray(qd, dtype=float))

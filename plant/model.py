@@ -159,6 +159,7 @@ class Model:
         self.armature = self.J.copy() if desc.rotor_inertia else np.zeros(self.n_theta)
 
         self._precompute_paths()
+        self._precompute_kinematics()
 
     # ---------------------------------------------------------------------------------- flexible links
     def _add_flexible(self, j, flex, link_frame, segments, bodies, K, Ds, new_beta) -> int:
@@ -248,6 +249,93 @@ class Model:
         self.body_inertia = np.array([b.inertia for b in self.bodies]).reshape(nb, 3, 3)
         self.body_segment = np.array([b.segment for b in self.bodies], dtype=int)
 
+
+    def _precompute_kinematics(self) -> None:
+        """Constant arrays of the batched forward kinematics (:func:`plant.kinematics.forward_kinematics`).
+
+        Each segment frame is F_s = F_parent Tl_s with the *local* transform Tl_s = A0_s exp(q [w; u]) in
+        homogeneous form. For screws, Rodrigues gives Tl_s[:3, :4] = sum_k c_k B_sk with the coefficients
+        c = (1, sin th, 1 - cos th, q, th - sin th), th = q |w|, and the constant matrices
+        B_s0 = [R0 | p0], B_s1 = [R0 k | 0], B_s2 = [R0 k^2 | R0 k u / |w|], B_s3 = [0 | R0 u],
+        B_s4 = [0 | R0 k^2 u / |w|] (k = skew(w / |w|); all but B_s0, B_s3 vanish for |w| = 0), so every local
+        transform is one batched product; ``points`` segments translate by R0 T q. Only the products
+        F_parent Tl_s stay in a Python loop (one 4 x 4 matmul per segment, parents first); the world frame
+        array has an extra identity slot (index ``len(segments)``) standing for the base, so parent -1 needs no
+        branch. Leaf ``points`` segments (the quadrature points of flexible links) are placed in one batch after
+        the loop. World screws of the entries follow in one batch from the segments' own frames (a screw is
+        invariant under its own motion, Ad_exp(qS) S = S, so Ad_F_s S = Ad_(F_parent A0) S).
+        """
+        segs = self.segments
+        ns = len(segs)
+        slot = np.array([s.parent if s.parent >= 0 else ns for s in segs], dtype=int)
+        self.segment_parent_slot = slot
+        first_entry = np.zeros(ns, dtype=int)
+        for e, (s, _, col) in reversed(list(enumerate(self.entries))):
+            if col == 0:
+                first_entry[s] = e
+        parents = {s.parent for s in segs}
+        screw = [i for i, s in enumerate(segs) if s.kind == "screw"]
+        points = [i for i, s in enumerate(segs) if s.kind == "points"]
+        leaf_points = [i for i in points if i not in parents]
+        leaf_set = set(leaf_points)
+        # the frame recursion: (parent slot, segment) for every segment but the leaf points
+        self.fk_chain = tuple((int(slot[i]), i) for i in range(ns) if i not in leaf_set)
+
+        # ---- screw segments
+        S = len(screw)
+        self.screw_segment = np.array(screw, dtype=int)
+        self.screw_coord = np.array([segs[i].coords[0] for i in screw], dtype=int)
+        self.screw_parent_slot = slot[self.screw_segment]
+        self.screw_entry = first_entry[self.screw_segment]
+        nw = np.array([segs[i].nw for i in screw], dtype=float)
+        self.screw_nw = nw
+        inv_nw = np.divide(1.0, nw, out=np.zeros(S), where=nw > 0)
+        B = np.zeros((S, 5, 3, 4))
+        wu = np.zeros((S, 3, 2))  # columns w, u: the screw in the segment's own (moved) frame
+        for a, i in enumerate(screw):
+            seg = segs[i]
+            R0, p0 = np.asarray(seg.R0, dtype=float), np.asarray(seg.p0, dtype=float)
+            w, u = np.asarray(seg.w, dtype=float), np.asarray(seg.u, dtype=float)
+            B[a, 0, :, :3], B[a, 0, :, 3] = R0, p0
+            B[a, 1, :, :3] = R0 @ seg.k
+            B[a, 2, :, :3] = R0 @ seg.k2
+            B[a, 2, :, 3] = R0 @ (seg.k @ u) * inv_nw[a]
+            B[a, 3, :, 3] = R0 @ u
+            B[a, 4, :, 3] = R0 @ (seg.k2 @ u) * inv_nw[a]
+            wu[a] = np.stack([w, u], axis=1)
+        self.screw_local_basis = B.reshape(S, 5, 12)
+        self.screw_wu = wu
+        # lumped models: every segment a screw and entry e = segment e (slices instead of gathers)
+        self.all_screws = bool(S == ns and np.array_equal(self.screw_entry, np.arange(S)))
+
+        # ---- points segments (assumed-mode quadrature points): T padded to the widest segment
+        P = len(points)
+        mmax = max((len(segs[i].coords) for i in points), default=0)
+        self.points_segment = np.array(points, dtype=int)
+        self.points_R0 = np.array([segs[i].R0 for i in points], dtype=float).reshape(P, 3, 3)
+        self.points_p0 = np.array([segs[i].p0 for i in points], dtype=float).reshape(P, 3)
+        coords = np.zeros((P, mmax), dtype=int)
+        R0T = np.zeros((P, 3, mmax))
+        p_entry, p_slot, p_R0T = [], [], []
+        for a, i in enumerate(points):
+            seg = segs[i]
+            m = len(seg.coords)
+            coords[a, :m] = seg.coords
+            R0T[a, :, :m] = np.asarray(seg.R0, dtype=float) @ seg.T
+            for col in range(m):
+                p_entry.append(first_entry[i] + col)
+                p_slot.append(slot[i])
+                p_R0T.append(R0T[a, :, col])
+        self.points_coords = coords
+        self.points_R0T = R0T
+        self.leaf_points = np.array(leaf_points, dtype=int)
+        self.leaf_points_parent_slot = slot[self.leaf_points]
+        self.points_entry = np.array(p_entry, dtype=int)
+        self.points_entry_parent_slot = np.array(p_slot, dtype=int)
+        self.points_entry_R0T = np.array(p_R0T, dtype=float).reshape(len(p_entry), 3, 1)
+        # G-function gather: the entry moving body b through coordinate c, or the zero row ``ne``
+        self.body_entry_or_zero = np.where(self.body_mask, self.body_entry, len(self.entries))
+
     # --------------------------------------------------------------------------------------- helpers
     def create_data(self) -> "Data":
         return Data(self)
@@ -264,14 +352,28 @@ class Model:
 
 
 class Data:
-    """Work arrays filled by the algorithms (frames, G columns); one per thread of use."""
+    """Work arrays filled by the algorithms (frames, G columns); one per thread of use.
+
+    ``R`` / ``p`` (segment frames) are views of the homogeneous world transforms ``Tw`` (whose last slot is the
+    base identity); ``entry_w`` / ``entry_v0`` have one extra, always-zero row (index ``len(model.entries)``)
+    that the G functions gather for coordinates that do not move a body.
+    """
 
     def __init__(self, model: Model):
         ns, nb, ne, nq = len(model.segments), len(model.bodies), len(model.entries), model.nq
-        self.R = np.zeros((ns, 3, 3))
-        self.p = np.zeros((ns, 3))
-        self.entry_w = np.zeros((ne, 3))  # world rotation axis (x rate) of each motion entry
-        self.entry_v0 = np.zeros((ne, 3))  # world linear velocity field at the origin (x rate)
+        self.Tw = np.zeros((ns + 1, 4, 4))  # world frames, slot ns: the base
+        self.Tw[:, 3, 3] = 1.0
+        self.Tw[ns] = np.eye(4)
+        self.Tl = np.zeros((ns, 4, 4))  # local transforms A0 exp(q [w; u])
+        self.Tl[:, 3, 3] = 1.0
+        self.Tl[model.points_segment, :3, :3] = model.points_R0  # points segments do not rotate
+        rows_w = [self.Tw[i] for i in range(ns + 1)]
+        rows_l = [self.Tl[i] for i in range(ns)]
+        self.fk_steps = tuple((rows_w[par], rows_l[s], rows_w[s]) for par, s in model.fk_chain)
+        self.R = self.Tw[:ns, :3, :3]
+        self.p = self.Tw[:ns, :3, 3]
+        self.entry_w = np.zeros((ne + 1, 3))  # world rotation axis (x rate) of each motion entry; last row 0
+        self.entry_v0 = np.zeros((ne + 1, 3))  # world linear velocity field at the origin (x rate); last row 0
         self.body_x = np.zeros((nb, 3))
         self.body_R = np.zeros((nb, 3, 3))
         self.TG = np.zeros((nb, 3, nq))

@@ -77,7 +77,8 @@ def test_mass_matrix_spd_and_symmetric(case):
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_mdot_minus_2c_is_skew(case):
-    dyn = Dynamics(CASES[case]())
+    # the Coriolis factorisation is the Lagrange form's (plant.lagrange.coriolis_matrix): same kernel throughout
+    dyn = Dynamics(CASES[case](), backend="lagrange")
     model = dyn.model
     rng = np.random.default_rng(2)
     h = 1e-6
