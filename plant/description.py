@@ -18,7 +18,8 @@ Conventions (each preset documents the readings it chooses):
 * Gravity is an acceleration vector in the base frame; the report's convention (Z up, PE = m P.g_hat with
   g_hat = [0, 0, +g]) is ``gravity = (0, 0, -9.81)``.
 * Generalized coordinates are q = [theta; beta], beta ordered: all joint springs (link order), then per
-  link its link springs (declared order) and its flexible modes (y-bending modes, then z-bending modes).
+  link its flexible modes (y-bending modes, then z-bending modes) and its link springs (declared order):
+  a link's springs sit distal to its flexible tip.
   That is the order of the report's Ch. 5 cases (joint deflections first, link deflections after).
 
 The description is data only; :mod:`plant.model` compiles it into the arrays the algorithms use, in the way
@@ -246,6 +247,10 @@ class FlexibleLink:
     * ``"report"``: the report's case-study shapes s^2 and s^2 - 1.2 s^3 (n_modes <= 2);
     * ``"beam"``: clamped-free Euler-Bernoulli eigenfunctions.
 
+    ``EI`` is the flexural rigidity for the deflection along the link's y axis (bending about z: the
+    report's EI_z, eq 3.28), ``EI_z`` (default: ``EI``) the one for the deflection along z (the report's
+    EI_y, eq 3.27). The names follow the deflection direction, not the report's bending-axis subscript.
+
     Assumptions of the report's §3.1 (line 881): slender link (no shear, no rotary inertia of bending),
     small deflections, no centrifugal stiffening. The distal frame follows the tip deflection and slope
     (report eqs 3.14-3.19, with exact rotations instead of the first-order W).
@@ -303,6 +308,10 @@ class Link:
     the joint then moves about (R) or along (P) ``axis`` of that placed frame. ``joint_spring`` is the
     stiffness of a spring collinear with the joint (None: rigid joint). ``tip`` is the link's distal point
     in its frame (default position of link springs, the payload attachment of the last link).
+
+    A joint spring without rotor inertia on its joint (no actuator, or ``rotor_inertia=False``) is a valid
+    description for kinematic analysis (accessibility), but its I* is singular: theta_j and the spring move
+    the same bodies (report L2666, Case 1 without J), so forward dynamics fails on it.
     """
 
     name: str = ""
