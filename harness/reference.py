@@ -111,7 +111,10 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
         t = t0 + k * h
         if mode == "continuous":
             x = z[: 2 * nq]
-            cmd = controller.output(t, z[2 * nq:], measure(x), ref_at(t))
+            m, r = measure(x), ref_at(t)
+            # discrete events (hold refresh, estimation termination) still fire at every base step
+            z[2 * nq:] = controller.on_sample(t, z[2 * nq:], m, r)
+            cmd = controller.output(t, z[2 * nq:], m, r)
         else:
             if k % m_ctrl == 0:
                 fresh = controller.step(t, m_ctrl * h, measure(x), ref_at(t))

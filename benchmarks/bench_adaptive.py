@@ -1,0 +1,205 @@
+"""Microseconds per update of the Ch. 6 adaptive controller on ch6-6link (design §5 "Speed").
+
+The 6-link study integrates 10 s at 1 ms (report L4270): 10,000 plant steps, so one controller update must
+cost well under 1 ms. Figures, each the median over ``--blocks`` blocks of the mean per call, garbage
+collection off, on states taken from a short closed-loop run (so the estimator is mid-convergence):
+
+* ``continuous``: one full evaluation with fresh model terms (what the monolithic reference does at every
+  RK stage of the §6.4.6 baseline): output and derivative (one shared evaluation);
+* ``  model terms``: the known-arm and payload-basis part of it alone (Lagrange M, f, Mdot, payload Jacobians);
+* ``held step``: one evaluation with the model terms held (mode A between updates, §6.6);
+* ``hold refresh``: ``on_sample`` at an update instant (model terms + Z0/U sampled + termination check);
+* ``sampled step``: ``Controller.step`` over 1 ms (mode B, FMU use: on_sample, output, RK4 of the states);
+* ``plant forward dynamics``: the true plant's forward dynamics, for scale (ratios printed beside).
+
+    python benchmarks/bench_adaptive.py [--json PATH] [--blocks N] [--block-ms MS]
+"""
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from controllers.adaptive import ch6_controller  # noqa: E402
+from controllers.base import Measurement, Reference  # noqa: E402
+from controllers.trajectory import table_trajectory  # noqa: E402
+from plant.dynamics import Dynamics  # noqa: E402
+from plant.integrators import rk4_step  # noqa: E402
+from plant.presets import preset  # noqa: E402
+
+ROBOT = "ch6-6link"
+
+
+def per_call_us(fn, blocks: int = 15, block_ms: float = 40.0) -> float:
+    """Median over blocks of the mean time per call (us); block length calibrated to ``block_ms``."""
+    fn()
+    n = 1
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        dt = time.perf_counter() - t0
+        if dt > block_ms * 1e-3 / 4 or n > 1 << 22:
+            break
+        n *= 2
+    n = max(1, int(n * (block_ms * 1e-3) / max(dt, 1e-9)))
+    samples = []
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(blocks):
+            t0 = time.perf_counter()
+            for _ in range(n):
+                fn()
+            samples.append((time.perf_counter() - t0) / n * 1e6)
+    finally:
+        if gc_was:
+            gc.enable()
+    return statistics.median(samples)
+
+
+def recorded_states(t_end: float = 0.06, h: float = 1e-3):
+    """(t, z) samples of a short closed loop of the §6.4.6 baseline (plant state then controller state)."""
+    ctrl = ch6_controller(ROBOT)
+    plant = Dynamics(preset(ROBOT))
+    quintic, theta0 = table_trajectory(ROBOT)
+    nt, nb, n = plant.nt, plant.nb, plant.nq
+    z = np.r_[theta0, np.zeros(nb), np.zeros(n), ctrl.initial_state()]
+
+    def split(t, z):
+        return Measurement.from_state(z[:2 * n], nt, nb), Reference(*quintic.evaluate(t))
+
+    def rhs(t, z):
+        m, r = split(t, z)
+        ev = ctrl.evaluate(t, z[2 * n:], m, r, with_derivative=True)
+        return np.concatenate([z[n:2 * n], plant.forward_dynamics(z[:n], z[n:2 * n], voltage=ev.voltage),
+                               ev.derivative])
+
+    out = []
+    steps = int(round(t_end / h))
+    for k in range(steps):
+        t = k * h
+        m, r = split(t, z)
+        z[2 * n:] = ctrl.on_sample(t, z[2 * n:], m, r)
+        out.append((t, z.copy()))
+        z = rk4_step(rhs, t, z, h)
+    return out[steps // 2:], plant, quintic
+
+
+def bench(blocks: int, block_ms: float) -> dict:
+    samples, plant, quintic = recorded_states()
+    nt, nb, n = plant.nt, plant.nb, plant.nq
+    cases = []
+    for t, z in samples:
+        m = Measurement.from_state(z[:2 * n], nt, nb)
+        cases.append((t, z[2 * n:].copy(), m, Reference(*quintic.evaluate(t)), z[:n].copy(), z[n:2 * n].copy()))
+    it = {"i": 0}
+
+    def nxt():
+        # cycle through distinct states so no cache of the controller can serve a call
+        it["i"] = (it["i"] + 1) % len(cases)
+        return cases[it["i"]]
+
+    cont = ch6_controller(ROBOT)
+    held = ch6_controller(ROBOT, model_update_interval=0.01)
+    t0, xc0, m0, r0, _, _ = cases[0]
+    held.on_sample(t0, xc0, m0, r0)
+
+    def f_continuous():
+        t, xc, m, r, _, _ = nxt()
+        cont._terms_cache = None
+        cont.output(t, xc, m, r)
+        cont.derivative(t, xc, m, r)
+
+    def f_terms():
+        _, _, _, _, q, qd = nxt()
+        cont.ireg.terms(q, qd)
+
+    def f_held():
+        t, xc, m, r, _, _ = nxt()
+        held.output(t, xc, m, r)
+        held.derivative(t, xc, m, r)
+
+    def f_refresh():
+        t, xc, m, r, _, _ = nxt()
+        held._hold = None
+        held._terms_cache = None
+        held.on_sample(t, xc, m, r)
+
+    sampled = ch6_controller(ROBOT)
+
+    def f_step():
+        t, xc, m, r, _, _ = nxt()
+        sampled.xc = xc.copy()
+        sampled._terms_cache = None
+        sampled.step(t, 1e-3, m, r)
+
+    volt = np.ones(nt)
+
+    def f_plant():
+        _, _, _, _, q, qd = nxt()
+        plant.forward_dynamics(q, qd, voltage=volt)
+
+    figures = {
+        "continuous": per_call_us(f_continuous, blocks, block_ms),
+        "model_terms": per_call_us(f_terms, blocks, block_ms),
+        "held_step": per_call_us(f_held, blocks, block_ms),
+        "hold_refresh": per_call_us(f_refresh, blocks, block_ms),
+        "sampled_step": per_call_us(f_step, blocks, block_ms),
+        "plant_forward_dynamics": per_call_us(f_plant, blocks, block_ms),
+    }
+    pf = figures["plant_forward_dynamics"]
+    # One 10 s study at 1 ms with RK4: 4 controller evaluations per step, continuous or held.
+    study = {
+        "continuous_10s_controller_s": 4e4 * figures["continuous"] * 1e-6,
+        "held_100Hz_10s_controller_s": (4e4 * figures["held_step"] + 1e3 * figures["hold_refresh"]) * 1e-6,
+    }
+    return {"robot": ROBOT, "us_per_call": figures, "ratio_to_plant": {k: v / pf for k, v in figures.items()},
+            "study_estimates": study, "python": platform.python_version(), "numpy": np.__version__,
+            "machine": platform.machine()}
+
+
+LABELS = {
+    "continuous": "continuous update (output + derivative)",
+    "model_terms": "  of which model terms",
+    "held_step": "held step (mode A, between updates)",
+    "hold_refresh": "hold refresh (on_sample at an update)",
+    "sampled_step": "sampled step (Controller.step, 1 ms)",
+    "plant_forward_dynamics": "plant forward dynamics (scale)",
+}
+
+
+def print_table(res: dict) -> None:
+    print(f"adaptive controller on {res['robot']}: microseconds per call (median of blocks)")
+    for key, label in LABELS.items():
+        us = res["us_per_call"][key]
+        print(f"  {label:<42s} {us:9.1f} us   {res['ratio_to_plant'][key]:6.2f} x plant")
+    s = res["study_estimates"]
+    print(f"  controller share of a 10 s / 1 ms RK4 study: continuous {s['continuous_10s_controller_s']:.1f} s, "
+          f"100 Hz hold {s['held_100Hz_10s_controller_s']:.1f} s")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--json", type=Path, help="write the figures to this JSON file")
+    ap.add_argument("--blocks", type=int, default=15, help="timing blocks per figure (median taken)")
+    ap.add_argument("--block-ms", type=float, default=40.0, help="target length of one timing block")
+    args = ap.parse_args(argv)
+    res = bench(args.blocks, args.block_ms)
+    print_table(res)
+    if args.json:
+        args.json.write_text(json.dumps(res, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,488 @@
+"""The adaptive controller of report §6.3 for compliant arms with an uncertain payload, with the parameter hold
+of §6.5 and the estimation termination of §6.6.
+
+Source: Tesar, Tosunoglu & Lin (1990), seed ``002_28ef8c0aea08b32c.txt``, eqs 6.59-6.105 (L3924-L4209),
+§6.4.1-6.4.4 (L4213-L4270), §6.5 (L4625-L4786), §6.6 (L4788-L4792), §6.7 (L4949-L4951); restated in
+``docs/reference/adaptive-ch6.md`` §3 (the per-update algorithm is §3.5), §5 and §6.
+
+Per evaluation (adaptive-ch6.md §3.5), with q = [theta; beta], beta_r = 0 and diagonal gains:
+
+    qdd_d = qdd_r - Kp (qd - qd_r) - KI (q - q_r)                                       (6.71-6.72)
+    e     = (qd - qd_r) + Kp (q - q_r) + KI int(q - q_r)                                (6.73)
+    h     = (M_k + M_u(a_hat)) qdd_d + f_k + f_u(a_hat) = M_k qdd_d + f_k + Z1 a_hat,   Z1 = Y(q, qd, qdd_d)
+    u1    = h_theta,  S1 = h_beta                                                       (6.79, 6.81, 6.80)
+    Md_e  = (Mdot_k + Mdot_u(a_hat)) e,  S2 = Md_e_beta / 2                             (6.94-6.95)
+    gamma1 = e_b'(-K beta - S1 + S2) + (alpha1/rho) e'e                                 (6.103)
+    u3    = -gamma1 e_t / (e_t'e_t)  if e_t'e_t > guard, else 0                         (6.105, L4253)
+    u2    = u3 - Md_e_theta / 2;   u = u1 + u2;   voltage u' = Kt^-1 u                  (6.94, 6.78, 3.59)
+    a_hat' = R (rho Z2'/2 - rho Z1' e - Z0' eps),  R' = sigma R - R Z0'Z0 R              (6.98, 6.48)
+
+f_k includes the motor damping and shaft stiffness D theta_d + Kc theta (6.66-6.69); "K beta" stands for the
+known arm's spring (and, if any, structural damping) forces. With this law, whenever e_t'e_t exceeds the
+guard, dV/dt = -alpha1 e'e - eps'eps/2 - sigma a_tilde'R^-1 a_tilde/2 for V = rho e'M e/2 + a_tilde'R^-1 a_tilde/2
+(6.83, 6.102; claim 3 of adaptive-ch6.md §8).
+
+Readings chosen (adaptive-ch6.md §9; each is a parameter or documented here):
+
+* Estimator: information form (:mod:`controllers.estimation`): states R^-1 and eta = R^-1 a_hat, a_hat = (R^-1)^-1 eta;
+  the same law, exactly, without integrating the stiff R Z0'Z0 term explicitly.
+* Z0 and U: the acceleration-free momentum form of :class:`controllers.regressor.IntegratedRegressor`; the
+  running integrals are continuous states; U uses the applied input (after any voltage clipping).
+* Parameter hold (``model_update_interval`` T_c > 0; the report's scheme, design mode A, F3): at update
+  instants (``on_sample`` every T_c) the controller samples the state and holds the known-arm terms
+  M_k, f_k, Mdot_k, the payload basis (Jacobians, [(f)_i], [I_i* qd], the Z0 integrand), Z0_o and U_o.
+  Between updates, e, qdd_d, the spring and motor-damping terms (K beta, D theta_d: diagonal products of
+  measured signals, no model evaluation) and u are fresh; Z1 and Z2 are formed from the held basis with
+  the fresh qdd_d and e; R^-1 and eta are integrated at the plant rate with the held Z0_o and U_o (so
+  eps_o = Z0_o a_hat - U_o with the current a_hat, eq 6.136-6.138); the Z0/U integrals advance with the
+  held integrands and the fresh u and passive forces (eq 6.135). a_hat uses the current R (not R_o).
+* T_c = 0: every quantity fresh at every evaluation ("update effect omitted", F6: the controller inside the
+  plant's right-hand side when integrated monolithically; ``on_sample`` is then only needed for the
+  initial momentum of a start from motion and for termination checks).
+* Termination: :class:`controllers.estimation.TerminationRule` checked in ``on_sample`` (at update instants
+  by default); after a stop a_hat and R (and the Z0/U integrals) are frozen.
+* u3 guard: e_t'e_t <= ``u3_guard`` gives u3 = 0 (F1, default 1e-12 (rad/s)^2); ``info["guard_active"]``.
+* Non-adaptive (``adaptive=False``, §6.7, F7): the same structure with a_hat fixed at the initial estimate.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from plant.description import RobotDescription
+from plant.dynamics import Dynamics
+from plant.presets import CH6_PAYLOAD_TRUE, preset
+
+from .base import ControlOutput, Controller, Measurement, Parameter, Reference
+from .design import diag_gains
+from .estimation import InformationLS, TerminationRule
+from .regressor import N_PARAMS, ArmTerms, IntegratedRegressor, spatial_inertia
+
+__all__ = ["CH6_INITIAL", "Evaluation", "AdaptiveController", "ch6_controller", "ch6_defaults"]
+
+#: Initial payload estimates of Tables 6.11 (zero set) and 6.12 (overestimated set), order of eq 6.14.
+CH6_INITIAL = {
+    "zero": (0.0,) * 10,
+    "over": (120.0, 18.0, 18.0, 18.0, 15.0, 8.0, 8.0, 15.0, 8.0, 15.0),
+}
+
+
+@dataclass
+class Evaluation:
+    """Every intermediate of one controller evaluation (diagnostics, tests, recording)."""
+
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    q_ref: np.ndarray
+    qd_ref: np.ndarray
+    qdd_d: np.ndarray
+    e: np.ndarray
+    a_hat: np.ndarray
+    u1: np.ndarray
+    u2: np.ndarray
+    u3: np.ndarray
+    u: np.ndarray
+    voltage: np.ndarray | None
+    u_applied: np.ndarray
+    S1: np.ndarray
+    S2: np.ndarray
+    gamma1: float
+    guard_active: bool
+    Z1: np.ndarray
+    passive: np.ndarray
+    terms: ArmTerms
+    estimating: bool
+    Z0: np.ndarray | None = None
+    U: np.ndarray | None = None
+    Z2: np.ndarray | None = None
+    extra: np.ndarray | None = None
+    derivative: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def eps(self) -> np.ndarray | None:
+        return None if self.Z0 is None else self.Z0 @ self.a_hat - self.U
+
+
+@dataclass
+class _Hold:
+    t: float
+    terms: ArmTerms
+    Z0: np.ndarray
+    U: np.ndarray
+
+
+def _vector(value, n: int, field_name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 2:
+        if arr.shape != (n, n) or np.any(arr - np.diag(np.diag(arr))):
+            raise ValueError(f"{field_name}: expected a diagonal {n}x{n} matrix or {n} values")
+        arr = np.diag(arr).copy()
+    elif arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{field_name}: expected {n} finite values, got shape {arr.shape}")
+    return arr
+
+
+def _positive(value, field_name: str) -> float:
+    x = float(value)
+    if not math.isfinite(x) or x <= 0:
+        raise ValueError(f"{field_name}: expected a finite number > 0, got {value!r}")
+    return x
+
+
+class AdaptiveController(Controller):
+    """The §6.3 adaptive controller (or its non-adaptive variant) on a known arm plus a 10-parameter payload.
+
+    ``known``: the arm without the uncertain payload (its payload, if any, is part of the known model and a_hat
+    is then the payload added on top). ``Kp``, ``KI``: diagonal gains over q = [theta; beta] (the report's
+    names: Kp multiplies the velocity error in qdd_d). ``rho`` > 0, ``alpha1`` (default rho, F2),
+    ``sigma`` >= 0, ``R0`` (scalar, diagonal or matrix), ``a0`` initial estimate (10), ``adaptive``,
+    ``model_update_interval`` (s, 0 = continuous), ``termination`` (a TerminationRule or None),
+    ``u3_guard`` ((rad/s)^2), ``voltage_limit`` (V, None = none as in Ch. 6).
+
+    Continuous states (``derivative``): the integrals int(q - q_r) (n), the estimator [eta; R^-1] (110),
+    the Z0/U running integrals Xi (n x 10) and xi (n); plus discrete entries changed only by ``on_sample``
+    (zero derivative): estimating flag, initialised flag, t0, and the termination rule's state.
+    """
+
+    name = "adaptive-ch6"
+
+    def __init__(self, known: RobotDescription | Dynamics, *, Kp, KI, rho: float, alpha1: float | None = None,
+                 sigma: float = 0.0, R0=1e3, a0=None, adaptive: bool = True,
+                 model_update_interval: float = 0.0, termination: TerminationRule | None = None,
+                 u3_guard: float = 1e-12, voltage_limit=None):
+        self.ireg = IntegratedRegressor(known)
+        self.reg = self.ireg.payload
+        self.dynamics = self.ireg.dynamics
+        model = self.ireg.model
+        nt, nb, n = model.n_theta, model.n_beta, model.nq
+        self.nq = n
+        self.kp = _vector(Kp, n, "Kp")
+        self.ki = _vector(KI, n, "KI")
+        self.rho = _positive(rho, "rho")
+        self.alpha1 = self.rho if alpha1 is None else _positive(alpha1, "alpha1")
+        self.ls = InformationLS(N_PARAMS, sigma)
+        self.sigma = self.ls.sigma
+        self.R0 = R0
+        self.a0 = np.zeros(N_PARAMS) if a0 is None else _vector(a0, N_PARAMS, "a0")
+        self._est0 = self.ls.initial(self.a0, R0)  # validates R0
+        self.adaptive = bool(adaptive)
+        T = float(model_update_interval)
+        if not math.isfinite(T) or T < 0:
+            raise ValueError(f"model_update_interval: expected a number >= 0, got {model_update_interval!r}")
+        self.model_update_interval = T
+        if termination is not None and not isinstance(termination, TerminationRule):
+            raise ValueError("termination: expected a TerminationRule or None")
+        self.termination = termination
+        g = float(u3_guard)
+        if not math.isfinite(g) or g < 0:
+            raise ValueError(f"u3_guard: expected a number >= 0, got {u3_guard!r}")
+        self.u3_guard = g
+        # state layout
+        sizes = [("ie", n), ("est", self.ls.size), ("Xi", n * N_PARAMS), ("xi", n), ("flags", 3),
+                 ("term", len(TerminationRule.STATE))]
+        self._sl: dict[str, slice] = {}
+        off = 0
+        for key, size in sizes:
+            self._sl[key] = slice(off, off + size)
+            off += size
+        self._n_states = off
+        self._hold: _Hold | None = None
+        self._terms_cache: tuple | None = None
+        self._eval_cache: tuple | None = None
+        Kt = model.Kt if model.description.has_actuators else None
+        super().__init__(nt, nb, Kt=Kt, voltage_limit=voltage_limit)
+        self.parameters = {
+            "Kp": Parameter(tuple(self.kp), "1/s", "gain on the velocity error in qdd_d (report's K_p, eq 6.71)"),
+            "KI": Parameter(tuple(self.ki), "1/s^2", "gain on the position error in qdd_d (report's K_I)"),
+            "rho": Parameter(self.rho, "", "weight of the tracking part of V (eq 6.83)"),
+            "alpha1": Parameter(self.alpha1, "", "decay rate in the u3 condition (eq 6.101)"),
+            "sigma": Parameter(self.sigma, "1/s", "exponential forgetting rate of the least squares (6.42)"),
+            "R0": Parameter(R0 if np.ndim(R0) == 0 else tuple(np.ravel(R0)), "", "initial R (6.52)"),
+            "a0": Parameter(tuple(self.a0), "kg, kg m, kg m^2", "initial payload estimate (eq 6.14 order)"),
+            "adaptive": Parameter(self.adaptive, "", "estimate the payload (False: fixed a0, §6.7)"),
+            "model_update_interval": Parameter(T, "s", "parameter-hold interval of the model terms "
+                                                       "(0: continuous; §6.5, mode A)"),
+            "termination_threshold": Parameter(
+                None if termination is None else float(termination.threshold),
+                "" if termination is None or termination.per == "step" else "1/s",
+                "trace(R) decrease per check below which estimation stops (§6.6; None: never)"),
+            "u3_guard": Parameter(g, "rad^2/s^2", "e_theta'e_theta at or below which u3 = 0"),
+        }
+
+    # ------------------------------------------------------------------------------------- contract
+    @property
+    def n_states(self) -> int:
+        return self._n_states
+
+    def initial_state(self) -> np.ndarray:
+        x = np.zeros(self._n_states)
+        x[self._sl["est"]] = self._est0
+        x[self._sl["flags"]] = (1.0 if self.adaptive else 0.0, 0.0, 0.0)  # estimating, initialised, t0
+        x[self._sl["term"]] = TerminationRule.initial_state()
+        return x
+
+    def reset(self) -> None:
+        super().reset()
+        self._hold = None
+        self._terms_cache = None
+        self._eval_cache = None
+
+    def output(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> ControlOutput:
+        ev = self.evaluate(t, xc, m, r)
+        return ControlOutput(u=ev.u, voltage=ev.voltage, info={
+            "guard_active": ev.guard_active, "estimating": ev.estimating, "a_hat": ev.a_hat,
+            "trace_R": self.trace_R(xc), "e": ev.e})
+
+    def derivative(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
+        return self.evaluate(t, xc, m, r, with_derivative=True).derivative
+
+    def on_sample(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
+        """Discrete events at a sample: initial momentum (first sample), parameter-hold refresh (every
+        ``model_update_interval``), termination check."""
+        xc = np.array(xc, dtype=float)
+        sl = self._sl
+        flags = xc[sl["flags"]]
+        q, qd = self._q(m)
+        if not flags[1]:
+            # Z0(t0) = U(t0) = 0: subtract the initial momenta (zero for the report's start from rest).
+            terms = self._fresh_terms(q, qd)
+            Xi0, xi0 = self.ireg.initial_integrals(terms)
+            xc[sl["Xi"]] = Xi0.ravel()
+            xc[sl["xi"]] = xi0
+            flags[1], flags[2] = 1.0, t
+        T = self.model_update_interval
+        if T > 0 and (self._hold is None or t - self._hold.t >= T * (1.0 - 1e-9)):
+            self._refresh_hold(t, xc, q, qd)
+        rule = self.termination
+        if rule is not None and flags[0]:
+            term = xc[sl["term"]]
+            if rule.due(term, t, T):
+                Lam, _ = self.ls.unpack(xc[sl["est"]])
+                term = rule.update(term, t, self.ls.trace_R(Lam), t0=flags[2])
+                xc[sl["term"]] = term
+                if rule.stopped(term):
+                    flags[0] = 0.0  # freeze a_hat and R (F4)
+        xc[sl["flags"]] = flags
+        self._t_last_sample = t
+        self._eval_cache = None
+        return xc
+
+    # ---------------------------------------------------------------------------------- evaluation
+    def _q(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
+        return (np.concatenate([np.asarray(m.theta, float), np.asarray(m.beta, float)]),
+                np.concatenate([np.asarray(m.theta_dot, float), np.asarray(m.beta_dot, float)]))
+
+    def _fresh_terms(self, q: np.ndarray, qd: np.ndarray) -> ArmTerms:
+        c = self._terms_cache
+        if c is not None and np.array_equal(c[0], q) and np.array_equal(c[1], qd):
+            return c[2]
+        terms = self.ireg.terms(q, qd)
+        self._terms_cache = (q.copy(), qd.copy(), terms)
+        return terms
+
+    def _refresh_hold(self, t: float, xc: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
+        terms = self._fresh_terms(q, qd)
+        Z0, U = self.ireg.outputs(terms, xc[self._sl["Xi"]].reshape(self.nq, N_PARAMS), xc[self._sl["xi"]])
+        self._hold = _Hold(t, terms, Z0, U)
+        self._eval_cache = None
+
+    def evaluate(self, t: float, xc: np.ndarray, m: Measurement, r: Reference,
+                 with_derivative: bool = False) -> Evaluation:
+        """All intermediates of the law at (t, xc, m, r); cached for the output/derivative pair."""
+        xc = np.asarray(xc, dtype=float)
+        q, qd = self._q(m)
+        key = (t, xc.tobytes(), q.tobytes(), qd.tobytes(), np.asarray(r.theta, float).tobytes(),
+               np.asarray(r.theta_dot, float).tobytes(), np.asarray(r.theta_ddot, float).tobytes())
+        c = self._eval_cache
+        if c is not None and c[0] == key and (c[1].derivative is not None or not with_derivative):
+            return c[1]
+        ev = self._evaluate(t, xc, q, qd, r, with_derivative)
+        self._eval_cache = (key, ev)
+        return ev
+
+    def _evaluate(self, t, xc, q, qd, r, with_derivative) -> Evaluation:
+        sl, n, nt = self._sl, self.nq, self.n_theta
+        q_ref = np.zeros(n)
+        qd_ref = np.zeros(n)
+        qdd_ref = np.zeros(n)
+        q_ref[:nt], qd_ref[:nt], qdd_ref[:nt] = r.theta, r.theta_dot, r.theta_ddot  # beta_r = 0
+        dq, dqd = q - q_ref, qd - qd_ref
+        qdd_d = qdd_ref - self.kp * dqd - self.ki * dq  # 6.71-6.72
+        e = dqd + self.kp * dq + self.ki * xc[sl["ie"]]  # 6.73
+        estimating = bool(xc[sl["flags"]][0])
+        Xi = xc[sl["Xi"]].reshape(n, N_PARAMS)
+        xi = xc[sl["xi"]]
+        if self.model_update_interval > 0:
+            if self._hold is None:  # output before any on_sample: hold the present state
+                self._refresh_hold(t, xc, q, qd)
+            hold = self._hold
+            S, Z0, U = hold.terms, hold.Z0, hold.U
+        else:
+            S = self._fresh_terms(q, qd)
+            Z0 = U = None
+        passive = self.ireg.passive(q, qd)  # fresh: D theta_d + Kc theta, K beta (+ D_s beta_d)
+        Lam, eta = self.ls.unpack(xc[sl["est"]])
+        a_hat = self.ls.estimate(Lam, eta)
+        kin = S.kin
+        Z1 = S.Y0 + self.reg.acceleration_part(kin, qdd_d)  # 6.80: Y(q, qd, qdd_d)
+        h = S.M @ qdd_d + S.f + Z1 @ a_hat
+        h[:nt] += passive[:nt]
+        Phi = spatial_inertia(a_hat)
+        Md_e = S.Mdot @ e + kin.Jbd.T @ (Phi @ (kin.Jb @ e)) + kin.Jb.T @ (Phi @ (kin.Jbd @ e))
+        u1, S1 = h[:nt], h[nt:]
+        S2 = 0.5 * Md_e[nt:]
+        e_t, e_b = e[:nt], e[nt:]
+        gamma1 = float(e_b @ (-passive[nt:] - S1 + S2) + (self.alpha1 / self.rho) * (e @ e))  # 6.103
+        ee = float(e_t @ e_t)
+        guard = ee <= self.u3_guard
+        u3 = np.zeros(nt) if guard else -gamma1 * e_t / ee  # 6.105 with the divide-by-zero guard
+        u2 = u3 - 0.5 * Md_e[:nt]  # 6.94
+        u = u1 + u2
+        voltage = self.to_voltage(u)
+        u_applied = u if (voltage is None or self.voltage_limit is None) else self.Kt * voltage
+        ev = Evaluation(t, q, qd, q_ref, qd_ref, qdd_d, e, a_hat, u1, u2, u3, u, voltage, u_applied, S1, S2,
+                        gamma1, guard, Z1, passive, S, estimating)
+        if Z0 is None:
+            Z0, U = self.ireg.outputs(S, Xi, xi)
+        ev.Z0, ev.U = Z0, U
+        if with_derivative:
+            dx = np.zeros(self._n_states)
+            dx[sl["ie"]] = dq
+            if estimating:
+                Z2 = self.reg.z2(kin, e)  # 6.89
+                extra = self.rho * (0.5 * Z2 - Z1.T @ e)  # the rho terms of 6.98
+                dLam, deta = self.ls.rates(Lam, eta, Z0, U, extra)
+                dx[sl["est"]] = self.ls.pack(dLam, deta)
+                dXi, dxi = self.ireg.rates(S, u_applied, passive)
+                dx[sl["Xi"]] = dXi.ravel()
+                dx[sl["xi"]] = dxi
+                ev.Z2, ev.extra = Z2, extra
+            ev.derivative = dx
+        return ev
+
+    # ----------------------------------------------------------------------------------- accessors
+    def estimate(self, xc: np.ndarray | None = None) -> np.ndarray:
+        xc = self.xc if xc is None else xc
+        Lam, eta = self.ls.unpack(xc[self._sl["est"]])
+        return self.ls.estimate(Lam, eta)
+
+    def covariance(self, xc: np.ndarray | None = None) -> np.ndarray:
+        xc = self.xc if xc is None else xc
+        return self.ls.covariance(self.ls.unpack(xc[self._sl["est"]])[0])
+
+    def information(self, xc: np.ndarray | None = None) -> np.ndarray:
+        xc = self.xc if xc is None else xc
+        return self.ls.unpack(xc[self._sl["est"]])[0]
+
+    def trace_R(self, xc: np.ndarray | None = None) -> float:
+        xc = self.xc if xc is None else xc
+        return self.ls.trace_R(self.ls.unpack(xc[self._sl["est"]])[0])
+
+    def estimate_rate(self, xc: np.ndarray, dxc: np.ndarray) -> np.ndarray:
+        """da_hat/dt from the state and its derivative."""
+        sl = self._sl["est"]
+        return self.ls.estimate_derivative(xc[sl], dxc[sl])
+
+    def estimating(self, xc: np.ndarray | None = None) -> bool:
+        xc = self.xc if xc is None else xc
+        return bool(xc[self._sl["flags"]][0])
+
+    def state_part(self, xc: np.ndarray, key: str) -> np.ndarray:
+        """A named part of the state: "ie", "est", "Xi", "xi", "flags", "term"."""
+        return xc[self._sl[key]]
+
+    def estimation_summary(self, xc: np.ndarray | None = None, a_true=None) -> dict:
+        """The adaptive keys of summary.json (design §3.6)."""
+        xc = self.xc if xc is None else xc
+        term = xc[self._sl["term"]]
+        a = self.estimate(xc)
+        stopped = TerminationRule.stopped(term)
+        out = {
+            "estimation_stop_time_s": float(term[5]) if stopped else None,
+            "trace_R_at_stop": float(term[6]) if stopped else None,
+            "trace_R": self.trace_R(xc),
+            "final_estimate": [float(x) for x in a],
+        }
+        if a_true is not None:
+            out["final_estimate_error"] = [float(x) for x in a - np.asarray(a_true, dtype=float)]
+        return out
+
+    # --------------------------------------------------------------------------- save / restore
+    def get_state(self) -> dict:
+        s = super().get_state()
+        s["hold"] = copy.deepcopy(self._hold)
+        return s
+
+    def set_state(self, state: dict) -> None:
+        super().set_state(state)
+        self._hold = copy.deepcopy(state.get("hold"))
+        self._terms_cache = None
+        self._eval_cache = None
+
+
+# ------------------------------------------------------------------------------------------ factory
+def ch6_defaults(model_update_interval: float = 0.0) -> dict:
+    """The appendix defaults of adaptive-ch6.md: §6.4.6 baseline (continuous) or §6.6 (held, 100 Hz)."""
+    if model_update_interval == 0:
+        return {"rho": 1e-3, "R0": 1e3, "terminate": False}  # L4265, L4270; no termination in §6.4
+    return {"rho": 1e-6, "R0": 1e4, "terminate": True}  # L4790
+
+
+def _termination(terminate) -> TerminationRule | None:
+    if terminate is None or terminate is False:
+        return None
+    if terminate is True:
+        return TerminationRule.report_6_6()
+    if isinstance(terminate, TerminationRule):
+        return terminate
+    if isinstance(terminate, (int, float)) and not isinstance(terminate, bool):
+        return TerminationRule(threshold=float(terminate))
+    raise ValueError(f"terminate: expected None, a bool, a threshold or a TerminationRule, got {terminate!r}")
+
+
+def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool = True,
+                   model_update_interval: float = 0.0, rho: float | None = None, R0=None, terminate=None,
+                   alpha1: float | None = None, sigma: float = 0.0, u3_guard: float = 1e-12,
+                   poles_nominal=(-3.0, -4.0), poles_vibratory=(-1.0, -2.0), voltage_limit=None,
+                   **preset_options) -> AdaptiveController:
+    """The Ch. 6 controller on a preset's known arm (the preset with ``payload="none"``).
+
+    Defaults (``None``) follow the appendix of adaptive-ch6.md: with ``model_update_interval == 0`` the
+    §6.4.6 baseline (rho = 1e-3, R0 = 1e3 I, no termination), otherwise §6.6 (rho = 1e-6, R0 = 1e4 I,
+    termination at a trace(R) decrease below 0.5 per update step). alpha1 = rho (L4253; F2), sigma = 0,
+    poles (-3, -4) nominal and (-1, -2) vibratory (L4239: K_p = 7, K_I = 12 and 3, 2).
+    ``initial``: "zero" (Table 6.11), "over" (Table 6.12) or 10 values; None: "zero" when adaptive, "over"
+    when not (the §6.7 non-adaptive run). ``terminate``: None (default), False, True (the §6.6 rule), a
+    per-step threshold or a TerminationRule. Further keyword options go to the preset.
+    """
+    if "payload" in preset_options:
+        raise ValueError("preset option 'payload' is fixed: the controller's known model has no payload")
+    defaults = ch6_defaults(model_update_interval)
+    rho = defaults["rho"] if rho is None else rho
+    R0 = defaults["R0"] if R0 is None else R0
+    terminate = defaults["terminate"] if terminate is None else terminate
+    if initial is None:
+        initial = "zero" if adaptive else "over"
+    if isinstance(initial, str):
+        try:
+            a0 = np.asarray(CH6_INITIAL[initial], dtype=float)
+        except KeyError:
+            raise ValueError(f"initial: expected 'zero', 'over' or 10 values, got {initial!r}") from None
+    else:
+        a0 = np.asarray(initial, dtype=float)
+    known = preset(preset_name, payload="none", **preset_options)
+    gains = diag_gains(poles_nominal, known.n_theta, poles_vibratory, known.n_beta)
+    return AdaptiveController(known, Kp=gains.Kp, KI=gains.KI, rho=rho, alpha1=alpha1, sigma=sigma, R0=R0,
+                              a0=a0, adaptive=adaptive, model_update_interval=model_update_interval,
+                              termination=_termination(terminate), u3_guard=u3_guard,
+                              voltage_limit=voltage_limit)
+
+
+#: The true payload of Table 6.11 (re-exported for scenarios: the plant's payload, eq 6.14 order).
+CH6_TRUE = CH6_PAYLOAD_TRUE
