@@ -55,10 +55,13 @@ wheel, not only the sources; tests/fmus/test_base.py exercises each workaround),
    used, with SI base exponents and display units), ``unit``/``min``/``max`` on each ``Real``, and rebuilds
    ModelStructure from the declarations (``dependencies``/``dependenciesKind`` per output,
    ``InitialUnknowns`` for calculated outputs). Outputs default to initial="exact" with a start value.
+   A vector may carry one unit per element (``unit=["rad", "m"]``: beta mixes joint and link springs).
 7. Start values in the XML are read back from the instance the builder creates (``get_real`` after
    ``__init__``). -> declarations take ``start=``; the builder's ``start_values`` (written to
    ``resources/flexarm_fmu.json``) override them at declaration; unknown names or start values that
-   fail ``validate_parameters`` fail the build.
+   fail ``validate_parameters`` fail the build. The manifest's ``settings`` (``self.settings``)
+   configure a generic slave at build time (the catalog's robot preset), so one script serves every
+   robot; they can change the variables declared, since the XML is written from the same instance.
 8. ``canGetAndSetFMUstate``/``canSerializeFMUstate`` default to false; when switched on, the default
    state is the registered variables only, JSON-encoded (integrator state silently lost). -> the
    capabilities follow ``can_save_state``; the state is every variable's storage plus every
@@ -75,7 +78,9 @@ wheel, not only the sources; tests/fmus/test_base.py exercises each workaround),
    FMU a unique module name; at instantiation this class refuses (instantiation error naming #228) a
    slave module of its name loaded elsewhere with different source, and logs a warning when a bundled
    package already imported from elsewhere differs from the bundled copy (sha256 in the manifest).
-   Identical copies are fine: ``fmpy.simulate_fmu`` extracts the FMU afresh on every call.
+   Identical copies are fine: ``fmpy.simulate_fmu`` extracts the FMU afresh on every call (and
+   deletes the extraction afterwards: each FMU appends its own copy to the ``__path__`` of a bundled
+   package imported from elsewhere, so submodules not imported yet are still found).
 10. The wrapper puts ``resources/`` at ``sys.path[0]`` on every instantiation (``sys.path`` grows by one
     entry per instance) and passes it as ``resources=`` (``self.resources``); it strips ``file://`` and
     decodes only ``%20``, so a ``file:/x`` URI or other %-escapes break the path (``self.resources`` is
@@ -119,7 +124,7 @@ from pythonfmu.enums import Fmi2Status
 
 __all__ = [
     "FlexarmSlave", "ParameterError", "FmuFatalError", "UNITS", "DISPLAY_UNITS", "CONFIG_FILE",
-    "encode_state", "decode_state", "package_manifest",
+    "encode_state", "decode_state", "package_manifest", "use_bundled_packages",
 ]
 
 CONFIG_FILE = "flexarm_fmu.json"
@@ -144,13 +149,19 @@ UNITS: dict[str, dict[str, int]] = {
     "N.s/m": {"kg": 1, "s": -1},
     "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.m2": {"kg": 1, "m": 3, "s": -2},
+    "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
     "J": {"kg": 1, "m": 2, "s": -2},
     "W": {"kg": 1, "m": 2, "s": -3},
     "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
     "A": {"A": 1},
     "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
     "H": {"kg": 1, "m": 2, "s": -2, "A": -2},
-    "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
+    "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+    "1/s3": {"s": -3},
+    "N.m/(rad.s)": {"kg": 1, "m": 2, "s": -3, "rad": -1},
+    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
     "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
 }
 """SI units a variable may carry, with their base-unit exponents (FMI 2.0 BaseUnit)."""
@@ -189,7 +200,7 @@ class _Group:
     causality: str
     variability: str
     initial: str | None
-    unit: str
+    unit: str | list[str]  # one unit for every element, or one per element
     descriptions: list[str]
     minimum: float | None = None
     maximum: float | None = None
@@ -200,6 +211,11 @@ class _Group:
         if self.size is None:
             return [self.name]
         return [f"{self.name}[{i + 1}]" for i in range(self.size)]
+
+    def units(self) -> list[str]:
+        """The unit of each element."""
+        n = 1 if self.size is None else self.size
+        return list(self.unit) if isinstance(self.unit, list) else [self.unit] * n
 
 
 def _describe(exc: BaseException) -> str:
@@ -266,6 +282,38 @@ def package_manifest(root: Path) -> dict[str, str]:
 
 _SEEN_SOURCES: dict[tuple[str, str], dict[str, str | None]] = {}
 """(top-level module, folder it was loaded from) -> sha256 per file, as first seen in this process."""
+
+
+def _extend_package_path(module, folder: str) -> None:
+    """Append ``folder`` to a package's ``__path__`` (last: the copy already imported keeps precedence)."""
+    path = getattr(module, "__path__", None)
+    if path is None or not os.path.isdir(folder):
+        return
+    real = os.path.realpath(folder)
+    if all(os.path.realpath(p) != real for p in list(path)):
+        try:
+            path.append(folder)
+        except AttributeError:  # pragma: no cover - a namespace package's _NamespacePath
+            pass
+
+
+def use_bundled_packages(slave_file: str) -> None:
+    """Make the packages bundled beside a slave script (the FMU's resources/) findable for submodules
+    of packages of the same name that this process imported from elsewhere (quirk 9).
+
+    Call it at the top of a slave script, before importing plant/ or controllers/: the process may hold
+    ``controllers`` from another FMU's extraction that fmpy.simulate_fmu has deleted since, and a module
+    that FMU never imported (``controllers.ced_controller``) would then not be found. Idempotent.
+    """
+    folder = os.path.dirname(os.path.realpath(slave_file))
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return
+    for name in names:
+        module = sys.modules.get(name)
+        if module is not None and os.path.isfile(os.path.join(folder, name, "__init__.py")):
+            _extend_package_path(module, os.path.join(folder, name))
 
 
 def _is_inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:
@@ -371,6 +419,8 @@ class FlexarmSlave(Fmi2Slave):
         if self._config.get("model_name"):
             self.modelName = self._config["model_name"]
         self._start_overrides: dict[str, Any] = dict(self._config.get("start_values", {}))
+        self.settings: dict[str, Any] = dict(self._config.get("settings", {}))
+        """Build-time configuration of a generic slave (``build_fmu(settings=...)``)."""
         self._used_overrides: set[str] = set()
         self._groups: dict[str, _Group] = {}
         self._state_names: list[str] = []
@@ -386,13 +436,13 @@ class FlexarmSlave(Fmi2Slave):
         self._base_attrs = frozenset(self.__dict__) | {"_base_attrs"}
 
     # ------------------------------------------------------------------ declarations
-    def add_input(self, name: str, *, unit: str, description: str | Sequence[str], start: Any = 0.0,
+    def add_input(self, name: str, *, unit: str | Sequence[str], description: str | Sequence[str], start: Any = 0.0,
                   size: int | None = None, variability: str = "continuous",
                   min: float | None = None, max: float | None = None):
         """Declare an input (continuous by default); returns its storage (float or array)."""
         return self._declare(name, "input", variability, None, size, unit, description, start, min, max)
 
-    def add_parameter(self, name: str, *, unit: str, description: str | Sequence[str], start: Any,
+    def add_parameter(self, name: str, *, unit: str | Sequence[str], description: str | Sequence[str], start: Any,
                       size: int | None = None, variability: str = "fixed",
                       min: float | None = None, max: float | None = None):
         """Declare a parameter (fixed or tunable) with its start value; checked at initialization."""
@@ -400,7 +450,7 @@ class FlexarmSlave(Fmi2Slave):
             raise ValueError(f"parameter '{name}': variability must be fixed or tunable")
         return self._declare(name, "parameter", variability, None, size, unit, description, start, min, max)
 
-    def add_output(self, name: str, *, unit: str, description: str | Sequence[str], start: Any = 0.0,
+    def add_output(self, name: str, *, unit: str | Sequence[str], description: str | Sequence[str], start: Any = 0.0,
                    size: int | None = None, initial: str = "exact",
                    depends_on: Iterable[str] | Mapping[str, str] = (), elementwise: bool = False,
                    variability: str = "continuous"):
@@ -424,7 +474,7 @@ class FlexarmSlave(Fmi2Slave):
             self._feedthrough.append(name)
         return value
 
-    def add_local(self, name: str, *, unit: str, description: str | Sequence[str], start: Any = 0.0,
+    def add_local(self, name: str, *, unit: str | Sequence[str], description: str | Sequence[str], start: Any = 0.0,
                   size: int | None = None, variability: str = "continuous"):
         """Declare a local (diagnostic) variable, readable by tools, initial="calculated"."""
         return self._declare(name, "local", variability, "calculated", size, unit, description, start,
@@ -463,11 +513,18 @@ class FlexarmSlave(Fmi2Slave):
             raise ValueError(f"FMU variable '{name}' must not start with '_'")
         if variability not in _VARIABILITY:
             raise ValueError(f"'{name}': unknown variability {variability!r}")
-        if unit not in UNITS:
-            raise ValueError(f"'{name}': unit {unit!r} is not in fmus.base.UNITS")
         if size is not None and (not isinstance(size, (int, np.integer)) or size < 1):
             raise ValueError(f"'{name}': size must be a positive integer or None")
         n = 1 if size is None else int(size)
+        if not isinstance(unit, str):  # one unit per element (a vector of mixed coordinates)
+            unit = [str(u) for u in unit]
+            if len(unit) != n:
+                raise ValueError(f"'{name}': {len(unit)} units for {n} elements")
+            if len(set(unit)) == 1:
+                unit = unit[0]
+        for u in ([unit] if isinstance(unit, str) else unit):
+            if u not in UNITS:
+                raise ValueError(f"'{name}': unit {u!r} is not in fmus.base.UNITS")
         if isinstance(description, str):
             descriptions = [description] * n
         else:
@@ -816,6 +873,11 @@ class FlexarmSlave(Fmi2Slave):
         elsewhere with other source (a module name collision); warns when a bundled package was
         loaded from elsewhere and differs from the bundled copy. Identical copies are fine: the
         same FMU extracted twice (fmpy.simulate_fmu extracts afresh each call) shares one module.
+
+        A bundled package already imported from elsewhere also gets this FMU's copy appended to its
+        ``__path__``: its submodules not imported yet are then found even when the folder it was
+        first imported from is gone (fmpy.simulate_fmu deletes its extraction after the run, and a
+        later FMU may need a module of the package that the first one never imported).
         """
         module = type(self).__module__
         checks = [(module, {f"{module}.py": self._config.get("module_sha256")}, True)]
@@ -826,15 +888,18 @@ class FlexarmSlave(Fmi2Slave):
                 continue
             folder = os.path.realpath(Path(origin).parent)
             key = (name, folder)
+            if not is_slave:
+                _extend_package_path(sys.modules[name], os.path.join(self.resources, name))
             if _is_inside(origin, self.resources):
-                _SEEN_SOURCES.setdefault(key, dict(files))  # what was loaded is what was bundled
+                seen = _SEEN_SOURCES.setdefault(key, {})
+                for rel, digest in files.items():  # what was loaded is what was bundled
+                    seen.setdefault(rel, digest)
                 continue
-            if key not in _SEEN_SOURCES:
-                seen = {}
-                for rel in files:
+            seen = _SEEN_SOURCES.setdefault(key, {})
+            for rel in files:  # per file: FMUs may bundle different files of one package
+                if rel not in seen:
                     f = Path(folder) / rel
                     seen[rel] = hashlib.sha256(f.read_bytes()).hexdigest() if f.is_file() else None
-                _SEEN_SOURCES[key] = seen
             differing = [rel for rel, digest in files.items() if _SEEN_SOURCES[key].get(rel) != digest]
             if not differing:
                 continue
@@ -863,8 +928,10 @@ class FlexarmSlave(Fmi2Slave):
         cosim.set("canSerializeFMUstate", capability)
 
         elements: list[tuple[str, _Group]] = []
+        unit_of: dict[str, str] = {}
         for g in self._groups.values():
             elements.extend((e, g) for e in g.element_names())
+            unit_of.update(zip(g.element_names(), g.units()))
         by_name = dict(elements)
         index = {}
         variables = root.find("ModelVariables")
@@ -873,7 +940,7 @@ class FlexarmSlave(Fmi2Slave):
             index[name] = position
             g = by_name[name]
             real = sv.find("Real")
-            real.set("unit", g.unit)
+            real.set("unit", unit_of[name])
             if g.minimum is not None:
                 real.set("min", f"{g.minimum:.16g}")
             if g.maximum is not None:
@@ -881,7 +948,7 @@ class FlexarmSlave(Fmi2Slave):
             if g.initial == "calculated" and "start" in real.attrib:
                 del real.attrib["start"]
 
-        used_units = sorted({g.unit for g in self._groups.values()})
+        used_units = sorted(set(unit_of.values()))
         if used_units:
             unit_defs = Element("UnitDefinitions")
             for unit in used_units:

@@ -11,8 +11,8 @@ What an FMU built here contains (checked by ``verify_fmu`` after every build)::
     binaries/linux64/<Model>.so          pythonfmu's generic wrapper (also win64/<Model>.dll)
     resources/slavemodule.txt            the module name the wrapper imports
     resources/<module_name>.py           the slave script, renamed (pythonfmu issue #228)
-    resources/flexarm_fmu.json           manifest: model/module name, start values, sha256 per file
-    resources/fmus/{__init__,base}.py    the FMI mechanics
+    resources/flexarm_fmu.json           manifest: model/module name, start values, settings, sha256s
+    resources/fmus/{__init__,base}.py    the FMI mechanics (plus any ``fmus_files``, e.g. runtime.py)
     resources/<package>/...              each package given in ``resources`` (plant/, controllers/...)
     resources/pythonfmu/...              pythonfmu's own Python sources (added by pythonfmu)
 
@@ -79,7 +79,8 @@ def _check_module_name(name: str, bundled: Iterable[str]) -> None:
 
 def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, module_name: str | None = None,
               resources: Iterable[str | os.PathLike] = (), *, model_name: str | None = None,
-              start_values: Mapping[str, Any] | None = None, timeout: float = 600.0) -> Path:
+              start_values: Mapping[str, Any] | None = None, settings: Mapping[str, Any] | None = None,
+              fmus_files: Iterable[str] = (), timeout: float = 600.0) -> Path:
     """Build ``<model_name>.fmu`` in ``out_dir`` from a slave script; returns its path.
 
     slave_script  a file defining one FlexarmSlave subclass (it may import fmus.base and ``resources``)
@@ -90,6 +91,9 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
     model_name    model name and identifier (FMU file name, binary name); default: the class name.
     start_values  start value overrides by variable name (``"stiffness"`` for all elements, or
                   ``"stiffness[2]"``); unknown names or values failing validation fail the build.
+    settings      JSON-serialisable build-time configuration for a generic slave (e.g. the robot preset),
+                  written to the manifest; the slave reads it as ``self.settings``.
+    fmus_files    further files of fmus/ to carry in the FMU's ``fmus`` package besides RUNTIME_FILES.
     """
     script = Path(slave_script).resolve()
     if not script.is_file() or script.suffix != ".py":
@@ -106,13 +110,18 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
     start_values = {str(k): ([float(x) for x in v] if isinstance(v, (list, tuple)) or getattr(v, "ndim", 0)
                              else float(v))
                     for k, v in dict(start_values or {}).items()}
+    settings = json.loads(json.dumps(dict(settings or {})))  # fails early if not JSON-serialisable
+    runtime = list(RUNTIME_FILES) + [f for f in fmus_files if f not in RUNTIME_FILES]
+    for f in runtime:
+        if Path(f).name != f or not (FMUS_DIR / f).is_file():
+            raise ValueError(f"fmus_files: {f!r} is not a file of {FMUS_DIR}")
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
 
     with tempfile.TemporaryDirectory(prefix="flexarm_fmu_") as tmp:
         staging = Path(tmp) / "src"
         (staging / "fmus").mkdir(parents=True)
-        for f in RUNTIME_FILES:
+        for f in runtime:
             shutil.copy2(FMUS_DIR / f, staging / "fmus" / f)
         for p in sources:
             if p.is_dir():
@@ -123,7 +132,7 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
         script_sha = _sha256(script)
         if module_name is None:
             digest = hashlib.sha256(json.dumps(
-                [script_sha, model_name, start_values, packages], sort_keys=True).encode()).hexdigest()
+                [script_sha, model_name, start_values, settings, packages], sort_keys=True).encode()).hexdigest()
             module_name = f"{script.stem}_{digest[:12]}"
         _check_module_name(module_name, list(packages) + bundled)
         staged_script = staging / f"{module_name}.py"
@@ -135,6 +144,7 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
             "module_sha256": script_sha,
             "source": script.name,
             "start_values": start_values,
+            "settings": settings,
             "packages": packages,
         }
         (staging / CONFIG_FILE).write_text(json.dumps(config, indent=1, sort_keys=True), encoding="utf-8")

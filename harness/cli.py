@@ -23,6 +23,43 @@ def cmd_list(args: argparse.Namespace) -> int:
         if args.verbose:
             for line in preset_notes(name).splitlines():
                 print(f"  {'':<20}   {line}")
+    _list_fmus(args)
+    return 0
+
+
+def _list_fmus(args: argparse.Namespace) -> None:
+    """The FMU kinds of the catalog (fmus/catalog.py), per robot."""
+    from fmus.catalog import KINDS, ROBOTS, entries
+
+    print("FMU kinds:")
+    for kind, (_, _, summary) in KINDS.items():
+        print(f"  {kind:<20} {summary}")
+    print("FMUs (flexarm build):")
+    for robot in ROBOTS:
+        print(f"  {robot:<20} {', '.join(e.file_name for e in entries(robot))}")
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    import time
+
+    from fmus.build_all import DEFAULT_OUT, build
+    from fmus.builder import BuildError
+    from fmus.catalog import ROBOTS
+
+    robot = args.robot
+    if robot != "all" and robot not in ROBOTS:
+        raise UsageError(f"unknown robot {robot!r}; valid: all, {', '.join(ROBOTS)}")
+    out = args.out or DEFAULT_OUT
+
+    def progress(entry, path, seconds):
+        print(f"  {path}  ({seconds:.1f} s)", flush=True)
+
+    t0 = time.perf_counter()
+    try:
+        paths = build(robot, out, jobs=args.jobs, progress=progress)
+    except BuildError as exc:
+        raise UsageError(f"build failed: {str(exc).splitlines()[0]}") from exc
+    print(f"built {len(paths)} FMU(s) in {out} in {time.perf_counter() - t0:.1f} s")
     return 0
 
 
@@ -33,6 +70,11 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("list", help="robots, FMU kinds, scenarios")
     pl.add_argument("-v", "--verbose", action="store_true", help="also print each preset's readings")
     pl.set_defaults(func=cmd_list)
+    pb = sub.add_parser("build", help="build FMUs (default out: fmus/build)")
+    pb.add_argument("--robot", default="all", metavar="NAME|all", help="preset whose FMUs to build (default: all)")
+    pb.add_argument("--out", default=None, metavar="DIR", help="output folder (default: fmus/build)")
+    pb.add_argument("--jobs", type=int, default=None, metavar="N", help="parallel builds (default: CPUs, max 4)")
+    pb.set_defaults(func=cmd_build)
     return p
 
 

@@ -1,0 +1,107 @@
+"""``<Robot>Motors``: the armature-controlled DC motors of one preset (report eqs 3.52-3.56), one per joint.
+
+Per motor, with u' the armature voltage (clipped to ``voltage_limit``), theta and theta_dot the joint angle
+and speed (motor angle = N theta)::
+
+    L di/dt = u' - R i - K_v N theta_dot              (3.52; L = 0: i = (u' - K_v N theta_dot) / R)
+    tau     = N K_t i - N^2 D_m theta_dot - N^2 S theta    (3.53 times N, joint side)
+
+computed by :class:`plant.motors.MotorBank`. The rotor inertia N^2 J_m is not here: the arm carries it as
+armature (``<Robot>Plant``), exactly as eq 3.58 folds it into Lambda1. ``torque`` and ``current`` depend
+directly on the inputs (ModelStructure dependencies), so a master reads them after setting the inputs of a
+communication point; ``torque_speed_derivative`` and ``torque_angle_derivative`` are the linear torque law
+the plant integrates over the step (design §3.4, explained in fmus/slaves/plant.py): for L = 0 exactly
+-N^2 (D_m + K_v K_t / R) and -N^2 S; for L > 0 the end-of-step sensitivity over the last communication
+step (MotorBank.torque_speed_derivative(interval=h); before the first step, the default step).
+
+With L > 0 the currents are states, advanced over each step with the inputs held by the exact solution of
+eq 3.52 (fmus.runtime.advance_currents), and start on their steady value at the initial inputs.
+"""
+from fmus.base import use_bundled_packages
+
+use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+
+import numpy as np
+from pythonfmu import DefaultExperiment
+
+from fmus import runtime as rt
+from fmus.base import FlexarmSlave
+from plant.motors import DCMotor, MotorBank
+
+STEP = 1e-3
+
+
+class MotorBankSlave(FlexarmSlave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        info = rt.robot_info(rt.robot_of(self))
+        if not info.has_motors:
+            raise ValueError(f"preset {info.name} has no motors")
+        self.add_constant("_info", info)
+        nt = info.n_theta
+        motors = info.desc.motors
+        self.description = f"{info.prefix}Motors: the {nt} DC motors of preset {info.name}"
+        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=STEP)
+        tu = list(info.theta_units)
+        m = [f"motor {j + 1}" for j in range(nt)]
+        self.add_input("voltage", size=nt, unit="V", description=[f"armature voltage of {x}" for x in m])
+        self.add_input("theta", size=nt, unit=tu, start=info.q0[:nt],
+                       description=[f"angle of joint {j + 1} (shaft spring)" for j in range(nt)])
+        self.add_input("theta_dot", size=nt, unit=info.rate_units(tu),
+                       description=[f"speed of joint {j + 1}" for j in range(nt)])
+
+        def field(name, unit, what, values=None):
+            self.add_parameter(name, size=nt, unit=unit,
+                               start=[getattr(mo, name) for mo in motors] if values is None else values,
+                               description=[f"{what} of {x}" for x in m])
+
+        field("resistance", "Ohm", "armature resistance R")
+        field("torque_constant", "N.m/A", "torque constant K_t")
+        field("back_emf_constant", "V.s/rad", "back-EMF constant K_v")
+        field("gear_ratio", "1", "gear ratio N (motor angle / joint angle)")
+        field("damping", "N.m.s/rad", "viscous damping D_m (motor side)")
+        field("inductance", "H", "armature inductance L (0: reduced model 3.54)")
+        field("shaft_stiffness", "N.m/rad", "shaft stiffness S (motor side, to ground)")
+        field("voltage_limit", "V", "supply voltage limit (0: none)",
+              [0.0 if mo.voltage_limit is None else mo.voltage_limit for mo in motors])
+
+        fu = info.force_units
+        self.add_output("current", size=nt, unit="A", initial="calculated", elementwise=True,
+                        depends_on=["voltage", "theta_dot"], description=[f"armature current of {x}" for x in m])
+        self.add_output("torque", size=nt, unit=fu, initial="calculated", elementwise=True,
+                        depends_on=["voltage", "theta", "theta_dot"],
+                        description=[f"joint-side torque of {x} (rotor inertia excluded)" for x in m])
+        self.add_output("torque_speed_derivative", size=nt, unit=[f"{u}.s/{a}" for u, a in zip(fu, tu)],
+                        initial="calculated", description=[f"d torque / d theta_dot of {x}" for x in m])
+        self.add_output("torque_angle_derivative", size=nt, unit=[f"{u}/{a}" for u, a in zip(fu, tu)],
+                        initial="calculated", description=[f"d torque / d theta of {x}" for x in m])
+        self.add_state("_current", np.zeros(nt))  # armature currents (used where L > 0)
+        self.add_state("_h", STEP)  # the last communication step (for the L > 0 torque law)
+        self.add_constant("_bank", None)  # MotorBank, rebuilt from the parameters at initialization
+
+    def validate_parameters(self):
+        self.require_positive("resistance", "torque_constant", "gear_ratio")
+        self.require_nonnegative("back_emf_constant", "damping", "inductance", "shaft_stiffness", "voltage_limit")
+        self._bank = MotorBank(
+            DCMotor(inertia=0.0, damping=d, resistance=r, torque_constant=kt, back_emf_constant=kv, gear_ratio=n,
+                    inductance=ll, shaft_stiffness=s, voltage_limit=None if lim == 0 else lim, name=f"motor {j + 1}")
+            for j, (d, r, kt, kv, n, ll, s, lim) in enumerate(zip(
+                self.damping, self.resistance, self.torque_constant, self.back_emf_constant, self.gear_ratio,
+                self.inductance, self.shaft_stiffness, self.voltage_limit)))
+
+    def initialize(self):
+        bank = self._bank
+        self._current[:] = bank.current(self.voltage, self.theta_dot, bank.initial_state(self.voltage, self.theta_dot))
+        self._h = STEP
+
+    def step(self, t, h):
+        self._current[:] = rt.advance_currents(self._bank, self._current, self.voltage, self.theta_dot, h)
+        self._h = h
+
+    def update_outputs(self):
+        bank = self._bank
+        state = self._current[bank.inductive]
+        self.current[:] = bank.current(self.voltage, self.theta_dot, state)
+        self.torque[:] = bank.torque(self.voltage, self.theta, self.theta_dot, state)
+        self.torque_speed_derivative[:] = bank.torque_speed_derivative(interval=self._h)
+        self.torque_angle_derivative[:] = bank.torque_angle_derivative()

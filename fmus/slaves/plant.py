@@ -1,0 +1,183 @@
+"""``<Robot>Plant``: the compliant arm of one preset, with the motors' rotor inertia, as an FMI 2.0 CS FMU.
+
+Equations: report eqs 3.47-3.51 / 3.59 with q = [theta; beta] (plant.dynamics, any of its kernels)::
+
+    I*(q) q_dd + f(q, q_d) + [0; K beta] = [tau; 0],     I* includes the reflected rotor inertia J = N^2 J_m
+
+where tau is the joint-side torque the motors deliver; the motor side (armature current, back EMF, motor
+damping) lives in ``<Robot>Motors`` (fmus/slaves/motors.py). Outputs: theta, theta_dot, beta, beta_dot, the
+tool-point position and velocity (plant.kinematics).
+
+The motor/arm power bond (design §3.4) -- why the split does not change the physics
+----------------------------------------------------------------------------------------
+Folded into the arm (eq 3.59) a motor with L = 0 contributes tau = K_t u' - D theta_dot - K_c theta, with an
+electrical damping N^2 K_v K_t / R in D of up to 1.3e5 N m s/rad: against joint inertias of tens of
+kg m^2 it is a pole near -D/J, -970 to -6140 1/s for the presets, i.e. a time constant of 0.2-1 ms. Split
+naively (the motor FMU sends tau_k computed at theta_dot_k, the plant holds it over the step H) the exchange
+is the explicit Euler method on that pole: unstable as soon as H D / J > 2, which is 0.3-2 ms here, so a
+1 ms exchange diverges on the report's arms.
+
+Method: a linear torque law (design §3.4, option 1). At each communication point the motor FMU sends,
+besides the torque ``torque[j]`` at the step start, its derivatives ``torque_speed_derivative[j]``
+(d tau / d theta_dot) and ``torque_angle_derivative[j]`` (d tau / d theta), and the plant integrates
+
+    tau(theta, theta_dot) = torque_k + dtau/dtheta_dot (theta_dot - theta_dot_k)
+                                     + dtau/dtheta (theta - theta_k) + disturbance
+
+*inside* its step, as part of its own ODE, with its internal integrator (``integrator``: RK4 substeps of at
+most ``internal_step``, or the L-stable SDIRK2). The stiff electrical damping thus becomes a term of the
+plant's equations, handled at the plant's internal step, not at the communication step. For L = 0 the
+motor law is exactly linear in (theta, theta_dot) for a voltage held over the step: dtau/dtheta_dot =
+-N^2 (D_m + K_v K_t / R) and dtau/dtheta = -N^2 S, so the plant integrates *exactly* eq 3.59 with the
+voltage held over the step, whatever H: the split changes no physics, and co-simulation equals the
+monolithic integration of the same equations with the same internal method and step up to round-off
+(docs/motor-arm-coupling.md measures it for communication steps 0.1-10 ms; tests/fmus/test_catalog.py
+checks it). With L > 0 the motor sends the sensitivity of its end-of-step torque
+(plant.motors.MotorBank.torque_speed_derivative(interval=H)), which is no longer exact: the current lags the
+speed by L/R; the error is first order in H. The rotor inertia stays in the arm (``armature``), where the
+report puts it (Lambda1 = Lambda1' + J, eq 3.58).
+
+The inputs default to 0, so a plant without a motor FMU takes ``torque`` directly (the two-link presets'
+ideal direct-drive motors: torque = voltage, no damping, nothing stiff to couple).
+
+Parameters: initial state (``theta0``, ``beta0`` from plant.presets.initial_configuration, rates 0), the
+payload (mass, centre of mass, centroidal inertia; checked positive semidefinite), ``gravity``, the lumped
+spring stiffnesses in beta order (``stiffness``) or the links' ``EI`` (assumed modes), a ``stiffness_scale``
+on every spring, the ``armature`` N^2 J_m per joint, the integrator and its step and the dynamics kernel.
+Invalid values fail initialization with a message naming the parameter; so does an inertia matrix I*(q0)
+that is not positive definite. A step whose integration fails (non-finite state, Newton failure) is rolled
+back and reported as fmi2Discard (fmus/base.py quirk 1).
+"""
+from fmus.base import use_bundled_packages
+
+use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+
+import numpy as np
+from pythonfmu import DefaultExperiment
+
+from fmus import runtime as rt
+from fmus.base import FlexarmSlave
+from plant.dynamics import Dynamics
+from plant.errors import DescriptionError
+
+
+class ArmPlant(FlexarmSlave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        info = rt.robot_info(rt.robot_of(self))
+        self.add_constant("_info", info)
+        nt, nb = info.n_theta, info.n_beta
+        self.description = f"{info.prefix}Plant: arm of preset {info.name} ({nt} joints, {nb} vibratory coordinates)"
+        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=1e-3)
+        tu, bu, fu = list(info.theta_units), list(info.beta_units), info.force_units
+        joints = [info.joint(j) for j in range(nt)]
+
+        self.add_input("torque", size=nt, unit=fu, description=[
+            f"joint-side motor torque on {j} at the step start (linear torque law, design 3.4)" for j in joints])
+        self.add_input("torque_speed_derivative", size=nt, unit=[f"{u}.s/{a}" for u, a in zip(fu, tu)],
+                       description=[f"d torque / d theta_dot of {j} (0: torque held over the step)" for j in joints])
+        self.add_input("torque_angle_derivative", size=nt, unit=[f"{u}/{a}" for u, a in zip(fu, tu)],
+                       description=[f"d torque / d theta of {j} (motor shaft spring)" for j in joints])
+        self.add_input("disturbance", size=nt, unit=fu, description=[f"external torque on {j}" for j in joints])
+
+        q0 = info.q0
+        self.add_parameter("theta0", size=nt, unit=tu, start=q0[:nt], description=[f"initial angle of {j}" for j in joints])
+        self.add_parameter("theta_dot0", size=nt, unit=info.rate_units(tu), start=0.0,
+                           description=[f"initial speed of {j}" for j in joints])
+        if nb:
+            self.add_parameter("beta0", size=nb, unit=bu, start=q0[nt:],
+                               description=[f"initial deflection: {lab}" for lab in info.beta_labels])
+            self.add_parameter("beta_dot0", size=nb, unit=info.rate_units(bu), start=0.0,
+                               description=[f"initial deflection rate: {lab}" for lab in info.beta_labels])
+        rt.declare_payload(self, info, "payload", "payload (true plant)")
+        self.add_parameter("gravity", unit="m/s2", start=9.81, min=0.0,
+                           description="gravitational acceleration along the preset's vertical")
+        if info.slots:
+            self.add_parameter("stiffness", size=len(info.slots), unit=[s.stiffness_unit for s in info.slots],
+                               start=rt.default_stiffness(info),
+                               description=[f"stiffness of the {s.label} (beta[{k + 1}])" for k, s in enumerate(info.slots)])
+        if info.flexible:
+            self.add_parameter("EI", unit="N.m2", start=rt.default_EI(info),
+                               description="flexural rigidity EI of the assumed-mode links")
+        if nb:
+            self.add_parameter("stiffness_scale", unit="1", start=1.0,
+                               description="factor on every spring (rigid-limit studies)")
+        self.add_parameter("armature", size=nt, unit="kg.m2",
+                           start=[float(m.reflected_inertia) for m in info.desc.motors] if info.has_motors else 0.0,
+                           description=[f"reflected rotor inertia N^2 J_m on {j}" for j in joints])
+        self.add_parameter("integrator", unit="1", start=0.0, min=0.0, max=len(rt.INTEGRATORS) - 1,
+                           description="internal integrator: " + rt.codes_text(rt.INTEGRATORS))
+        self.add_parameter("internal_step", unit="s", start=rt.DEFAULT_INTERNAL_STEP[info.name],
+                           description="largest internal integration step (each doStep uses equal substeps)")
+        self.add_parameter("backend", unit="1", start=0.0, min=0.0, max=len(rt.BACKENDS) - 1,
+                           description="dynamics kernel: " + rt.codes_text(rt.BACKENDS)
+                                       + " (auto: Pinocchio when installed, else lagrange)")
+
+        self.add_output("theta", size=nt, unit=tu, initial="calculated", description=[f"angle of {j}" for j in joints])
+        self.add_output("theta_dot", size=nt, unit=info.rate_units(tu), initial="calculated",
+                        description=[f"speed of {j}" for j in joints])
+        if nb:
+            self.add_output("beta", size=nb, unit=bu, initial="calculated",
+                            description=[f"deflection: {lab}" for lab in info.beta_labels])
+            self.add_output("beta_dot", size=nb, unit=info.rate_units(bu), initial="calculated",
+                            description=[f"deflection rate: {lab}" for lab in info.beta_labels])
+        self.add_output("tip_position", size=3, unit="m", initial="calculated",
+                        description=[f"tool point {ax} in the base frame" for ax in "xyz"])
+        self.add_output("tip_velocity", size=3, unit="m/s", initial="calculated",
+                        description=[f"tool point velocity {ax} in the base frame" for ax in "xyz"])
+
+        self.add_state("_x", np.zeros(2 * info.nq))  # [theta; beta; theta_dot; beta_dot]
+        self.add_constant("_arm", None)  # rt.CoupledArm, rebuilt from the parameters at initialization
+
+    def validate_parameters(self):
+        info = self._info
+        self.require_nonnegative("payload_mass", "armature")
+        rt.require_psd(self, "payload_inertia")
+        if info.slots:
+            self.require_positive("stiffness")
+        if info.flexible:
+            self.require_positive("EI")
+        if info.n_beta:
+            self.require_positive("stiffness_scale")
+        self.require_positive("internal_step")
+        method = rt.code(self.integrator, "integrator", rt.INTEGRATORS)
+        backend = rt.code(self.backend, "backend", rt.BACKENDS)
+        try:
+            desc = rt.plant_description(
+                info, gravity=self.gravity, payload_mass=self.payload_mass, payload_com=self.payload_com,
+                payload_inertia=self.payload_inertia, stiffness=getattr(self, "stiffness", ()),
+                stiffness_scale=getattr(self, "stiffness_scale", 1.0), EI=getattr(self, "EI", None),
+                armature=self.armature)
+        except DescriptionError as exc:
+            raise ValueError(f"the parameters give no valid robot: {exc}") from None
+        dyn = Dynamics(desc, backend=backend)
+        q0 = self._initial_state()[:info.nq]
+        eig = np.linalg.eigvalsh(dyn.mass_matrix(q0))
+        if not eig[0] > 1e-12 * eig[-1]:
+            raise ValueError(f"the inertia matrix I*(q0) is not positive definite (smallest eigenvalue "
+                             f"{eig[0]:.3g}): check armature, payload_* and the initial pose")
+        self._arm = rt.CoupledArm(dyn, method, self.internal_step)
+
+    def _initial_state(self) -> np.ndarray:
+        nb = self._info.n_beta
+        parts = [self.theta0, self.beta0 if nb else [], self.theta_dot0, self.beta_dot0 if nb else []]
+        return np.concatenate([np.asarray(p, dtype=float) for p in parts])
+
+    def initialize(self):
+        self._x[:] = self._initial_state()
+        self._publish()
+
+    def step(self, t, h):
+        self._x[:] = self._arm.advance(t, self._x, h, self.torque, self.torque_speed_derivative,
+                                       self.torque_angle_derivative, self.disturbance)
+        self._publish()
+
+    def _publish(self):
+        nt, nq = self._info.n_theta, self._info.nq
+        x = self._x
+        self.theta[:], self.theta_dot[:] = x[:nt], x[nq:nq + nt]
+        if nq > nt:
+            self.beta[:], self.beta_dot[:] = x[nt:nq], x[nq + nt:]
+        p, v = self._arm.tip(x[:nq], x[nq:])
+        self.tip_position[:], self.tip_velocity[:] = p, v
+

@@ -1,0 +1,54 @@
+"""``<Robot>Trajectory``: the report's / paper's rest-to-rest quintic reference (report eq 5.70, paper eq 28).
+
+theta_r(t) = theta_r0 + delta f(t / t_f), f = 6 tau^5 - 15 tau^4 + 10 tau^3, held at its end points outside
+[0, t_f] (controllers.trajectory.Quintic); start values from the preset's printed table (Table 5.4, 6.6,
+6.10 or the paper's Table 2). The outputs after ``do_step(t, h)`` are the reference at t + h.
+"""
+from fmus.base import use_bundled_packages
+
+use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+
+from pythonfmu import DefaultExperiment
+
+from controllers.trajectory import Quintic, table_trajectory
+from fmus import runtime as rt
+from fmus.base import FlexarmSlave
+
+
+class QuinticTrajectory(FlexarmSlave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        info = rt.robot_info(rt.robot_of(self))
+        nt = info.n_theta
+        table = rt.TRAJECTORY_TABLE[info.name]
+        quintic, _ = table_trajectory(table)
+        self.description = f"{info.prefix}Trajectory: quintic reference of table '{table}' for preset {info.name}"
+        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=quintic.t_final, step_size=0.01)
+        tu = list(info.theta_units)
+        j = [f"joint {k + 1}" for k in range(nt)]
+        self.add_parameter("theta_r0", size=nt, unit=tu, start=quintic.theta_r0,
+                           description=[f"start of the reference of {x}" for x in j])
+        self.add_parameter("delta", size=nt, unit=tu, start=quintic.delta,
+                           description=[f"displacement of the reference of {x}" for x in j])
+        self.add_parameter("tf", size=nt, unit="s", start=quintic.tf,
+                           description=[f"duration of the motion of {x}" for x in j])
+        self.add_output("theta_ref", size=nt, unit=tu, initial="calculated",
+                        description=[f"reference angle of {x}" for x in j])
+        self.add_output("theta_ref_dot", size=nt, unit=info.rate_units(tu), initial="calculated",
+                        description=[f"reference speed of {x}" for x in j])
+        self.add_output("theta_ref_ddot", size=nt, unit=[u + "/s2" for u in tu], initial="calculated",
+                        description=[f"reference acceleration of {x}" for x in j])
+        self.add_constant("_quintic", None)  # rebuilt from the parameters at initialization
+
+    def validate_parameters(self):
+        self.require_positive("tf")
+        self._quintic = Quintic.from_deltas(self.theta_r0, self.delta, self.tf)
+
+    def initialize(self):
+        self._publish(self._current_time)
+
+    def step(self, t, h):
+        self._publish(t + h)
+
+    def _publish(self, t):
+        self.theta_ref[:], self.theta_ref_dot[:], self.theta_ref_ddot[:] = self._quintic.evaluate(t)
