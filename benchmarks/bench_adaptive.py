@@ -12,12 +12,21 @@ collection off, on states taken from a short closed-loop run (so the estimator i
 * ``sampled step``: ``Controller.step`` over 1 ms (mode B, FMU use: on_sample, output, RK4 of the states);
 * ``plant forward dynamics``: the true plant's forward dynamics, for scale (ratios printed beside).
 
-    python benchmarks/bench_adaptive.py [--json PATH] [--blocks N] [--block-ms MS]
+``--baseline DIR`` times a second implementation in the same run: DIR is a copy of the ``controllers``
+package (e.g. the previous version, ``git show``-ed or copied to /tmp), imported under another name. The two
+are timed in alternating blocks, so load from other jobs on the machine hits both alike; the ratio
+current / baseline is printed beside. ``--backend`` chooses the kernels of the current controller's model
+terms (``auto``: Pinocchio when installed, ``lagrange``: the numpy path).
+
+    python benchmarks/bench_adaptive.py [--json PATH] [--blocks N] [--block-ms MS] [--baseline DIR]
+                                        [--backend auto|pinocchio|lagrange]
 """
 from __future__ import annotations
 
 import argparse
 import gc
+import importlib
+import importlib.util
 import json
 import platform
 import statistics
@@ -29,7 +38,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from controllers.adaptive import ch6_controller  # noqa: E402
+import controllers.adaptive as current_adaptive  # noqa: E402
 from controllers.base import Measurement, Reference  # noqa: E402
 from controllers.trajectory import table_trajectory  # noqa: E402
 from plant.dynamics import Dynamics  # noqa: E402
@@ -67,9 +76,65 @@ def per_call_us(fn, blocks: int = 15, block_ms: float = 40.0) -> float:
     return statistics.median(samples)
 
 
+def _calibrate(fn, block_ms: float) -> int:
+    fn()
+    n = 1
+    while True:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        dt = time.perf_counter() - t0
+        if dt > block_ms * 1e-3 / 4 or n > 1 << 22:
+            break
+        n *= 2
+    return max(1, int(n * (block_ms * 1e-3) / max(dt, 1e-9)))
+
+
+def per_call_us_interleaved(fns: dict, blocks: int = 15, block_ms: float = 40.0) -> dict:
+    """:func:`per_call_us` of several functions, their blocks alternating (fair under a varying load)."""
+    ns = {k: _calibrate(f, block_ms) for k, f in fns.items()}
+    samples: dict = {k: [] for k in fns}
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(blocks):
+            for k, fn in fns.items():
+                n = ns[k]
+                t0 = time.perf_counter()
+                for _ in range(n):
+                    fn()
+                samples[k].append((time.perf_counter() - t0) / n * 1e6)
+    finally:
+        if gc_was:
+            gc.enable()
+    return {k: statistics.median(v) for k, v in samples.items()}
+
+
+def load_baseline(path: Path):
+    """The ``adaptive`` module of a copy of the controllers package at ``path`` (imported as
+    ``controllers_baseline``, its relative imports resolved inside the copy)."""
+    path = Path(path).resolve()
+    init = path / "__init__.py"
+    if not init.is_file():
+        raise SystemExit(f"--baseline {path}: not a package directory (no __init__.py)")
+    name = "controllers_baseline"
+    spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[str(path)])
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return importlib.import_module(f"{name}.adaptive")
+
+
+def _drop_caches(ctrl) -> None:
+    """Forget every cached evaluation and model term (works for old and new implementations)."""
+    for attr in ("_terms_cache", "_eval_cache", "_prep_last"):
+        if hasattr(ctrl, attr):
+            setattr(ctrl, attr, None)
+
+
 def recorded_states(t_end: float = 0.06, h: float = 1e-3):
     """(t, z) samples of a short closed loop of the §6.4.6 baseline (plant state then controller state)."""
-    ctrl = ch6_controller(ROBOT)
+    ctrl = current_adaptive.ch6_controller(ROBOT)
     plant = Dynamics(preset(ROBOT))
     quintic, theta0 = table_trajectory(ROBOT)
     nt, nb, n = plant.nt, plant.nb, plant.nq
@@ -95,13 +160,8 @@ def recorded_states(t_end: float = 0.06, h: float = 1e-3):
     return out[steps // 2:], plant, quintic
 
 
-def bench(blocks: int, block_ms: float) -> dict:
-    samples, plant, quintic = recorded_states()
-    nt, nb, n = plant.nt, plant.nb, plant.nq
-    cases = []
-    for t, z in samples:
-        m = Measurement.from_state(z[:2 * n], nt, nb)
-        cases.append((t, z[2 * n:].copy(), m, Reference(*quintic.evaluate(t)), z[:n].copy(), z[n:2 * n].copy()))
+def _figures(module, cases, plant, options: dict) -> dict:
+    """The timed functions of one implementation (``module``: an ``adaptive`` module)."""
     it = {"i": 0}
 
     def nxt():
@@ -109,14 +169,15 @@ def bench(blocks: int, block_ms: float) -> dict:
         it["i"] = (it["i"] + 1) % len(cases)
         return cases[it["i"]]
 
-    cont = ch6_controller(ROBOT)
-    held = ch6_controller(ROBOT, model_update_interval=0.01)
+    cont = module.ch6_controller(ROBOT, **options)
+    held = module.ch6_controller(ROBOT, model_update_interval=0.01, **options)
+    sampled = module.ch6_controller(ROBOT, **options)
     t0, xc0, m0, r0, _, _ = cases[0]
     held.on_sample(t0, xc0, m0, r0)
 
     def f_continuous():
         t, xc, m, r, _, _ = nxt()
-        cont._terms_cache = None
+        _drop_caches(cont)
         cont.output(t, xc, m, r)
         cont.derivative(t, xc, m, r)
 
@@ -132,40 +193,59 @@ def bench(blocks: int, block_ms: float) -> dict:
     def f_refresh():
         t, xc, m, r, _, _ = nxt()
         held._hold = None
-        held._terms_cache = None
+        _drop_caches(held)
         held.on_sample(t, xc, m, r)
-
-    sampled = ch6_controller(ROBOT)
 
     def f_step():
         t, xc, m, r, _, _ = nxt()
         sampled.xc = xc.copy()
-        sampled._terms_cache = None
+        _drop_caches(sampled)
         sampled.step(t, 1e-3, m, r)
 
+    return {"continuous": f_continuous, "model_terms": f_terms, "held_step": f_held, "hold_refresh": f_refresh,
+            "sampled_step": f_step}
+
+
+def bench(blocks: int, block_ms: float, baseline=None, backend: str = "auto") -> dict:
+    samples, plant, quintic = recorded_states()
+    nt, nb, n = plant.nt, plant.nb, plant.nq
+    cases = []
+    for t, z in samples:
+        m = Measurement.from_state(z[:2 * n], nt, nb)
+        cases.append((t, z[2 * n:].copy(), m, Reference(*quintic.evaluate(t)), z[:n].copy(), z[n:2 * n].copy()))
+    impls = {"current": _figures(current_adaptive, cases, plant, {"backend": backend})}
+    if baseline is not None:
+        impls["baseline"] = _figures(baseline, cases, plant, {})
+    it = {"i": 0}
     volt = np.ones(nt)
 
     def f_plant():
-        _, _, _, _, q, qd = nxt()
+        it["i"] = (it["i"] + 1) % len(cases)
+        _, _, _, _, q, qd = cases[it["i"]]
         plant.forward_dynamics(q, qd, voltage=volt)
 
-    figures = {
-        "continuous": per_call_us(f_continuous, blocks, block_ms),
-        "model_terms": per_call_us(f_terms, blocks, block_ms),
-        "held_step": per_call_us(f_held, blocks, block_ms),
-        "hold_refresh": per_call_us(f_refresh, blocks, block_ms),
-        "sampled_step": per_call_us(f_step, blocks, block_ms),
-        "plant_forward_dynamics": per_call_us(f_plant, blocks, block_ms),
-    }
-    pf = figures["plant_forward_dynamics"]
-    # One 10 s study at 1 ms with RK4: 4 controller evaluations per step, continuous or held.
-    study = {
-        "continuous_10s_controller_s": 4e4 * figures["continuous"] * 1e-6,
-        "held_100Hz_10s_controller_s": (4e4 * figures["held_step"] + 1e3 * figures["hold_refresh"]) * 1e-6,
-    }
-    return {"robot": ROBOT, "us_per_call": figures, "ratio_to_plant": {k: v / pf for k, v in figures.items()},
-            "study_estimates": study, "python": platform.python_version(), "numpy": np.__version__,
-            "machine": platform.machine()}
+    results = {name: {} for name in impls}
+    for key in impls["current"]:
+        timed = per_call_us_interleaved({name: figs[key] for name, figs in impls.items()}, blocks, block_ms)
+        for name, us in timed.items():
+            results[name][key] = us
+    pf = per_call_us(f_plant, blocks, block_ms)
+    out = {"robot": ROBOT, "python": platform.python_version(), "numpy": np.__version__,
+           "machine": platform.machine(), "backend": backend}
+    for name, figures in results.items():
+        figures["plant_forward_dynamics"] = pf
+        # One 10 s study at 1 ms with RK4: 4 controller evaluations per step, continuous or held.
+        study = {
+            "continuous_10s_controller_s": 4e4 * figures["continuous"] * 1e-6,
+            "held_100Hz_10s_controller_s": (4e4 * figures["held_step"] + 1e3 * figures["hold_refresh"]) * 1e-6,
+        }
+        block = {"us_per_call": figures, "ratio_to_plant": {k: v / pf for k, v in figures.items()},
+                 "study_estimates": study}
+        if name == "current":
+            out.update(block)
+        else:
+            out[name] = block
+    return out
 
 
 LABELS = {
@@ -178,14 +258,36 @@ LABELS = {
 }
 
 
+#: Targets of the speed work (quiet machine), microseconds per call.
+TARGETS = {"continuous": 300.0, "sampled_step": 250.0}
+
+
 def print_table(res: dict) -> None:
-    print(f"adaptive controller on {res['robot']}: microseconds per call (median of blocks)")
+    base = res.get("baseline")
+    print(f"adaptive controller on {res['robot']}: microseconds per call (median of blocks; model terms: "
+          f"backend {res['backend']!r})")
+    head = f"  {'':<42s} {'current':>10s}"
+    if base:
+        head += f" {'baseline':>10s} {'ratio':>7s}"
+    print(head + f" {'x plant':>8s} {'target':>7s}")
     for key, label in LABELS.items():
         us = res["us_per_call"][key]
-        print(f"  {label:<42s} {us:9.1f} us   {res['ratio_to_plant'][key]:6.2f} x plant")
+        row = f"  {label:<42s} {us:7.1f} us"
+        if base:
+            b = base["us_per_call"][key]
+            row += f" {b:7.1f} us {us / b:7.2f}" if key != "plant_forward_dynamics" else f" {'':>10s} {'':>7s}"
+        row += f" {res['ratio_to_plant'][key]:8.2f}"
+        if key in TARGETS:
+            row += f" {'<=':>3s}{TARGETS[key]:4.0f}"
+        print(row)
     s = res["study_estimates"]
-    print(f"  controller share of a 10 s / 1 ms RK4 study: continuous {s['continuous_10s_controller_s']:.1f} s, "
-          f"100 Hz hold {s['held_100Hz_10s_controller_s']:.1f} s")
+    line = (f"  controller share of a 10 s / 1 ms RK4 study: continuous {s['continuous_10s_controller_s']:.1f} s, "
+            f"100 Hz hold {s['held_100Hz_10s_controller_s']:.1f} s")
+    if base:
+        sb = base["study_estimates"]
+        line += (f" (baseline {sb['continuous_10s_controller_s']:.1f} s, "
+                 f"{sb['held_100Hz_10s_controller_s']:.1f} s)")
+    print(line)
 
 
 def main(argv=None) -> int:
@@ -193,8 +295,12 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="write the figures to this JSON file")
     ap.add_argument("--blocks", type=int, default=15, help="timing blocks per figure (median taken)")
     ap.add_argument("--block-ms", type=float, default=40.0, help="target length of one timing block")
+    ap.add_argument("--baseline", type=Path, help="a copy of the controllers package to time in the same run")
+    ap.add_argument("--backend", default="auto", choices=("auto", "pinocchio", "lagrange"),
+                    help="kernels of the current controller's model terms")
     args = ap.parse_args(argv)
-    res = bench(args.blocks, args.block_ms)
+    baseline = load_baseline(args.baseline) if args.baseline else None
+    res = bench(args.blocks, args.block_ms, baseline, args.backend)
     print_table(res)
     if args.json:
         args.json.write_text(json.dumps(res, indent=2))

@@ -8,14 +8,22 @@ plant derivative costs), the model evaluation alone (``mass_matrix`` + ``nonline
 model that is available is timed (``lagrange``, ``rnea``, ``pinocchio``).
 
 Timing: the median over ``--blocks`` blocks of the mean per call within a block, each block at least
-``--block-ms`` long, garbage collection off. States are random near the Table 5.4 start pose.
+``--block-ms`` long, garbage collection off. States are random near the Table 5.4 start pose; the calls
+cycle through ``STATES`` of them, so nothing computed for one call can serve the next.
+
+``--baseline DIR`` times a second implementation in the same run (DIR: a copy of the ``controllers``
+package, e.g. the previous version copied to /tmp), its blocks alternating with the current one's so that
+load from other jobs hits both alike; the ratio current / baseline is printed beside.
 
     python benchmarks/bench_controllers_ch5.py [--json PATH] [--blocks N] [--block-ms MS] [--backends a,b]
+                                               [--baseline DIR]
 """
 from __future__ import annotations
 
 import argparse
 import gc
+import importlib
+import importlib.util
 import json
 import platform
 import statistics
@@ -28,14 +36,17 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from controllers.base import Measurement, Reference  # noqa: E402
-from controllers.lyapunov import t3776_case_controller  # noqa: E402
+import controllers.lyapunov as current_lyapunov  # noqa: E402
 from controllers.trajectory import table_trajectory  # noqa: E402
 from plant.dynamics import Dynamics, available_backends  # noqa: E402
 from plant.presets import preset  # noqa: E402
 
 
-def _time(fn, blocks: int, block_ms: float) -> float:
-    """Median over blocks of the mean microseconds per call."""
+STATES = 16
+TARGET_UPDATE_US = 60.0  # the Pinocchio-backend target of the speed work (quiet machine)
+
+
+def _calls_per_block(fn, block_ms: float) -> int:
     fn()  # warm-up
     n = 1
     while True:  # calls per block so a block lasts >= block_ms
@@ -43,50 +54,104 @@ def _time(fn, blocks: int, block_ms: float) -> float:
         for _ in range(n):
             fn()
         if (time.perf_counter() - t0) * 1e3 >= block_ms:
-            break
+            return n
         n *= 2
-    per_call = []
+
+
+def _time_interleaved(fns: dict, blocks: int, block_ms: float) -> dict:
+    """Median over blocks of the mean microseconds per call, the functions' blocks alternating."""
+    ns = {k: _calls_per_block(f, block_ms) for k, f in fns.items()}
+    per_call: dict = {k: [] for k in fns}
     gc_was = gc.isenabled()
     gc.disable()
     try:
         for _ in range(blocks):
-            t0 = time.perf_counter()
-            for _ in range(n):
-                fn()
-            per_call.append((time.perf_counter() - t0) / n * 1e6)
+            for k, fn in fns.items():
+                n = ns[k]
+                t0 = time.perf_counter()
+                for _ in range(n):
+                    fn()
+                per_call[k].append((time.perf_counter() - t0) / n * 1e6)
     finally:
         if gc_was:
             gc.enable()
-    return statistics.median(per_call)
+    return {k: statistics.median(v) for k, v in per_call.items()}
 
 
-def run(backends, blocks: int, block_ms: float) -> dict:
+def _time(fn, blocks: int, block_ms: float) -> float:
+    """Median over blocks of the mean microseconds per call."""
+    return _time_interleaved({"f": fn}, blocks, block_ms)["f"]
+
+
+def load_baseline(path: Path):
+    """The ``lyapunov`` module of a copy of the controllers package at ``path`` (imported as
+    ``controllers_baseline``, its relative imports resolved inside the copy)."""
+    path = Path(path).resolve()
+    init = path / "__init__.py"
+    if not init.is_file():
+        raise SystemExit(f"--baseline {path}: not a package directory (no __init__.py)")
+    name = "controllers_baseline"
+    spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[str(path)])
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return importlib.import_module(f"{name}.lyapunov")
+
+
+def _states(count: int):
     quintic, theta0 = table_trajectory("t3776")
     rng = np.random.default_rng(0)
-    t = 1.0
-    r = Reference(*quintic.evaluate(t))
-    m = Measurement(theta0 + rng.normal(scale=0.02, size=6), rng.normal(scale=0.05, size=6),
-                    rng.normal(scale=1e-3, size=7), rng.normal(scale=1e-2, size=7))
-    q = np.concatenate([m.theta, m.beta])
-    qd = np.concatenate([m.theta_dot, m.beta_dot])
-    results = {}
+    out = []
+    for _ in range(count):
+        t = float(rng.uniform(0.5, 4.5))
+        r = Reference(*quintic.evaluate(t))
+        m = Measurement(theta0 + rng.normal(scale=0.02, size=6), rng.normal(scale=0.05, size=6),
+                        rng.normal(scale=1e-3, size=7), rng.normal(scale=1e-2, size=7))
+        xc = rng.normal(scale=1e-3, size=13)
+        out.append((t, xc, m, r, np.concatenate([m.theta, m.beta]), np.concatenate([m.theta_dot, m.beta_dot])))
+    return out
+
+
+def _cycle(states, fn):
+    it = {"i": 0}
+
+    def call():
+        it["i"] = (it["i"] + 1) % len(states)
+        return fn(*states[it["i"]])
+    return call
+
+
+def run(backends, blocks: int, block_ms: float, baseline=None) -> dict:
+    states = _states(STATES)
+    impls = {"current": current_lyapunov}
+    if baseline is not None:
+        impls["baseline"] = baseline
+    results: dict = {name: {} for name in impls}
     for be in backends:
-        ctrl = t3776_case_controller(2, backend=be)
-        xc = rng.normal(scale=1e-3, size=ctrl.n_states)
+        ctrls = {name: mod.t3776_case_controller(2, backend=be) for name, mod in impls.items()}
         plant = Dynamics(preset("t3776-case2", payload_mass=91.0), backend=be)
-        volts = ctrl.output(t, xc, m, r).voltage
-        update = _time(lambda: ctrl.output(t, xc, m, r), blocks, block_ms)
-        model = _time(lambda: (ctrl.dyn.mass_matrix(q), ctrl.dyn.nonlinear_effects(q, qd)), blocks, block_ms)
-        step = _time(lambda: ctrl.step(t, 1e-4, m, r), blocks, block_ms)
-        fd = _time(lambda: plant.forward_dynamics(q, qd, voltage=volts), blocks, block_ms)
-        results[be] = {
-            "update_us": update,
-            "model_eval_us": model,
-            "sampled_step_us": step,
-            "plant_forward_dynamics_us": fd,
-            "update_over_forward_dynamics": update / fd,
-            "model_share_of_update": model / update,
-        }
+        volts = [ctrls["current"].output(t, xc, m, r).voltage for t, xc, m, r, _, _ in states]
+        iv = {"i": 0}
+
+        def fd(t, xc, m, r, q, qd):
+            iv["i"] = (iv["i"] + 1) % len(volts)
+            plant.forward_dynamics(q, qd, voltage=volts[iv["i"]])
+
+        figures = {}
+        for key, make in (
+                ("update_us", lambda c: lambda t, xc, m, r, q, qd: c.output(t, xc, m, r)),
+                ("model_eval_us", lambda c: lambda t, xc, m, r, q, qd: (c.dyn.mass_matrix(q),
+                                                                       c.dyn.nonlinear_effects(q, qd))),
+                ("sampled_step_us", lambda c: lambda t, xc, m, r, q, qd: c.step(t, 1e-4, m, r))):
+            timed = _time_interleaved({name: _cycle(states, make(c)) for name, c in ctrls.items()}, blocks, block_ms)
+            for name, us in timed.items():
+                figures.setdefault(name, {})[key] = us
+        fd_us = _time(_cycle(states, fd), blocks, block_ms)
+        for name, r in figures.items():
+            r["plant_forward_dynamics_us"] = fd_us
+            r["update_over_forward_dynamics"] = r["update_us"] / fd_us
+            r["model_share_of_update"] = r["model_eval_us"] / r["update_us"]
+            results[name][be] = r
     return results
 
 
@@ -97,22 +162,36 @@ def main(argv=None) -> int:
     ap.add_argument("--block-ms", type=float, default=100.0)
     ap.add_argument("--backends", default=",".join(available_backends()),
                     help=f"comma-separated dynamics backends (available: {', '.join(available_backends())})")
+    ap.add_argument("--baseline", type=Path, help="a copy of the controllers package to time in the same run")
     args = ap.parse_args(argv)
     backends = [b for b in args.backends.split(",") if b]
     unknown = sorted(set(backends) - set(available_backends()))
     if unknown:
         ap.error(f"unknown or unavailable backend(s) {unknown}; available: {list(available_backends())}")
-    res = run(backends, args.blocks, args.block_ms)
+    baseline = load_baseline(args.baseline) if args.baseline else None
+    allres = run(backends, args.blocks, args.block_ms, baseline)
+    res, base = allres["current"], allres.get("baseline")
     print("Modified Lyapunov law (eq 5.46), t3776-case2 (13 coordinates, C* = 0), per call:")
-    print(f"{'backend':<10} {'update us':>10} {'model us':>10} {'step us':>10} {'plant fd us':>12} "
-          f"{'update/fd':>10}")
+    head = f"{'backend':<10} {'update us':>10} {'model us':>10} {'step us':>10} {'plant fd us':>12} {'update/fd':>10}"
+    if base:
+        head += f" {'base upd us':>12} {'base step us':>13} {'upd ratio':>10} {'step ratio':>11}"
+    print(head)
     for be, r in res.items():
-        print(f"{be:<10} {r['update_us']:10.1f} {r['model_eval_us']:10.1f} {r['sampled_step_us']:10.1f} "
-              f"{r['plant_forward_dynamics_us']:12.1f} {r['update_over_forward_dynamics']:10.2f}")
+        row = (f"{be:<10} {r['update_us']:10.1f} {r['model_eval_us']:10.1f} {r['sampled_step_us']:10.1f} "
+               f"{r['plant_forward_dynamics_us']:12.1f} {r['update_over_forward_dynamics']:10.2f}")
+        if base:
+            b = base[be]
+            row += (f" {b['update_us']:12.1f} {b['sampled_step_us']:13.1f} {r['update_us'] / b['update_us']:10.2f}"
+                    f" {r['sampled_step_us'] / b['sampled_step_us']:11.2f}")
+        print(row)
+    if "pinocchio" in res:
+        print(f"target (pinocchio update, quiet machine): <= {TARGET_UPDATE_US:.0f} us")
     if args.json:
         out = {"benchmark": "controllers_ch5", "robot": "t3776-case2", "law": "lyapunov-modified",
                "python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
-               "blocks": args.blocks, "block_ms": args.block_ms, "results": res}
+               "blocks": args.blocks, "block_ms": args.block_ms, "states": STATES, "results": res}
+        if base:
+            out["baseline"] = base
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(out, indent=2))
         print(f"wrote {args.json}")

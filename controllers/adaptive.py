@@ -58,8 +58,8 @@ from plant.presets import CH6_PAYLOAD_TRUE, preset
 
 from .base import ControlOutput, Controller, Measurement, Parameter, Reference
 from .design import diag_gains
-from .estimation import InformationLS, TerminationRule
-from .regressor import N_PARAMS, ArmTerms, IntegratedRegressor, spatial_inertia
+from .estimation import InformationLS, TerminationRule, _inv_f64, _solve1_f64
+from .regressor import _B_MAP, N_PARAMS, ArmTerms, IntegratedRegressor, spatial_inertia  # noqa: F401
 
 __all__ = ["CH6_INITIAL", "Evaluation", "AdaptiveController", "ch6_controller", "ch6_defaults"]
 
@@ -115,6 +115,15 @@ class _Hold:
     U: np.ndarray
 
 
+class _Prepared:
+    """What the law computes from the measurement and reference alone (``key``: their bytes) and, once
+    attached (``S``), from them and the model terms in use; shared by every evaluation at the same (m, r):
+    the output and the four RK4 stages of ``Controller.step``, or an output/derivative pair."""
+
+    __slots__ = ("key", "q", "qd", "q_ref", "qd_ref", "dq", "qdd_d", "e0", "passive", "pbn", "fresh", "S",
+                 "Z1", "h0", "E", "KTs", "W", "dx0", "dx0_frozen")
+
+
 def _vector(value, n: int, field_name: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 2:
@@ -143,7 +152,9 @@ class AdaptiveController(Controller):
     names: Kp multiplies the velocity error in qdd_d). ``rho`` > 0, ``alpha1`` (default rho, F2),
     ``sigma`` >= 0, ``R0`` (scalar, diagonal or matrix), ``a0`` initial estimate (10), ``adaptive``,
     ``model_update_interval`` (s, 0 = continuous), ``termination`` (a TerminationRule or None),
-    ``u3_guard`` ((rad/s)^2), ``voltage_limit`` (V, None = none as in Ch. 6).
+    ``u3_guard`` ((rad/s)^2), ``voltage_limit`` (V, None = none as in Ch. 6), ``backend``: the kernels of
+    the known-arm and payload terms (:class:`controllers.regressor.IntegratedRegressor`; "auto": Pinocchio
+    when installed and the arm is lumped, else "lagrange"; the same terms to round-off).
 
     Continuous states (``derivative``): the integrals int(q - q_r) (n), the estimator [eta; R^-1] (110),
     the Z0/U running integrals Xi (n x 10) and xi (n); plus discrete entries changed only by ``on_sample``
@@ -155,8 +166,8 @@ class AdaptiveController(Controller):
     def __init__(self, known: RobotDescription | Dynamics, *, Kp, KI, rho: float, alpha1: float | None = None,
                  sigma: float = 0.0, R0=1e3, a0=None, adaptive: bool = True,
                  model_update_interval: float = 0.0, termination: TerminationRule | None = None,
-                 u3_guard: float = 1e-12, voltage_limit=None):
-        self.ireg = IntegratedRegressor(known)
+                 u3_guard: float = 1e-12, voltage_limit=None, backend: str = "auto"):
+        self.ireg = IntegratedRegressor(known, backend=backend)
         self.reg = self.ireg.payload
         self.dynamics = self.ireg.dynamics
         model = self.ireg.model
@@ -195,6 +206,19 @@ class AdaptiveController(Controller):
         self._hold: _Hold | None = None
         self._terms_cache: tuple | None = None
         self._eval_cache: tuple | None = None
+        self._drop_prepared()
+        self._step_m = self._step_r = self._step_eval = None
+        sl = self._sl
+        p = N_PARAMS
+        self._i_est = sl["est"].start
+        self._sl_eta = slice(self._i_est, self._i_est + p)
+        self._sl_lam = slice(self._i_est + p, self._i_est + p + p * p)
+        self._i_flag0 = sl["flags"].start
+        self._c_alpha = self.alpha1 / self.rho
+        self._sl_ie, self._sl_Xi, self._sl_xi = sl["ie"], sl["Xi"], sl["xi"]
+        self._sl_xit = slice(sl["xi"].start, sl["xi"].start + nt)
+        self._zeros_b = np.zeros(nb)
+        self._last_lam = None
         Kt = model.Kt if model.description.has_actuators else None
         super().__init__(nt, nb, Kt=Kt, voltage_limit=voltage_limit)
         self.parameters = {
@@ -232,15 +256,42 @@ class AdaptiveController(Controller):
         self._hold = None
         self._terms_cache = None
         self._eval_cache = None
+        self._drop_prepared()
 
-    def output(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> ControlOutput:
-        ev = self.evaluate(t, xc, m, r)
-        return ControlOutput(u=ev.u, voltage=ev.voltage, info={
-            "guard_active": ev.guard_active, "estimating": ev.estimating, "a_hat": ev.a_hat,
-            "trace_R": self.trace_R(xc), "e": ev.e})
+    def _drop_prepared(self) -> None:
+        self._prep_last: _Prepared | None = None  # value-keyed (see _prepared)
+        self._prep_step: _Prepared | None = None  # the one of the step in progress
+        self._const_cache: tuple | None = None  # (terms, [Jbd; -Mdot/2], BK, KTs, Mdot qd - f)
+        self._hold_products: tuple | None = None  # (hold, Z0, U, Z0'Z0, Z0'U)
+
+    def prepare(self, m: Measurement | None, r: Reference | None) -> None:
+        """Within ``step`` the measurement and reference are held: everything computed from them (targets,
+        model terms, Z1, ...) serves the output and all four RK4 stages, found by object identity."""
+        self._step_m, self._step_r, self._prep_step = m, r, None
+        self._step_eval = None  # (xc, t, evaluation) of the step's output: its RK4 stage k1
 
     def derivative(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
+        if m is self._step_m and r is self._step_r and m is not None:
+            # Inside step: k1 is the output's point (same array, served by the output's evaluation); the
+            # other stages are new points nothing else asks about, so no Evaluation is built or cached for
+            # them (the same law from fewer intermediates, round-off apart).
+            se = self._step_eval
+            if se is not None and se[0] is xc and se[1] == t and se[2].derivative is not None:
+                return se[2].derivative
+            xc = np.asarray(xc, dtype=float)
+            return self._evaluate(t, xc, self._prepared(m, r), True, full=False)
         return self.evaluate(t, xc, m, r, with_derivative=True).derivative
+
+    def output(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> ControlOutput:
+        # with the derivative: the RK4 stage k1 of ``step`` (or a monolithic integrator's derivative call at
+        # the same point) is then served by the evaluation cache
+        self._last_lam = None
+        ev = self.evaluate(t, xc, m, r, with_derivative=True)
+        Lam = self._last_lam  # InformationLS.unpack of this xc when evaluated just now
+        trace_R = self.trace_R(xc) if Lam is None else float(_inv_f64(Lam).trace())  # InformationLS.trace_R
+        return ControlOutput(u=ev.u, voltage=ev.voltage, info={
+            "guard_active": ev.guard_active, "estimating": ev.estimating, "a_hat": ev.a_hat,
+            "trace_R": trace_R, "e": ev.e})
 
     def on_sample(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
         """Discrete events at a sample: initial momentum (first sample), parameter-hold refresh (every
@@ -248,7 +299,8 @@ class AdaptiveController(Controller):
         xc = np.array(xc, dtype=float)
         sl = self._sl
         flags = xc[sl["flags"]]
-        q, qd = self._q(m)
+        p = self._prepared(m, r)
+        q, qd = p.q, p.qd
         if not flags[1]:
             # Z0(t0) = U(t0) = 0: subtract the initial momenta (zero for the report's start from rest).
             terms = self._fresh_terms(q, qd)
@@ -279,11 +331,12 @@ class AdaptiveController(Controller):
                 np.concatenate([np.asarray(m.theta_dot, float), np.asarray(m.beta_dot, float)]))
 
     def _fresh_terms(self, q: np.ndarray, qd: np.ndarray) -> ArmTerms:
+        key = (q.tobytes(), qd.tobytes())  # bytes: equal bytes give the same terms (cheaper than array_equal)
         c = self._terms_cache
-        if c is not None and np.array_equal(c[0], q) and np.array_equal(c[1], qd):
-            return c[2]
+        if c is not None and c[0] == key:
+            return c[1]
         terms = self.ireg.terms(q, qd)
-        self._terms_cache = (q.copy(), qd.copy(), terms)
+        self._terms_cache = (key, terms)
         return terms
 
     def _refresh_hold(self, t: float, xc: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
@@ -296,73 +349,174 @@ class AdaptiveController(Controller):
                  with_derivative: bool = False) -> Evaluation:
         """All intermediates of the law at (t, xc, m, r); cached for the output/derivative pair."""
         xc = np.asarray(xc, dtype=float)
-        q, qd = self._q(m)
-        key = (t, xc.tobytes(), q.tobytes(), qd.tobytes(), np.asarray(r.theta, float).tobytes(),
-               np.asarray(r.theta_dot, float).tobytes(), np.asarray(r.theta_ddot, float).tobytes())
+        p = self._prepared(m, r)
+        key = (t, xc.tobytes(), p.key)
         c = self._eval_cache
         if c is not None and c[0] == key and (c[1].derivative is not None or not with_derivative):
-            return c[1]
-        ev = self._evaluate(t, xc, q, qd, r, with_derivative)
-        self._eval_cache = (key, ev)
+            ev = c[1]
+        else:
+            ev = self._evaluate(t, xc, p, with_derivative)
+            self._eval_cache = (key, ev)
+        if m is self._step_m and r is self._step_r:
+            self._step_eval = (xc, t, ev)
         return ev
 
-    def _evaluate(self, t, xc, q, qd, r, with_derivative) -> Evaluation:
-        sl, n, nt = self._sl, self.nq, self.n_theta
-        q_ref = np.zeros(n)
-        qd_ref = np.zeros(n)
-        qdd_ref = np.zeros(n)
-        q_ref[:nt], qd_ref[:nt], qdd_ref[:nt] = r.theta, r.theta_dot, r.theta_ddot  # beta_r = 0
-        dq, dqd = q - q_ref, qd - qd_ref
-        qdd_d = qdd_ref - self.kp * dqd - self.ki * dq  # 6.71-6.72
-        e = dqd + self.kp * dq + self.ki * xc[sl["ie"]]  # 6.73
-        estimating = bool(xc[sl["flags"]][0])
-        Xi = xc[sl["Xi"]].reshape(n, N_PARAMS)
-        xi = xc[sl["xi"]]
-        if self.model_update_interval > 0:
+    # The evaluation is split by what it depends on. From (m, r) alone (:meth:`_prepared`): q, qd, the
+    # targets qdd_d, e minus its integral part, the passive forces. From (m, r) and the model terms S in use
+    # (:meth:`_attach`): Z1 = Y0 + [I_i* qdd_d], M_k qdd_d + f_k (+ passive on theta), the stacked matrices of
+    # the products with e and a_hat. Per evaluation only what depends on the controller state remains.
+    def _prepared(self, m: Measurement, r: Reference) -> _Prepared:
+        if m is self._step_m and r is self._step_r and self._prep_step is not None:
+            return self._prep_step  # the step in progress holds m and r
+        qq = np.concatenate((np.asarray(m.theta, float), np.asarray(m.beta, float),
+                             np.asarray(m.theta_dot, float), np.asarray(m.beta_dot, float)))
+        thr = np.asarray(r.theta, float)
+        thdr = np.asarray(r.theta_dot, float)
+        thddr = np.asarray(r.theta_ddot, float)
+        key = (qq.tobytes(), thr.tobytes(), thdr.tobytes(), thddr.tobytes())
+        p = self._prep_last
+        if p is None or p.key != key:
+            n, nt = self.nq, self.n_theta
+            if qq.shape != (2 * n,):
+                raise ValueError(f"measurement: expected {nt} theta and {n - nt} beta values and their rates")
+            p = _Prepared()
+            p.key, p.q, p.qd = key, qq[:n], qq[n:]
+            zb = self._zeros_b
+            if thr.shape != (nt,) or thdr.shape != (nt,) or thddr.shape != (nt,):  # scalars: broadcast
+                thr, thdr, thddr = (np.broadcast_to(x, (nt,)) for x in (thr, thdr, thddr))
+            q_ref = np.concatenate((thr, zb))  # beta_r = 0
+            qd_ref = np.concatenate((thdr, zb))
+            qdd_ref = np.concatenate((thddr, zb))
+            dq, dqd = p.q - q_ref, p.qd - qd_ref
+            p.q_ref, p.qd_ref, p.dq = q_ref, qd_ref, dq
+            p.qdd_d = qdd_ref - self.kp * dqd - self.ki * dq  # 6.71-6.72
+            p.e0 = dqd + self.kp * dq  # 6.73 without KI int(q - q_r)
+            p.passive = self.ireg.passive_map @ qq  # fresh: D theta_d + Kc theta, K beta (+ D_s beta_d)
+            p.pbn = -p.passive[nt:]
+            p.fresh = p.S = None
+            self._prep_last = p
+        if m is self._step_m and r is self._step_r:
+            self._prep_step = p
+        return p
+
+    def _terms_constants(self, S: ArmTerms) -> tuple:
+        c = self._const_cache
+        if c is None or c[0] is not S:
+            kin = S.kin
+            n = self.nq
+            K = np.concatenate((kin.Jb, kin.Jbd))  # (12, n): [Jb e; Jbd e] = K e
+            # [B(Jb e); B(Jbd e)] (12 x 10) = reshape(BK e), B(v) = [PHI_i v]: Phi(a) v = B(v) a
+            BK = (_B_MAP @ K.reshape(2, 6, n)).reshape(12 * N_PARAMS, n)
+            KTs = np.ascontiguousarray(np.concatenate((kin.Jbd, kin.Jb)).T)  # [Jbd' Jb']
+            c = self._const_cache = (S, np.concatenate((kin.Jbd, -0.5 * S.Mdot)), BK, KTs, S.Mdot_qd - S.f)
+        return c
+
+    def _attach(self, p: _Prepared, S: ArmTerms) -> None:
+        nt = self.n_theta
+        _, KM, BK, KTs, mdq_f = self._terms_constants(S)
+        Z1 = S.Y0 + self.reg.acceleration_matrix(S.kin, p.qdd_d)  # 6.80: Y(q, qd, qdd_d)
+        h0 = S.M @ p.qdd_d + S.f
+        h0[:nt] += p.passive[:nt]
+        p.E = np.concatenate((KM, Z1.T, BK))  # E e = [Jbd e; -Mdot_k e/2; Z1' e; vec B(Jb e); vec B(Jbd e)]
+        p.W = np.concatenate((Z1, -0.5 * KTs), axis=1)  # W [a; Phi Jb e; Phi Jbd e] = Z1 a - Mdot_u e / 2
+        p.Z1, p.h0, p.KTs, p.S = Z1, h0, KTs, S
+        # derivative templates: [ie' = q - q_r; eta' (per stage); Lam' (per stage); Xi' (the integrand,
+        # possibly held); xi' = [u; 0] + c0 (6.135), u per stage; flags and termination: 0]
+        dx0 = np.zeros(self._n_states)
+        dx0[self._sl_ie] = p.dq
+        p.dx0_frozen = None  # not estimating: only the integral of the error moves (made when needed)
+        dx0[self._sl_Xi] = S.integrand.ravel()
+        dx0[self._sl_xi] = mdq_f - p.passive
+        p.dx0 = dx0
+
+    def _evaluate(self, t, xc, p: _Prepared, with_derivative, full: bool = True):
+        """The law at (t, xc) on the prepared (m, r): an Evaluation, or (``full=False``, only together with
+        ``with_derivative``) just the state derivative, from fewer intermediates (the same law, round-off
+        apart). Arrays that depend on (m, r) only (q, qdd_d, Z1, passive...) are shared by the evaluations at
+        the same (m, r), as the model terms always were: treat them as read-only."""
+        n, nt = self.nq, self.n_theta
+        e = p.e0 + self.ki * xc[self._sl_ie]  # 6.73
+        estimating = bool(xc[self._i_flag0])
+        held = self.model_update_interval > 0
+        if held:
             if self._hold is None:  # output before any on_sample: hold the present state
-                self._refresh_hold(t, xc, q, qd)
-            hold = self._hold
-            S, Z0, U = hold.terms, hold.Z0, hold.U
+                self._refresh_hold(t, xc, p.q, p.qd)
+            S = self._hold.terms
         else:
-            S = self._fresh_terms(q, qd)
-            Z0 = U = None
-        passive = self.ireg.passive(q, qd)  # fresh: D theta_d + Kc theta, K beta (+ D_s beta_d)
-        Lam, eta = self.ls.unpack(xc[sl["est"]])
-        a_hat = self.ls.estimate(Lam, eta)
-        kin = S.kin
-        Z1 = S.Y0 + self.reg.acceleration_part(kin, qdd_d)  # 6.80: Y(q, qd, qdd_d)
-        h = S.M @ qdd_d + S.f + Z1 @ a_hat
-        h[:nt] += passive[:nt]
-        Phi = spatial_inertia(a_hat)
-        Md_e = S.Mdot @ e + kin.Jbd.T @ (Phi @ (kin.Jb @ e)) + kin.Jb.T @ (Phi @ (kin.Jbd @ e))
-        u1, S1 = h[:nt], h[nt:]
-        S2 = 0.5 * Md_e[nt:]
+            S = p.fresh
+            if S is None:
+                S = p.fresh = self._fresh_terms(p.q, p.qd)
+        if p.S is not S:
+            self._attach(p, S)
+        Lam = xc[self._sl_lam].reshape(N_PARAMS, N_PARAMS)
+        Lam = 0.5 * (Lam + Lam.T)  # InformationLS.unpack
+        self._last_lam = Lam
+        eta = xc[self._sl_eta]
+        a_hat = _solve1_f64(Lam, eta)  # InformationLS.estimate (np.linalg.solve, bitwise)
+        le = p.E @ e  # [Jbd e; -Mdot_k e/2; Z1' e; vec B(Jb e); vec B(Jbd e)]
+        o = 16 + n
+        BB = le[o:].reshape(12, N_PARAMS)
+        pv = BB @ a_hat  # [Phi Jb e; Phi Jbd e]: Phi(a) v = B(v) a
         e_t, e_b = e[:nt], e[nt:]
-        gamma1 = float(e_b @ (-passive[nt:] - S1 + S2) + (self.alpha1 / self.rho) * (e @ e))  # 6.103
         ee = float(e_t @ e_t)
         guard = ee <= self.u3_guard
-        u3 = np.zeros(nt) if guard else -gamma1 * e_t / ee  # 6.105 with the divide-by-zero guard
-        u2 = u3 - 0.5 * Md_e[:nt]  # 6.94
-        u = u1 + u2
+        if full:
+            h = p.h0 + p.Z1 @ a_hat  # M_k qdd_d + f_k + Z1 a_hat (+ passive on theta)
+            # (Mdot_k + Mdot_u(a_hat)) e with Mdot_u = Jbd' Phi Jb + Jb' Phi Jbd (6.92)
+            Md_e = -2.0 * le[6:6 + n] + p.KTs @ pv
+            u1, S1 = h[:nt], h[nt:]
+            S2 = 0.5 * Md_e[nt:]
+            gamma1 = float(e_b @ (p.pbn - S1 + S2)) + self._c_alpha * float(e @ e)  # 6.103
+            u3 = np.zeros(nt) if guard else (-gamma1 / ee) * e_t  # 6.105 with the divide-by-zero guard
+            u2 = u3 - 0.5 * Md_e[:nt]  # 6.94
+            u = u1 + u2
+        else:  # u1 + u2 = q1_theta + u3, S1 - S2 = q1_beta with q1 = h - Md_e / 2
+            q1 = p.h0 + le[6:6 + n] + p.W @ np.concatenate((a_hat, pv))
+            gamma1 = float(e_b @ (p.pbn - q1[nt:])) + self._c_alpha * float(e @ e)
+            u = q1[:nt] if guard else q1[:nt] + (-gamma1 / ee) * e_t
         voltage = self.to_voltage(u)
         u_applied = u if (voltage is None or self.voltage_limit is None) else self.Kt * voltage
-        ev = Evaluation(t, q, qd, q_ref, qd_ref, qdd_d, e, a_hat, u1, u2, u3, u, voltage, u_applied, S1, S2,
-                        gamma1, guard, Z1, passive, S, estimating)
-        if Z0 is None:
-            Z0, U = self.ireg.outputs(S, Xi, xi)
-        ev.Z0, ev.U = Z0, U
+        if held:
+            hold = self._hold
+            Z0, U = hold.Z0, hold.U
+        else:
+            Z0 = S.momentum + xc[self._sl_Xi].reshape(n, N_PARAMS)  # IntegratedRegressor.outputs
+            U = xc[self._sl_xi] - S.Mqd
+        dx = None
         if with_derivative:
-            dx = np.zeros(self._n_states)
-            dx[sl["ie"]] = dq
             if estimating:
-                Z2 = self.reg.z2(kin, e)  # 6.89
-                extra = self.rho * (0.5 * Z2 - Z1.T @ e)  # the rho terms of 6.98
-                dLam, deta = self.ls.rates(Lam, eta, Z0, U, extra)
-                dx[sl["est"]] = self.ls.pack(dLam, deta)
-                dXi, dxi = self.ireg.rates(S, u_applied, passive)
-                dx[sl["Xi"]] = dXi.ravel()
-                dx[sl["xi"]] = dxi
-                ev.Z2, ev.extra = Z2, extra
+                hZ2 = le[:6] @ BB[:6]  # Z2 / 2 = (Jbd e)' [PHI_i Jb e] (6.89)
+                extra = self.rho * (hZ2 - le[6 + n:o])  # the rho terms of 6.98
+                dx = p.dx0.copy()
+                deta = dx[self._sl_eta]
+                dLam = dx[self._sl_lam].reshape(N_PARAMS, N_PARAMS)
+                if held:
+                    hp = self._hold_products
+                    if hp is None or hp[0] is not hold or hp[1] is not Z0 or hp[2] is not U:
+                        hp = self._hold_products = (hold, Z0, U, Z0.T @ Z0, Z0.T @ U)
+                    dLam[:] = hp[3]
+                    np.add(hp[4], extra, out=deta)
+                else:
+                    np.matmul(Z0.T, Z0, out=dLam)  # Lam' = Z0'Z0 - sigma Lam (InformationLS.rates)
+                    np.matmul(Z0.T, U, out=deta)
+                    deta += extra
+                if self.sigma:
+                    dLam -= self.sigma * Lam
+                    deta -= self.sigma * eta
+                dxi = dx[self._sl_xit]
+                dxi += u_applied  # xi' = [u; 0] + c0
+            else:
+                if p.dx0_frozen is None:
+                    p.dx0_frozen = np.zeros(self._n_states)
+                    p.dx0_frozen[self._sl_ie] = p.dq
+                dx = p.dx0_frozen.copy()
+            if not full:
+                return dx
+        ev = Evaluation(t, p.q, p.qd, p.q_ref, p.qd_ref, p.qdd_d, e, a_hat, u1, u2, u3, u, voltage, u_applied,
+                        S1, S2, gamma1, guard, p.Z1, p.passive, S, estimating, Z0, U)
+        if dx is not None:
+            if estimating:
+                ev.Z2, ev.extra = 2.0 * hZ2, extra
             ev.derivative = dx
         return ev
 
@@ -424,6 +578,7 @@ class AdaptiveController(Controller):
         self._hold = copy.deepcopy(state.get("hold"))
         self._terms_cache = None
         self._eval_cache = None
+        self._drop_prepared()
 
 
 # ------------------------------------------------------------------------------------------ factory
@@ -450,7 +605,7 @@ def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool 
                    model_update_interval: float = 0.0, rho: float | None = None, R0=None, terminate=None,
                    alpha1: float | None = None, sigma: float = 0.0, u3_guard: float = 1e-12,
                    poles_nominal=(-3.0, -4.0), poles_vibratory=(-1.0, -2.0), voltage_limit=None,
-                   **preset_options) -> AdaptiveController:
+                   backend: str = "auto", **preset_options) -> AdaptiveController:
     """The Ch. 6 controller on a preset's known arm (the preset with ``payload="none"``).
 
     Defaults (``None``) follow the appendix of adaptive-ch6.md: with ``model_update_interval == 0`` the
@@ -459,7 +614,8 @@ def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool 
     poles (-3, -4) nominal and (-1, -2) vibratory (L4239: K_p = 7, K_I = 12 and 3, 2).
     ``initial``: "zero" (Table 6.11), "over" (Table 6.12) or 10 values; None: "zero" when adaptive, "over"
     when not (the §6.7 non-adaptive run). ``terminate``: None (default), False, True (the §6.6 rule), a
-    per-step threshold or a TerminationRule. Further keyword options go to the preset.
+    per-step threshold or a TerminationRule. ``backend``: kernels of the model terms (AdaptiveController).
+    Further keyword options go to the preset.
     """
     if "payload" in preset_options:
         raise ValueError("preset option 'payload' is fixed: the controller's known model has no payload")
@@ -481,7 +637,7 @@ def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool 
     return AdaptiveController(known, Kp=gains.Kp, KI=gains.KI, rho=rho, alpha1=alpha1, sigma=sigma, R0=R0,
                               a0=a0, adaptive=adaptive, model_update_interval=model_update_interval,
                               termination=_termination(terminate), u3_guard=u3_guard,
-                              voltage_limit=voltage_limit)
+                              voltage_limit=voltage_limit, backend=backend)
 
 
 #: The true payload of Table 6.11 (re-exported for scenarios: the plant's payload, eq 6.14 order).

@@ -91,6 +91,17 @@ class Controller:
     def on_sample(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
         return xc
 
+    def prepare(self, m: Measurement | None, r: Reference | None) -> None:
+        """Hook of :meth:`step`: called with the measurement and reference the step holds before its
+        evaluations (on_sample, output, the four RK4 stages) and with ``(None, None)`` after them.
+
+        Whatever a law computes from (m, r) alone (model terms at the measured state, targets) is the same in
+        all of them, so it may be computed once per step, recognised by object identity (``m is ...``). The
+        default does nothing. ``output``/``derivative`` must stay correct when called outside a step (the
+        monolithic reference, where m changes at every stage): what is kept must be keyed on the objects
+        passed in, and dropped on ``prepare(None, None)``.
+        """
+
     # ------------------------------------------------------------------------------- helpers
     def reset(self) -> None:
         self.xc = self.initial_state()
@@ -112,16 +123,20 @@ class Controller:
     def step(self, t: float, h: float, m: Measurement, r: Reference) -> ControlOutput:
         """Sampled use: fire the discrete events at t, take the output at t, then advance xc to t + h
         with the measurement and reference held (RK4 on the controller states only)."""
-        self.xc = self.on_sample(t, self.xc, m, r)
-        out = self.output(t, self.xc, m, r)
-        if self.n_states:
-            f = lambda tt, x: self.derivative(tt, x, m, r)  # noqa: E731
-            x = self.xc
-            k1 = f(t, x)
-            k2 = f(t + h / 2, x + h / 2 * k1)
-            k3 = f(t + h / 2, x + h / 2 * k2)
-            k4 = f(t + h, x + h * k3)
-            self.xc = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.prepare(m, r)
+        try:
+            self.xc = self.on_sample(t, self.xc, m, r)
+            out = self.output(t, self.xc, m, r)
+            if self.n_states:
+                f = lambda tt, x: self.derivative(tt, x, m, r)  # noqa: E731
+                x = self.xc
+                k1 = f(t, x)
+                k2 = f(t + h / 2, x + h / 2 * k1)
+                k3 = f(t + h / 2, x + h / 2 * k2)
+                k4 = f(t + h, x + h * k3)
+                self.xc = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        finally:
+            self.prepare(None, None)
         return out
 
     def get_state(self) -> dict:

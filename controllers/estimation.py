@@ -50,6 +50,64 @@ __all__ = [
 ]
 
 
+# ------------------------------------------------------------------------------- small dense linear algebra
+# np.linalg.inv / solve spend ~5 us per call in argument checks around a sub-microsecond LAPACK call on the
+# 6x6..13x13 matrices of the controllers. These call the same gufuncs under the same error state, so the
+# results are bitwise those of numpy (and a singular matrix still raises LinAlgError); anything but a float64
+# square matrix (and a float64 right-hand side) goes through numpy itself.
+try:  # numpy >= 1.8 keeps its LAPACK gufuncs here (private; the fallback keeps working without them)
+    from numpy.linalg import _umath_linalg as _gufuncs
+
+    _GU_INV, _GU_SOLVE1, _GU_SOLVE = _gufuncs.inv, _gufuncs.solve1, _gufuncs.solve
+except (ImportError, AttributeError):  # pragma: no cover - exotic numpy builds
+    _GU_INV = _GU_SOLVE1 = _GU_SOLVE = None
+
+_F64 = np.dtype(np.float64)
+
+
+def _raise_singular(err, flag):
+    raise np.linalg.LinAlgError("Singular matrix")
+
+
+def _square_f64(a) -> bool:
+    return (type(a) is np.ndarray and a.dtype == _F64 and a.ndim == 2 and a.shape[0] == a.shape[1]
+            and a.shape[0] > 0)
+
+
+def _inv_f64(a: np.ndarray) -> np.ndarray:
+    """:func:`fast_inv` for a known float64 square ndarray (no argument checks)."""
+    if _GU_INV is None:  # pragma: no cover
+        return np.linalg.inv(a)
+    with np.errstate(call=_raise_singular, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        return _GU_INV(a, signature="d->d")
+
+
+def _solve1_f64(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`fast_solve` for a known float64 square ndarray and float64 vector (no argument checks)."""
+    if _GU_SOLVE1 is None:  # pragma: no cover
+        return np.linalg.solve(a, b)
+    with np.errstate(call=_raise_singular, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        return _GU_SOLVE1(a, b, signature="dd->d")
+
+
+def fast_inv(a: np.ndarray) -> np.ndarray:
+    """``np.linalg.inv(a)``, bitwise, without numpy's per-call overhead for a float64 square matrix."""
+    if _GU_INV is None or not _square_f64(a):
+        return np.linalg.inv(a)
+    with np.errstate(call=_raise_singular, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        return _GU_INV(a, signature="d->d")
+
+
+def fast_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.linalg.solve(a, b)``, bitwise, without numpy's per-call overhead (float64, b of 1 or 2 dims)."""
+    if (_GU_SOLVE is None or not _square_f64(a) or type(b) is not np.ndarray or b.dtype != _F64
+            or b.ndim not in (1, 2) or b.shape[0] != a.shape[0]):
+        return np.linalg.solve(a, b)
+    gufunc = _GU_SOLVE1 if b.ndim == 1 else _GU_SOLVE
+    with np.errstate(call=_raise_singular, invalid="call", over="ignore", divide="ignore", under="ignore"):
+        return gufunc(a, b, signature="dd->d")
+
+
 # ---------------------------------------------------------------------------------- the report's forms
 def information_rate(Lam: np.ndarray, Z0: np.ndarray, sigma: float = 0.0) -> np.ndarray:
     """d(R^-1)/dt = Z0'Z0 - sigma R^-1 (6.47)."""
@@ -85,7 +143,7 @@ def ls_lyapunov_rate(a_tilde: np.ndarray, Lam: np.ndarray, Z0: np.ndarray, sigma
 def closed_form_error(Lam_t: np.ndarray, Lam_0: np.ndarray, a_tilde_0: np.ndarray, t: float,
                       sigma: float = 0.0) -> np.ndarray:
     """a_tilde(t) = e^{-sigma t} R(t) R^-1(0) a_tilde(0) (6.56; 6.58 for sigma = 0)."""
-    return math.exp(-sigma * t) * np.linalg.solve(Lam_t, Lam_0 @ a_tilde_0)
+    return math.exp(-sigma * t) * fast_solve(np.asarray(Lam_t, dtype=float), Lam_0 @ a_tilde_0)
 
 
 # ---------------------------------------------------------------------------------- information form
@@ -147,18 +205,18 @@ class InformationLS:
     @staticmethod
     def estimate(Lam: np.ndarray, eta: np.ndarray) -> np.ndarray:
         """a_hat = Lam^-1 eta."""
-        return np.linalg.solve(Lam, eta)
+        return fast_solve(Lam, eta)
 
     @staticmethod
     def covariance(Lam: np.ndarray) -> np.ndarray:
         """R = Lam^-1."""
-        R = np.linalg.inv(Lam)
+        R = fast_inv(Lam)
         return 0.5 * (R + R.T)
 
     @staticmethod
     def trace_R(Lam: np.ndarray) -> float:
         """trace(R), the report's excitation indicator (Figs 6.4(t), 6.6(z), 6.7(z))."""
-        return float(np.trace(np.linalg.inv(Lam)))
+        return float(np.trace(fast_inv(Lam)))
 
     # ------------------------------------------------------------------------------------- dynamics
     def rates(self, Lam: np.ndarray, eta: np.ndarray, Z0: np.ndarray, U: np.ndarray,
@@ -180,8 +238,8 @@ class InformationLS:
         """da_hat/dt = Lam^-1 (eta' - Lam' a_hat) from the state and its derivative (equals 6.50/6.98)."""
         Lam, eta = self.unpack(x)
         dLam, deta = self.unpack(dx)
-        a = np.linalg.solve(Lam, eta)
-        return np.linalg.solve(Lam, deta - dLam @ a)
+        a = fast_solve(Lam, eta)
+        return fast_solve(Lam, deta - dLam @ a)
 
     def discrete_step(self, x: np.ndarray, Z0: np.ndarray, U: np.ndarray, dt: float,
                       extra: np.ndarray | None = None) -> np.ndarray:

@@ -57,6 +57,7 @@ from plant.description import RobotDescription
 from .base import Controller, ControlOutput, Measurement, Parameter, Reference
 from .ctc import make_dynamics
 from .design import diag_gains, lyapunov_p
+from .estimation import _inv_f64
 
 __all__ = [
     "LyapunovError",
@@ -182,6 +183,8 @@ class _Ch5Controller(Controller):
         # Eq 5.43 needs diagonal gains and Q, and checks Routh-Hurwitz (Kp Kv - KI > 0) and Q > 0.
         self.P = lyapunov_p(self.kp, self.kv, self.ki, (qd[:n], qd[n:2 * n], qd[2 * n:]))
         self.BtP = self.P[n:2 * n, :].copy()  # B' P = [P2', P4, P5] (eq 5.34)
+        # [Kp; Kv; KI] rows: (G3 * e.reshape(3, n)) summed over rows is Kp e1 + Kv e2 + KI e3, in that order
+        self._G3 = np.stack((self.kp, self.kv, self.ki))
         if not (np.isfinite(threshold) and threshold >= 0.0):
             raise ValueError(f"threshold: expected a finite number >= 0, got {threshold!r}")
         self.threshold = float(threshold)
@@ -190,6 +193,17 @@ class _Ch5Controller(Controller):
         self.guard_count = 0
         Kt = self.dyn.model.Kt.copy() if self.has_motors else None
         super().__init__(nt, nb, Kt=Kt, voltage_limit=voltage_limit)
+        # Model evaluation: the same kernel calls and arithmetic as Dynamics.mass_matrix, nonlinear_effects
+        # and passive_forces (bitwise), with one kinematics pass where the kernel offers it.
+        dyn, mdl = self.dyn, self.dyn.model
+        arm = np.zeros(n)
+        arm[:nt] = mdl.armature
+        self._arm_diag = np.diag(arm)
+        kern = getattr(dyn, "kernel", None)
+        self._model_path = ("kernel" if dyn.backend_name == "pinocchio" and hasattr(kern, "mass_and_nle") else
+                            "lagrange" if dyn.backend_name == "lagrange" else "facade")
+        self._K, self._Ds, self._Dm, self._Kc = mdl.K, mdl.structural_damping, mdl.Dm, mdl.Kc
+        self._step_m = self._step_r = self._step_de3 = None
 
     # --- contract
     @property
@@ -197,9 +211,21 @@ class _Ch5Controller(Controller):
         return self._n
 
     def derivative(self, t, xc, m: Measurement, r: Reference) -> np.ndarray:
+        if m is self._step_m and r is self._step_r and m is not None:  # inside step: m, r are held
+            if self._step_de3 is None:
+                self._step_de3 = self._e3_rate(m, r)
+            return self._step_de3
+        return self._e3_rate(m, r)
+
+    @staticmethod
+    def _e3_rate(m: Measurement, r: Reference) -> np.ndarray:
         e1 = np.concatenate([np.asarray(m.theta, dtype=float) - np.asarray(r.theta, dtype=float),
                              np.asarray(m.beta, dtype=float)])
         return -e1  # e3' = -e1 (eq 5.21)
+
+    def prepare(self, m: Measurement | None, r: Reference | None) -> None:
+        """Within ``step`` the four RK4 stages of e3' = -e1 share one evaluation (m, r are held)."""
+        self._step_m, self._step_r, self._step_de3 = m, r, None
 
     def reset(self) -> None:
         super().reset()
@@ -239,27 +265,41 @@ class _Ch5Controller(Controller):
 
     def model_terms(self, m: Measurement) -> _Model:
         """I*, f1, f2 + K beta, A1, A1^-1, C, A2 at the measured state (§9 steps 3-4)."""
-        nt = self.n_theta
         q = np.concatenate([np.asarray(m.theta, dtype=float), np.asarray(m.beta, dtype=float)])
         qd = np.concatenate([np.asarray(m.theta_dot, dtype=float), np.asarray(m.beta_dot, dtype=float)])
-        M = self.dyn.mass_matrix(q)  # Lambda1 includes J
-        f = self.dyn.nonlinear_effects(q, qd) + self.dyn.passive_forces(q, qd, motors=self.has_motors)
-        f1, f2K = f[:nt], f[nt:]
+        return self._model_terms(q, qd)
+
+    def _model_terms(self, q: np.ndarray, qd: np.ndarray) -> _Model:
+        nt = self.n_theta
+        path = self._model_path
+        if path == "kernel":  # Pinocchio: CRBA then RNEA, as mass_matrix then nonlinear_effects call them
+            M, f = self.dyn.kernel.mass_and_nle(q, qd)
+            M += self._arm_diag  # Lambda1 includes J
+        elif path == "lagrange":  # one kinematics pass for both (the same arithmetic as two calls)
+            M, f = self.dyn.mass_and_nonlinear_effects(q, qd)
+        else:
+            M = self.dyn.mass_matrix(q)
+            f = self.dyn.nonlinear_effects(q, qd)
+        # f + passive_forces(q, qd, motors) = [f1' + D theta' + Kc theta; f2 + K beta + D_s beta']
+        f1 = f[:nt] + (self._Dm * qd[:nt] + self._Kc * q[:nt]) if self.has_motors else f[:nt]
         L1, S, L2 = M[:nt, :nt], M[nt:, :nt], M[nt:, nt:]
         if self.n_beta:
-            L2inv = np.linalg.inv(L2)
+            f2K = f[nt:] + (self._K @ q[nt:] + self._Ds @ qd[nt:])
+            L2inv = _inv_f64(L2)
             L2inv_S = L2inv @ S
             A1inv = L1 - S.T @ L2inv_S
             A1inv = 0.5 * (A1inv + A1inv.T)
-            A1 = np.linalg.inv(A1inv)
+            A1 = _inv_f64(A1inv)
             A1 = 0.5 * (A1 + A1.T)
-            C = -L2inv_S @ A1
-            A2 = L2inv + L2inv_S @ A1 @ L2inv_S.T  # eq 4.7
+            P = L2inv_S @ A1
+            C = -P  # = (-L2inv_S) @ A1 exactly (rounding is symmetric under negation)
+            A2 = L2inv + P @ L2inv_S.T  # eq 4.7
             A2 = 0.5 * (A2 + A2.T)
             g2 = np.concatenate([C.T @ f2K, A2 @ f2K])
         else:
+            f2K = f[nt:]
             A1inv = L1.copy()
-            A1 = np.linalg.inv(L1)
+            A1 = _inv_f64(L1)
             C = np.zeros((0, nt))
             A2 = np.zeros((0, 0))
             g2 = np.zeros(nt)
@@ -332,16 +372,30 @@ class LyapunovModifiedController(_Ch5Controller):
 
     def evaluate(self, t, xc, m: Measurement, r: Reference) -> LyapunovTerms:
         """One pass of the §9 algorithm (no side effects)."""
-        nt, nb = self.n_theta, self.n_beta
-        e = self.error_vector(xc, m, r)  # step 1
-        u1, u2 = self.targets(e, r)  # step 2
-        mod = self.model_terms(m)  # steps 3-4
-        if self.c_star == "zero" or nb == 0:
+        return self._evaluate(t, xc, m, r)[0]
+
+    def _evaluate(self, t, xc, m: Measurement, r: Reference) -> tuple[LyapunovTerms, float]:
+        nt, nb, n = self.n_theta, self.n_beta, self._n
+        th, be = np.asarray(m.theta, dtype=float), np.asarray(m.beta, dtype=float)
+        thd, bed = np.asarray(m.theta_dot, dtype=float), np.asarray(m.beta_dot, dtype=float)
+        # step 1: e = [e1; e2; e3] (error_vector); step 2: u1, u2 (targets)
+        e = np.concatenate([th - np.asarray(r.theta, dtype=float), be, thd - np.asarray(r.theta_dot, dtype=float),
+                            bed, np.asarray(xc, dtype=float)])
+        acc = np.add.reduce(self._G3 * e.reshape(3, n), axis=0)  # = targets(e, r)
+        u1, u2 = np.asarray(r.theta_ddot, dtype=float) + acc[:nt], acc[nt:]
+        qq = np.concatenate([th, be, thd, bed])
+        mod = self._model_terms(qq[:n], qq[n:])  # steps 3-4
+        zero = self.c_star == "zero" or nb == 0
+        # step 5, eq 5.48 (5.49 for C+, 5.50 for C* = 0: the products with C* = 0 vanish exactly)
+        A1inv_u1 = mod.A1inv @ u1
+        if zero:
             Cs = np.zeros((nt, nb))
+            gamma = -mod.g2
+            gamma[nt:] += mod.C @ A1inv_u1 - u2
         else:
             Cs = self.right_inverse(mod.C, t)
-        # step 5, eq 5.48 (5.49 for C+, 5.50 for C* = 0)
-        gamma = np.concatenate([mod.A1 @ (Cs @ u2), mod.C @ (mod.A1inv @ u1) + mod.C @ (Cs @ u2) - u2]) - mod.g2
+            Cs_u2 = Cs @ u2
+            gamma = np.concatenate([mod.A1 @ Cs_u2, mod.C @ A1inv_u1 + mod.C @ Cs_u2 - u2]) - mod.g2
         # step 6, eq 5.55
         v = self.BtP @ e
         eta = mod.A1.T @ v[:nt] + mod.C.T @ v[nt:]
@@ -351,17 +405,17 @@ class LyapunovModifiedController(_Ch5Controller):
         guard = not eta_sq > self.eta_threshold
         u3 = np.zeros(nt) if guard else -(mu / eta_sq) * eta
         # step 8, eq 5.46
-        u = mod.f1 + mod.A1inv @ u1 + Cs @ u2 + u3
+        u = mod.f1 + A1inv_u1 + u3 if zero else mod.f1 + A1inv_u1 + Cs_u2 + u3
         return LyapunovTerms(e=e, u1=u1, u2=u2, model=mod, C_star=Cs, gamma=gamma, v=v, eta=eta, mu=mu,
-                             u3=u3, u=u, guard=guard)
+                             u3=u3, u=u, guard=guard), eta_sq
 
     def output(self, t, xc, m: Measurement, r: Reference) -> ControlOutput:
-        terms = self.evaluate(t, xc, m, r)
+        terms, eta_sq = self._evaluate(t, xc, m, r)
         if terms.guard:
             self.guard_count += 1
         # step 9: u' = Kt^-1 u, clipped in the bounded run
-        return self.finish(terms.u, guard=terms.guard, guard_count=self.guard_count,
-                           eta_sq=float(terms.eta @ terms.eta), mu=terms.mu, u3=terms.u3)
+        return self.finish(terms.u, guard=terms.guard, guard_count=self.guard_count, eta_sq=eta_sq, mu=terms.mu,
+                           u3=terms.u3)
 
     @staticmethod
     def s_matrix(terms: LyapunovTerms) -> np.ndarray:

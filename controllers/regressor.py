@@ -43,6 +43,11 @@ accelerations qd'TH qd, qd'RH qd), the Lagrange path forms TH_p, RH explicitly b
 :mod:`plant.kinematics` (models-ch2-4.md §1.4) and follows Table 6.1 term by term. The controller uses the
 Newton-Euler path and the equivalent spatial form M_u(a) = Jb' Phi(a) Jb, with Jb the payload-axes
 Jacobian [T'TG_p; T'RG] and Phi(a) the 6x6 spatial inertia about p, linear in a.
+
+Speed (the controller evaluates these at every sample): :meth:`IntegratedRegressor.terms` takes the known arm's
+I*, f, dI*/dt = C + C' and the payload frame's Jacobians from Pinocchio when available (one set of calls), and
+forms Y0, [I_i* qd] and the integrand together from one constant linear map (:meth:`PayloadRegressor.basis_terms`);
+the per-term methods above stay as the readable reference the tests compare against.
 """
 from __future__ import annotations
 
@@ -117,6 +122,49 @@ _PHI_FLAT = PHI_BASIS.reshape(N_PARAMS, 36)
 def spatial_inertia(a) -> np.ndarray:
     """Phi(a) = sum_i a_i PHI_i: the 6x6 spatial inertia about p in payload axes (twist [v_p; w])."""
     return (np.asarray(a, dtype=float) @ _PHI_FLAT).reshape(6, 6)
+
+
+def _linear_maps() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Constant maps of the payload blocks (exact: built by probing with unit vectors).
+
+    ``B_MAP`` (60 x 6): vec [PHI_1 v, ..., PHI_10 v] = B_MAP @ v (row-major 6 x 10, as basis_products).
+    ``R_MAP`` (60 x 15): vec R''(acc_g, w, wd) = R_MAP @ [acc_g; wd; vec(w w')], R'' of eq 6.13 (linear in
+    acc_g and wd, quadratic in w).
+    ``BLOCK_MAP`` (360 x 24): vec [[R'', B(vb), R'' - B(jq)], [0, 0, -B(vb)]] (12 x 30) from
+    [vb; jq; c; vec(w w')] with jq = Jbd qd, c = w x v + g (so acc_g = jq_v + c, wd = jq_w), such that
+    [Jb; Jbd]' times it is [Y0 | momentum | integrand].
+    """
+    b_map = np.ascontiguousarray(np.transpose(PHI_BASIS, (1, 0, 2)).reshape(6 * N_PARAMS, 6))
+    wr = PayloadRegressor.wrench_regressor
+    z = np.zeros(3)
+    E = np.eye(3)
+    r_map = np.zeros((6 * N_PARAMS, 15))
+    for j in range(3):
+        r_map[:, j] = wr(E[j], z, z).ravel()
+        r_map[:, 3 + j] = wr(z, z, E[j]).ravel()
+    quad = [wr(z, E[i], z).ravel() for i in range(3)]
+    for i in range(3):
+        r_map[:, 6 + 4 * i] = quad[i]
+        for j in range(i + 1, 3):
+            r_map[:, 6 + 3 * i + j] = wr(z, E[i] + E[j], z).ravel() - quad[i] - quad[j]
+    p = N_PARAMS
+    block = np.zeros((12, 3 * p, 27))
+    R3 = r_map.reshape(6, p, 15)
+    B3 = b_map.reshape(6, p, 6)
+    block[:6, :p, :15] = R3
+    block[:6, p:2 * p, 15:21] = B3
+    block[:6, 2 * p:, :15] = R3
+    block[:6, 2 * p:, 21:] = -B3
+    block[6:, 2 * p:, 15:21] = -B3
+    old = block.reshape(12 * 3 * p, 27)  # columns [acc_g; wd; vec(w w'); vb; jq]
+    new = np.zeros((12 * 3 * p, 24))  # columns [vb; jq; c; vec(w w')]
+    new[:, 0:6] = old[:, 15:21]
+    new[:, 6:12] = old[:, 21:27]
+    new[:, 6:9] += old[:, 0:3]
+    new[:, 12:15] = old[:, 0:3]
+    new[:, 9:12] += old[:, 3:6]
+    new[:, 15:24] = old[:, 6:15]
+    return b_map, r_map, new
 
 
 # ------------------------------------------------------------------------------------ parameter helpers
@@ -276,6 +324,72 @@ class PayloadRegressor:
         bias = np.r_[Tt @ aT, Tt @ aR]
         return PayloadKinematics(T, P, TG, RG, dTG, dRG, aT, aR, Jb, Jbd, vb, bias, Tt @ self.ghat)
 
+    def from_jacobians(self, T: np.ndarray, P: np.ndarray, Jb: np.ndarray, Jbd: np.ndarray, qd
+                       ) -> PayloadKinematics:
+        """Payload kinematics from the payload-axes Jacobian Jb = [T'TG; T'RG] and its time derivative Jbd
+        (e.g. a rigid-body library's local frame Jacobian and its time variation), T and p.
+
+        The world quantities follow from dT/dt = [w x] T: TG = T Jb_v, dTG = T Jbd_v + [w x] TG (the same for
+        RG), and bias = Jbd qd + [w_b x v_b; 0] (the classical acceleration of p at qdd = 0).
+        """
+        return self._kinematics_stacked(T, P, np.concatenate((Jb, Jbd)), np.asarray(qd, dtype=float))
+
+    def _kinematics_stacked(self, T: np.ndarray, P: np.ndarray, K: np.ndarray, qd: np.ndarray
+                            ) -> PayloadKinematics:
+        """:meth:`from_jacobians` with K = [Jb; Jbd] (12 x nq; Jb and Jbd of the result are views of K)."""
+        vk = K @ qd  # [vb; Jbd qd]
+        vb = vk[:6]
+        v0, v1, v2, w0, w1, w2 = vb.tolist()
+        bias = vk[6:] + (w1 * v2 - w2 * v1, w2 * v0 - w0 * v2, w0 * v1 - w1 * v0, 0.0, 0.0, 0.0)
+        W = T @ K.reshape(4, 3, -1)  # TG, RG, T Jbd_v, T Jbd_w
+        x0, x1, x2 = (T @ vb[3:]).tolist()  # world angular velocity
+        dG = W[2:] + np.array(((0.0, -x2, x1), (x2, 0.0, -x0), (-x1, x0, 0.0))) @ W[:2]
+        a = dG @ qd  # qd'TH qd, qd'RH qd
+        return PayloadKinematics(T, P, W[0], W[1], dG[0], dG[1], a[0], a[1], K[:6], K[6:], vb, bias,
+                                 T.T @ self.ghat)
+
+    def basis_terms(self, kin: PayloadKinematics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Y0, momentum, integrand) = (Y(q, qd, 0), [I_i* qd], dPE_i/dq - dKE_i/dq) (each nq x 10) at once.
+
+        The same quantities as :meth:`newton_euler_from` with qdd = 0, :meth:`momentum` and :meth:`integrand`
+        (to round-off): with R'' of eq 6.13 at qdd = 0 and B(v) = [PHI_i v], Y0 = Jb'R'', momentum = Jb'B(vb)
+        and integrand = Y0 - dI_i*/dt qd = Jb'(R'' - B(Jbd qd)) - Jbd'B(vb), i.e. [Jb; Jbd]' times one
+        12 x 30 block that is linear in [vb; Jbd qd; w x v + g; vec(w w')] (one constant map).
+        """
+        vb = kin.vb
+        v0, v1, v2, w0, w1, w2 = vb.tolist()
+        jq = kin.bias - (w1 * v2 - w2 * v1, w2 * v0 - w0 * v2, w0 * v1 - w1 * v0, 0.0, 0.0, 0.0)
+        return self._basis_stacked(np.concatenate((kin.Jb, kin.Jbd)), np.concatenate((vb, jq)), kin.g)
+
+    @staticmethod
+    def _basis_stacked(K: np.ndarray, vk: np.ndarray, g: np.ndarray):
+        """:meth:`basis_terms` from K = [Jb; Jbd], vk = K qd (12) and g = T' g_hat."""
+        v0, v1, v2, w0, w1, w2 = vk[:6].tolist()
+        g0, g1, g2 = g.tolist()
+        y = np.concatenate((vk[:12], (g0 + w1 * v2 - w2 * v1, g1 + w2 * v0 - w0 * v2, g2 + w0 * v1 - w1 * v0,
+                                      w0 * w0, w0 * w1, w0 * w2, w1 * w0, w1 * w1, w1 * w2, w2 * w0, w2 * w1,
+                                      w2 * w2)))
+        Y = K.T @ (_BLOCK_MAP @ y).reshape(12, 3 * N_PARAMS)
+        p = N_PARAMS
+        return Y[:, :p], Y[:, p:2 * p], Y[:, 2 * p:]
+
+    def _from_stacked(self, T: np.ndarray, P: np.ndarray, K4: np.ndarray, qd: np.ndarray):
+        """(kinematics, Y0, momentum, integrand) from K4 = [Jb; Jbd; [TG; RG]; [dTG; dRG]] (24 x nq): the local
+        and the world-aligned Jacobians of the payload frame and their time derivatives (one rigid-body
+        library pass). The Jacobian fields of the kinematics are views of K4."""
+        vk = K4 @ qd  # [vb; Jbd qd; world twist of p; qd'TH qd, qd'RH qd]
+        v0, v1, v2, w0, w1, w2 = vk[:6].tolist()
+        g = T.T @ self.ghat
+        bias = vk[6:12] + (w1 * v2 - w2 * v1, w2 * v0 - w0 * v2, w0 * v1 - w1 * v0, 0.0, 0.0, 0.0)
+        kin = PayloadKinematics(T, P, K4[12:15], K4[15:18], K4[18:21], K4[21:24], vk[18:21], vk[21:24], K4[:6],
+                                K4[6:12], vk[:6], bias, g)
+        return (kin,) + self._basis_stacked(K4[:12], vk, g)
+
+    def acceleration_matrix(self, kin: PayloadKinematics, qdd) -> np.ndarray:
+        """:meth:`acceleration_part` (to round-off) by the constant map of R''."""
+        acc = kin.Jb @ np.asarray(qdd, dtype=float)
+        return kin.Jb.T @ (_RLIN_MAP @ acc).reshape(6, N_PARAMS)
+
     # --------------------------------------------------------------------------------- Newton-Euler
     @staticmethod
     def wrench_regressor(acc_g: np.ndarray, w: np.ndarray, wd: np.ndarray) -> np.ndarray:
@@ -431,6 +545,10 @@ class PayloadRegressor:
         return (lt.I_star @ np.asarray(qdd, dtype=float)).T + (lt.I_star_dot @ qd).T - lt.dKE + lt.dPE
 
 
+_B_MAP, _R_MAP, _BLOCK_MAP = _linear_maps()
+_RLIN_MAP = np.ascontiguousarray(_R_MAP[:, :6])  # the part linear in (P_dd, w_d): wrench_regressor_linear
+
+
 # -------------------------------------------------------------------------------------- known arm
 def _mdot_constants(model: Model) -> tuple[np.ndarray, np.ndarray]:
     """(proximal, adjacency) per body, constant for a model: W = (RG qd) @ proximal gives the angular velocity
@@ -493,6 +611,125 @@ class ArmTerms:
     integrand: np.ndarray
 
 
+class _PinocchioArm:
+    """The known-arm and payload-frame kernels on Pinocchio for a lumped model (extra ``fast``).
+
+    One call at (q, qd) gives, in our coordinate order: the tree's I* (CRBA, no rotor inertia), f = c + g
+    (RNEA at qdd = 0), C with dI*/dt = C + C' (Pinocchio's Coriolis matrix, the factorisation of
+    models-ch2-4.md §1.5), and for the payload frame (axes of the last segment, origin at the gripper point p)
+    its rotation T, position p, local Jacobian Jb = [T'TG_p; T'RG] and its time derivative Jbd, and the
+    world-aligned pair [TG_p; RG], [dTG_p; dRG] (Pinocchio's LOCAL and LOCAL_WORLD_ALIGNED frame Jacobians and
+    their time variations are exactly these). The Pinocchio model is built by
+    :func:`plant.fast.build_pinocchio_model` with one extra operational frame at p, and checked against the
+    numpy kinematics at construction. Not thread safe (one Pinocchio Data); copies (``copy.deepcopy``,
+    pickling) rebuild the Pinocchio objects.
+    """
+
+    def __init__(self, model: Model, segment: int, point: np.ndarray):
+        self._args = (model, int(segment), np.asarray(point, dtype=float).copy())
+        self._build()
+
+    def _build(self) -> None:
+        import pinocchio as pin
+
+        from plant import fast
+
+        model, segment, point = self._args
+        pm, perm, offsets = fast.build_pinocchio_model(model, armature=False)
+        seg = model.segments[segment]
+        name = f"{seg.label}".replace(" ", "_") + f"_{segment}"  # plant.fast's joint naming
+        jid = pm.getJointId(name) if pm.existJointName(name) else segment + 1
+        placement = offsets[segment] * pin.SE3(np.eye(3), point)
+        try:
+            frame = pin.Frame("flexarm_payload_point", jid, placement, pin.FrameType.OP_FRAME)
+        except TypeError:  # Pinocchio versions that want the parent frame too
+            frame = pin.Frame("flexarm_payload_point", jid, 0, placement, pin.FrameType.OP_FRAME)
+        self.fid = pm.addFrame(frame)
+        self.pm, self.pd = pm, pm.createData()
+        self.perm = np.asarray(perm, dtype=int)
+        self.pos = np.argsort(self.perm)
+        self.identity = bool(np.array_equal(self.perm, np.arange(model.nq)))
+        self._ix = np.ix_(self.pos, self.pos)
+        self._local = pin.ReferenceFrame.LOCAL
+        self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        self._fns = (pin.computeJointJacobiansTimeVariation, pin.updateFramePlacement, pin.getFrameJacobian,
+                     pin.getFrameJacobianTimeVariation, pin.computeCoriolisMatrix, pin.crba, pin.nonLinearEffects)
+
+    def __getstate__(self):
+        return {"_args": self._args}
+
+    def __setstate__(self, state):
+        self._args = state["_args"]
+        self._build()
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray):
+        """(I*, f, C, T, p, K) at (q, qd), fresh arrays in our coordinate order; K (24 x nq) stacks the
+        payload frame's local Jacobian Jb, its time variation Jbd, and the same two world-aligned ([TG; RG]
+        and [dTG; dRG])."""
+        jjtv, ufp, jac, djac, coriolis, crba, nle = self._fns
+        pm, pd, fid, local = self.pm, self.pd, self.fid, self._local
+        if self.identity:
+            qp, vp = q, qd
+        else:
+            qp, vp = q[self.perm], qd[self.perm]
+        jjtv(pm, pd, qp, vp)
+        ufp(pm, pd, fid)
+        oMf = pd.oMf[fid]
+        T, P = np.array(oMf.rotation), np.array(oMf.translation)
+        lwa = self._lwa
+        K = np.concatenate((jac(pm, pd, fid, local), djac(pm, pd, fid, local), jac(pm, pd, fid, lwa),
+                            djac(pm, pd, fid, lwa)))
+        if self.identity:
+            C = coriolis(pm, pd, qp, vp).copy()
+            M = crba(pm, pd, qp).copy()
+            f = nle(pm, pd, qp, vp).copy()
+        else:
+            pos, ix = self.pos, self._ix
+            K = K[:, pos]
+            C = coriolis(pm, pd, qp, vp)[ix]
+            M = crba(pm, pd, qp)[ix]
+            f = nle(pm, pd, qp, vp)[pos]
+        return M, f, C, T, P, K
+
+
+def _pinocchio_arm(model: Model, payload: "PayloadRegressor", backend: str) -> _PinocchioArm | None:
+    """The Pinocchio kernels for ``backend`` ("auto": when installed and the model is lumped), checked once
+    against the numpy kinematics and plant.lagrange; None for the numpy path."""
+    if backend not in ("auto", "pinocchio", "lagrange"):
+        raise ValueError(f"backend: expected 'auto', 'pinocchio' or 'lagrange', got {backend!r}")
+    if backend == "lagrange":
+        return None
+    from plant import fast
+
+    if not (fast.available() and fast.supports(model)):
+        if backend == "pinocchio":
+            reason = "not installed" if not fast.available() else fast.unsupported_reason(model)
+            raise ValueError(f"backend='pinocchio' for {model.name!r}: {reason}")
+        return None
+    try:
+        arm = _PinocchioArm(model, payload.segment, payload.point)
+        # self-check at a generic state (guards the frame placement and the joint mapping)
+        rng = np.random.default_rng(20240521)
+        q, qd = rng.uniform(-1.0, 1.0, model.nq), rng.uniform(-1.0, 1.0, model.nq)
+        M, f, C, T, P, K = arm(q, qd)
+    except Exception:
+        if backend == "pinocchio":
+            raise
+        return None  # "auto": an incompatible Pinocchio build falls back to the numpy kernels
+    kin = payload.kinematics(q, qd)
+    data = model.create_data()
+    Mk, fk = lagrange.mass_and_nle(model, data, q, qd)
+    Mdk = mass_matrix_dot(model, data, qd)
+    world = np.concatenate((kin.TG, kin.RG, kin.dTG, kin.dRG))
+    for got, ref in ((M, Mk), (f, fk), (C + C.T, Mdk), (T, kin.T), (P, kin.P), (K[:6], kin.Jb), (K[6:12], kin.Jbd),
+                     (K[12:], world)):
+        if not np.allclose(got, ref, rtol=0.0, atol=1e-9 * max(1.0, float(np.max(np.abs(ref))))):
+            if backend == "pinocchio":
+                raise RuntimeError(f"Pinocchio kernels disagree with plant.lagrange on {model.name!r}")
+            return None
+    return arm
+
+
 class IntegratedRegressor:
     """The acceleration-free regression Z0(t) a = U(t) (eqs 6.40-6.41, 6.84-6.85) for a known arm.
 
@@ -506,11 +743,16 @@ class IntegratedRegressor:
 
     so Z0(0) = U(0) = 0 and no acceleration is needed. ``u`` is the applied joint-side input (N m), passive
     the known arm's [D theta_d + Kc theta; K beta + D_s beta_d].
+
+    ``backend``: the kernels of :meth:`terms`. ``"auto"`` (default): Pinocchio (:class:`_PinocchioArm`: I*,
+    f, dI*/dt = C + C' and the payload frame's local Jacobian and its rate from one set of calls) when the
+    ``fast`` extra is installed and the model is lumped, else ``"lagrange"``: plant.lagrange's kernels and the
+    numpy kinematics of :class:`PayloadRegressor` sharing one kinematics pass. Both give the same terms to
+    round-off; :attr:`backend_name` tells which one is in use.
     """
 
-    def __init__(self, known: RobotDescription | Model | Dynamics):
-        # The kernels used are plant.lagrange's (called directly, sharing one kinematics pass); Dynamics is
-        # kept for the model and the passive forces only.
+    def __init__(self, known: RobotDescription | Model | Dynamics, backend: str = "auto"):
+        # Dynamics is kept for the model and the passive forces only.
         dyn = known if isinstance(known, Dynamics) else Dynamics(known, backend="lagrange")
         self.dynamics = dyn
         self.model = dyn.model
@@ -521,17 +763,34 @@ class IntegratedRegressor:
         arm[: self.nt] = self.model.armature
         self._armature = np.diag(arm)
         self._mdot_constants = _mdot_constants(self.model)
+        self._pin = _pinocchio_arm(self.model, self.payload, backend)
+        self.backend_name = "lagrange" if self._pin is None else "pinocchio"
+        # passive(q, qd) = passive_map @ [q; qd] (the same forces as Dynamics.passive_forces, motors folded)
+        n, nt = self.nq, self.nt
+        pm = np.zeros((n, 2 * n))
+        m = self.model
+        pm[:nt, :nt] = np.diag(m.Kc)
+        pm[:nt, n:n + nt] = np.diag(m.Dm)
+        pm[nt:, nt:n] = m.K
+        pm[nt:, n + nt:] = m.structural_damping
+        self.passive_map = pm
 
     def terms(self, q, qd) -> ArmTerms:
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
-        M, f = lagrange.mass_and_nle(self.model, self.data, q, qd)  # one kinematics pass, shared below
-        M = M + self._armature
-        Md = mass_matrix_dot(self.model, self.data, qd, self._mdot_constants)
-        kin = self.payload.from_data(self.data, qd)
-        Y0 = self.payload.newton_euler_from(kin, np.zeros(self.nq))
-        return ArmTerms(q.copy(), qd.copy(), M, f, Md, Md @ qd, M @ qd, kin, Y0,
-                        self.payload.momentum(kin), self.payload.integrand(kin, Y0))
+        pl = self.payload
+        if self._pin is not None:
+            M, f, C, T, P, K4 = self._pin(q, qd)
+            M += self._armature
+            Md = C + C.T
+            kin, Y0, momentum, integrand = pl._from_stacked(T, P, K4, qd)
+        else:
+            M, f = lagrange.mass_and_nle(self.model, self.data, q, qd)  # one kinematics pass, shared below
+            M = M + self._armature
+            Md = mass_matrix_dot(self.model, self.data, qd, self._mdot_constants)
+            kin = pl.from_data(self.data, qd)
+            Y0, momentum, integrand = pl.basis_terms(kin)
+        return ArmTerms(q.copy(), qd.copy(), M, f, Md, Md @ qd, M @ qd, kin, Y0, momentum, integrand)
 
     def passive(self, q, qd) -> np.ndarray:
         return self.dynamics.passive_forces(q, qd, motors=True)
