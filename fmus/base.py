@@ -569,6 +569,18 @@ class FlexarmSlave(Fmi2Slave):
                 description=desc, getter=getter, setter=setter))
 
     def _make_getter(self, name: str, i: int | None, feedthrough: bool):
+        g = self._groups[name]
+        if g.causality in ("output", "local") and g.initial in ("calculated", "approx"):
+            def initial_unknown():  # FMI 2.0: InitialUnknowns are computable in Initialization Mode
+                if not self._initialized:
+                    self._trial_initialize()
+                    value = getattr(self, name)
+                    return value if i is None else value[i]
+                if feedthrough:
+                    return self._read_feedthrough(name, i)
+                value = getattr(self, name)
+                return value if i is None else value[i]
+            return initial_unknown
         if feedthrough:
             return lambda: self._read_feedthrough(name, i)
         if i is None:
@@ -593,6 +605,7 @@ class FlexarmSlave(Fmi2Slave):
             def set_input(value):
                 store(value)
                 self._outputs_stale = True
+                self._trial_stale = True
             return set_input
 
         fixed = g.variability == "fixed"
@@ -605,6 +618,7 @@ class FlexarmSlave(Fmi2Slave):
             store(value)
             self._params_dirty = True
             self._outputs_stale = True
+            self._trial_stale = True
         return set_parameter
 
     # ------------------------------------------------------------------ hooks for subclasses
@@ -738,6 +752,19 @@ class FlexarmSlave(Fmi2Slave):
     @_fmi_callback
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._current_time = float(start_time)
+
+    def _trial_initialize(self):
+        if not getattr(self, "_trial_stale", True):
+            return
+        self._trial_stale = False
+        if self._parameter_problem():
+            return
+        try:
+            self.initialize()
+            self.update_outputs()
+        except Exception:
+            # A trial only: the same failure is reported, with its message, by exit_initialization_mode.
+            pass
 
     @_fmi_callback
     def exit_initialization_mode(self):

@@ -63,16 +63,27 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _inside_extracted_fmu(origin: str | None) -> bool:
+    """True for a module found in the resources/ of an extracted flexarm FMU (it carries our manifest):
+    pythonfmu puts that folder on sys.path when an FMU is loaded, so an FMU built and run earlier in this
+    process makes its module name importable; that is not a foreign module."""
+    if not origin:
+        return False
+    res = Path(origin).resolve().parent
+    return res.name == "resources" and (res / "flexarm_fmu.json").is_file()
+
+
 def _check_module_name(name: str, bundled: Iterable[str]) -> None:
     if not name.isidentifier() or keyword.iskeyword(name):
         raise ValueError(f"module name {name!r} is not a valid Python identifier")
     if name in _RESERVED or name in set(bundled) or name in sys.stdlib_module_names:
         raise ValueError(f"module name {name!r} collides with a bundled package or the standard library")
+    importlib.invalidate_caches()  # a deleted FMU extraction must not look importable from a stale cache
     try:
         spec = importlib.util.find_spec(name)
     except (ImportError, ValueError):
         spec = None
-    if spec is not None:
+    if spec is not None and spec.origin and Path(spec.origin).exists() and not _inside_extracted_fmu(spec.origin):
         raise ValueError(f"module name {name!r} is importable here ({spec.origin}); an FMU with that module "
                          "name would load that module instead of its own (pythonfmu issue #228)")
 
