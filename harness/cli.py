@@ -9,6 +9,9 @@ import sys
 
 from plant.errors import DescriptionError
 
+from .scenarios import ScenarioError
+from .system import ConfigError
+
 
 class UsageError(Exception):
     """A user error: printed as one line, exit code 2."""
@@ -24,6 +27,9 @@ def cmd_list(args: argparse.Namespace) -> int:
             for line in preset_notes(name).splitlines():
                 print(f"  {'':<20}   {line}")
     _list_fmus(args)
+    from . import commands
+
+    commands.print_scenarios()
     return 0
 
 
@@ -75,6 +81,11 @@ def build_parser() -> argparse.ArgumentParser:
     pb.add_argument("--out", default=None, metavar="DIR", help="output folder (default: fmus/build)")
     pb.add_argument("--jobs", type=int, default=None, metavar="N", help="parallel builds (default: CPUs, max 4)")
     pb.set_defaults(func=cmd_build)
+    from . import commands, reproduce
+
+    commands.register(sub)  # run, sweep, export-ssp
+    reproduce.register(sub)
+    commands._one_line_errors(p)
     return p
 
 
@@ -83,12 +94,20 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (UsageError, DescriptionError, FileNotFoundError) as exc:
+    except (UsageError, DescriptionError, ScenarioError, ConfigError, OSError) as exc:
         if args.debug:
             raise
-        print(f"flexarm: error: {exc}", file=sys.stderr)
+        from .commands import one_line
+
+        print(f"flexarm: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("flexarm: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run the imported module, not this __main__ copy: harness.commands raises harness.cli.UsageError.
+    from harness.cli import main as _main
+
+    sys.exit(_main())
