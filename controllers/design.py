@@ -1,6 +1,6 @@
 """Model-free gain design: pole placement, the Lyapunov matrix P, computed-torque gains.
 
-Sources (seed files in ``/work/shared/seeds``):
+Sources (seed files in ``../shared/seeds`` beside the project root):
 
 Report, Tesar, Tosunoglu & Lin (1990), ``002_28ef8c0aea08b32c.txt``
 - Error system of both Ch.-5 controllers (eqs 5.21-5.31, matrix A of eq 5.26, repeated at L2446)::

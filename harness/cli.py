@@ -81,15 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
     pb.add_argument("--out", default=None, metavar="DIR", help="output folder (default: fmus/build)")
     pb.add_argument("--jobs", type=int, default=None, metavar="N", help="parallel builds (default: CPUs, max 4)")
     pb.set_defaults(func=cmd_build)
-    from . import commands
+    from . import commands, reproduce
 
     commands.register(sub)  # run, sweep, export-ssp
-    try:
-        from . import reproduce
-    except ImportError:  # the reproduction layer is optional for the other commands
-        reproduce = None
-    if reproduce is not None:
-        reproduce.register(sub)
+    reproduce.register(sub)
     commands._one_line_errors(p)
     return p
 

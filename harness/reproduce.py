@@ -1,0 +1,406 @@
+"""``flexarm reproduce``: run every case of both sources through the FMUs and the master, and write REPORT.md.
+
+:func:`reproduce` runs the scenarios of the harness list (harness.run), the update-rate study
+(harness.update_study), recomputes the design tables (harness.tables), evaluates every claim of the four
+reference notes (harness.claims) and writes ``REPORT.md`` with its figures (``report/*.png``) into the output
+folder. The measured values in the report are all computed by this run; the source's values appear only in
+the "source" columns.
+
+Quick form (``--quick``, the CI test): one scenario per source section with shortened durations, the
+structural test nodes not re-run, and a reduced update-rate sweep (2 points, 1 s).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["reproduce", "register", "SECTIONS", "QUICK", "FULL_CAPS"]
+
+SECTIONS = [
+    ("ced", "Paper (Mishra 2022): CED modal control vs computed torque on the two-link arm",
+     ["twolink-rigid-ctc", "twolink-rigid-ced", "twolink-rigid-step-pd", "twolink-rigid-step-pid",
+      "twolink-flexible-ctc", "twolink-flexible-ced"]),
+    ("ch2", "Report Ch. 2: rigid dynamics with influence coefficients", []),
+    ("ch3", "Report Ch. 3: compliant models", []),
+    ("ch4", "Report Ch. 4: properties of the compliant dynamics (accessibility, Table 4.1)", []),
+    ("ch5", "Report Ch. 5: modified Lyapunov controller on the T3-776 (Cases 1-3)",
+     ["t3776-case1", "t3776-case1-clip50", "t3776-case2", "t3776-case2-227kg", "t3776-case3",
+      "t3776-case3-improper-p"]),
+    ("ch6", "Report Ch. 6: adaptive control (3-link, 6-link continuous and 100 Hz, non-adaptive)",
+     ["ch6-3link-adaptive", "ch6-6link-adaptive-zero", "ch6-6link-adaptive-over", "ch6-6link-100hz-zero",
+      "ch6-6link-100hz-over", "ch6-6link-nonadaptive-100hz"]),
+]
+
+QUICK = {"twolink-rigid-ced": 2.0, "t3776-case2": 0.3, "ch6-6link-100hz-zero": 1.5}
+"""Quick form: one scenario per simulated source section, and its shortened duration (s)."""
+
+FULL_CAPS = {"twolink-flexible-ctc": 3.0, "twolink-flexible-ced": 3.0}
+"""Durations capped in the full form: the flexible arm needs 20 us steps (25 s takes ~25 min per run)."""
+
+
+# ------------------------------------------------------------------------------------------------ running
+def _tasks(runs_dir: Path, quick: bool, caps: dict[str, float]):
+    from .scenarios import list_scenarios
+
+    names = list_scenarios()
+    tasks = []
+    if quick:
+        for name, d in QUICK.items():
+            tasks.append((name, [f"duration={d!r}"], runs_dir / name, True))
+        return tasks
+    order = sorted(names, key=lambda n: (not n.startswith(("t3776", "twolink-flex")), n))  # longest first
+    for name in order:
+        sets = [f"duration={caps[name]!r}"] if name in caps else []
+        tasks.append((name, sets, runs_dir / name, True))
+    return tasks
+
+
+# ------------------------------------------------------------------------------------------------ figures
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _scenario_figure(runs, name: str, fig_dir: Path) -> list[str]:
+    """The quantities the source's figures showed, one PNG per run (variant)."""
+    from .claims import CannotEvaluate, _beta, _err, _est, _nb, _nt
+
+    plt = _plt()
+    folder = runs.folder(name)
+    variants = sorted(p.name for p in folder.iterdir() if (p / "results.csv").exists())
+    parts = [None] if (folder / "results.csv").exists() else variants
+    files = []
+    for v in parts:
+        try:
+            s = runs.series(name, v)
+        except CannotEvaluate:
+            continue
+        if len(s) == 0:
+            continue
+        nt, nb = _nt(s), _nb(s)
+        adaptive = "controller.trace_R" in s
+        tip = name.startswith("twolink") and "plant.tip_position[1]" in s
+        panels = ["err", "beta" if nb else None, "volt", "est" if adaptive else None, "trace" if adaptive else None,
+                  "tip" if tip else None]
+        panels = [p for p in panels if p]
+        ncol = 2
+        nrow = math.ceil(len(panels) / ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(11, 3.1 * nrow), squeeze=False)
+        t = s.times
+        for ax, p in zip(axes.flat, panels):
+            if p == "err":
+                e = _err(s, nt)
+                for j in range(nt):
+                    ax.plot(t, e[:, j], label=f"joint {j + 1}")
+                ax.set_ylabel("theta - theta_ref (deg)")
+                ax.set_title("tracking error")
+            elif p == "beta":
+                b = _beta(s)
+                for i in range(nb):
+                    ax.plot(t, b[:, i], label=f"beta{i + 1}")
+                ax.set_ylabel("deflection (m or rad)")
+                ax.set_title("deflections")
+            elif p == "volt":
+                key = "controller.voltage" if f"controller.voltage[1]" in s else "controller.torque"
+                for j in range(nt):
+                    if f"{key}[{j + 1}]" in s:
+                        ax.plot(t, s[f"{key}[{j + 1}]"], label=f"{j + 1}")
+                ax.set_ylabel("voltage (V)" if key.endswith("voltage") else "torque (N m)")
+                ax.set_title("armature voltages" if key.endswith("voltage") else "joint torques")
+            elif p == "est":
+                a = _est(s)
+                for k in range(10):
+                    ax.plot(t, a[:, k], label=f"a{k + 1}")
+                ax.set_ylabel("estimate")
+                ax.set_title("payload estimates [m, m r, I]")
+            elif p == "trace":
+                ax.semilogy(t, np.maximum(s["controller.trace_R"], 1e-12))
+                ax.set_ylabel("trace R")
+                ax.set_title("trace of R")
+            elif p == "tip":
+                from controllers.trajectory import straight_line_task
+
+                x, y = s["plant.tip_position[1]"], s["plant.tip_position[2]"]
+                task = straight_line_task()
+                d = task.distance(x, y)
+                ax.plot(t, np.asarray(d) * 1000)
+                ax.set_ylabel("tip distance from line (mm)")
+                ax.set_title("tip path against the line")
+            ax.set_xlabel("t (s)")
+            ax.grid(alpha=0.3)
+            if p in ("err", "beta", "volt") and ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=6, ncol=3)
+        for ax in list(axes.flat)[len(panels):]:
+            ax.axis("off")
+        label = name + (f" / {v}" if v else "")
+        fig.suptitle(label)
+        fig.tight_layout()
+        fname = f"{name}{'-' + v if v else ''}.png"
+        fig.savefig(fig_dir / fname, dpi=80)
+        plt.close(fig)
+        files.append(fname)
+    return files
+
+
+# ------------------------------------------------------------------------------------------------ report
+def _md(text: Any) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _settings_rows(runs, names) -> list[str]:
+    from .claims import CannotEvaluate
+
+    rows = ["| scenario | source | robot / controller | base step | duration run | update mode / interval | "
+            "overrides | status |", "|---|---|---|---|---|---|---|---|"]
+    for n in names:
+        try:
+            s = runs.summary(n)
+        except CannotEvaluate:
+            rows.append(f"| {n} | — | — | — | — | — | — | not run in this form |")
+            continue
+        def first(k):
+            v = s.get(k)
+            return next(iter(v.values())) if isinstance(v, dict) else v
+        ctrl = s.get("controller")
+        ctrl = ", ".join(f"{k}: {v}" for k, v in ctrl.items()) if isinstance(ctrl, dict) else ctrl
+        rows.append(f"| {n} | {_md(first('source'))} | {first('robot')} / {_md(ctrl)} | {first('base_step')} s | "
+                    f"{_md(first('duration'))} s (ended {s.get('t_end'):.4g} s) | {first('update_mode')} / "
+                    f"{first('update_interval')} s | {_md(' '.join(first('sets') or []) or 'none')} | "
+                    f"{_md(s.get('status'))} |")
+    return rows
+
+
+def _readings(runs, names) -> list[str]:
+    from .claims import CannotEvaluate
+
+    seen, out = set(), []
+    for n in names:
+        try:
+            s = runs.summary(n)
+        except CannotEvaluate:
+            continue
+        notes = s.get("notes")
+        if isinstance(notes, dict):
+            notes = [x for v in notes.values() for x in (v or [])]
+        for line in notes or []:
+            if line not in seen:
+                seen.add(line)
+                out.append(f"- {_md(line)}")
+    return out
+
+
+def _claims_table(results) -> list[str]:
+    rows = ["| claim | lines | source says | source value | we measure | verdict | why |", "|---|---|---|---|---|---|---|"]
+    for c, v in results:
+        verdict = {"agrees": "agrees", "differs": "**differs**"}.get(v.verdict, v.verdict)
+        rows.append(f"| {c.id} | {_md(c.lines)} | {_md(c.statement)} | {_md(c.source_value)} | {_md(v.measured)} | "
+                    f"{verdict} | {_md(v.why)} |")
+    return rows
+
+
+def _study_md(study: dict, fig_rel: str, runs) -> list[str]:
+    from .claims import CannotEvaluate
+    from .update_study import STABLE_ERROR_DEG
+
+    L = ["## Update-rate study (adaptive-ch6.md §5)", "",
+         "Settings: ch6-6link, base step 1 ms; adaptive controller at the §6.6 settings (rho = alpha1 = 1e-6, "
+         "R(0) = 1e4 I, termination when trace R drops by < 0.5 per *update*, zero initial estimate); CTC baseline "
+         "with the controller FMU's default gains. Modes: A = model terms held over the interval (state feedback "
+         "every step), B = whole control output held, C = held and applied one interval late. "
+         f"Stable = status ok (errors inside the divergence bounds all run long) and every final tracking error < "
+         f"{STABLE_ERROR_DEG:g} deg. CTC has no mode A (no model terms to hold: its FMU declares no "
+         "model_update_interval).", "",
+         f"![tracking error against update interval]({fig_rel})", "",
+         "| controller | mode | interval (ms) | status | RMS err (deg) | peak err (deg) | peak deflection | "
+         "peak \\|V\\| (V) | final max \\|e\\| (deg) | final estimate error | stop time (s) | trace R at stop | "
+         "final trace R |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    f = lambda x, d=4: "—" if x is None else (f"{x:.{d}g}" if isinstance(x, (int, float)) else str(x))
+    for r in study["rows"]:
+        L.append(f"| {r['controller']} | {r['mode']} | {r['interval_ms']} | {r['status']} | {f(r['rms_err_deg'])} | "
+                 f"{f(r['peak_err_deg'])} | {f(r['peak_deflection'])} | {f(r['peak_voltage_V'])} | {f(r['final_err_deg'])} | "
+                 f"{f(r['final_estimate_error_norm'])} | {f(r['estimation_stop_time_s'])} | {f(r['trace_R_at_stop'])} | "
+                 f"{f(r['final_trace_R'])} |")
+    L += ["", "Largest interval that stays stable (every shorter interval stable too):", "",
+          "| controller | mode | limit (ms) |", "|---|---|---|"]
+    for (ctrl, mode), lim in sorted(study["limits"].items()):
+        L.append(f"| {ctrl} | {mode} | {lim if lim is not None else 'none of the tried'} |")
+    L += ["", "Ablation: 100 Hz parameter hold with and without the §6.6 remedies", "",
+          "| run | remedies | status | RMS err (deg, per joint) | peak \\|V\\| (V) | stop time (s) | trace R at stop | "
+          "final trace R | final estimate error |", "|---|---|---|---|---|---|---|---|---|"]
+    pairs = [("ch6-6link-100hz-zero", "rho 1e-6, R0 1e4 I, termination 0.5"),
+             ("ch6-6link-100hz-over", "rho 1e-6, R0 1e4 I, termination 0.5")]
+    pairs += [(k, "none: rho 1e-3, R0 1e3 I, no termination") for k in study["ablation"]]
+    for name, rem in pairs:
+        try:
+            s = study["ablation"][name] if name in study["ablation"] else runs.summary(name)
+        except CannotEvaluate:
+            L.append(f"| {name} | {rem} | not run in this form | | | | | | |")
+            continue
+        g = lambda k: s.get(k)
+        vmax = g("max_voltage_V")
+        L.append(f"| {name} | {rem} | {g('status')} | {_md(np.round(g('rms_tracking_error_deg') or [], 3).tolist())} | "
+                 f"{f(max(vmax) if vmax else None)} | {f(g('estimation_stop_time_s'))} | {f(g('trace_R_at_stop'))} | "
+                 f"{f(g('final_trace_R'))} | {f(g('final_estimate_error_norm'))} |")
+    return L
+
+
+def _key_numbers(runs) -> list[str]:
+    from .claims import CannotEvaluate
+
+    L = ["## Key numbers: source vs measured", "", "| quantity | source | measured | deviation |", "|---|---|---|---|"]
+
+    def add(q, src, fn):
+        try:
+            val = fn()
+        except (CannotEvaluate, KeyError, TypeError, IndexError) as exc:
+            L.append(f"| {q} | {src} | not measured ({_md(exc)}) | — |")
+            return
+        if val is None:
+            L.append(f"| {q} | {src} | none (never happened in our run) | — |")
+            return
+        dev = f"{val - src:+.3g} ({100 * (val - src) / src:+.0f} %)" if isinstance(src, (int, float)) else "—"
+        L.append(f"| {q} | {src} | {val:.4g} | {dev} |")
+
+    def tr_at(name, t):
+        s = runs.series(name)
+        return float(s["controller.trace_R"][int(np.argmin(np.abs(s.times - t)))])
+
+    add("100 Hz zero-initial: estimation stop time (s)", 1.07,
+        lambda: runs.summary("ch6-6link-100hz-zero").get("estimation_stop_time_s"))
+    add("100 Hz zero-initial: trace R at stop", 41.9, lambda: runs.summary("ch6-6link-100hz-zero").get("trace_R_at_stop"))
+    add("100 Hz overestimated: estimation stop time (s)", 1.89,
+        lambda: runs.summary("ch6-6link-100hz-over").get("estimation_stop_time_s"))
+    add("100 Hz overestimated: trace R at stop", 147.0, lambda: runs.summary("ch6-6link-100hz-over").get("trace_R_at_stop"))
+    add("continuous, zero-initial: trace R at 1.67 s (source: below)", 32.0, lambda: tr_at("ch6-6link-adaptive-zero", 1.67))
+    add("continuous, overestimated: trace R at 1.67 s (source: below)", 220.0,
+        lambda: tr_at("ch6-6link-adaptive-over", 1.67))
+    add("continuous, zero-initial: final trace R (source: about)", 4.0,
+        lambda: runs.summary("ch6-6link-adaptive-zero").get("final_trace_R"))
+    add("continuous, overestimated: final trace R (source: about)", 16.0,
+        lambda: runs.summary("ch6-6link-adaptive-over").get("final_trace_R"))
+    add("3-link: trace R plateau", 706.7, lambda: runs.summary("ch6-3link-adaptive").get("final_trace_R"))
+    L += ["", "Where these differ, the modelling readings that move them: the Table 6.10 trajectory timing and the "
+          "6-link link-spring stiffness set the excitation (how fast trace R falls); R(0) and rho are read from "
+          "L4265-L4270 and L4790; in the 100 Hz runs the regressor is sampled at the update instants (mode A) and "
+          "the 0.5 threshold is per 10 ms update; the 3-link arm (Tables 6.2-6.5) is a reconstruction because "
+          "its tables are lost. No parameter was tuned to hit these numbers."]
+    return L
+
+
+def _design_tables(key: str) -> list[str]:
+    """The recomputed design tables of a section (harness.tables.render_all split at its headings)."""
+    from .tables import render_all
+
+    blocks = ["### " + b for b in render_all().split("### ") if b.strip()]
+    want = {"ced": ("### CED",), "ch5": ("### Ch. 5",), "ch4": ("### Ch. 4",)}.get(key, ())
+    return [b for b in blocks if b.startswith(want)] if want else []
+
+
+def reproduce(out_dir: str | os.PathLike = "reproduce", quick: bool = False, jobs: int = 2,
+              runs_dir: str | os.PathLike | None = None, reuse: bool = True, study_dir: str | os.PathLike | None = None,
+              progress=print) -> Path:
+    """Run everything and write ``out_dir/REPORT.md`` (figures in ``out_dir/report/``); returns the report path.
+
+    ``runs_dir``: where the scenario runs go (default ``out_dir/runs``); a run folder whose summary.json has
+    the same overrides is reused when ``reuse``. ``study_dir``: the update-rate study's runs (default
+    ``out_dir/update-study``)."""
+    from . import claims as claims_mod
+    from .tables import render_all
+    from .update_study import run_many, run_study
+
+    t0 = time.time()
+    out = Path(out_dir)
+    fig_dir = out / "report"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    runs_dir = Path(runs_dir) if runs_dir is not None else out / "runs"
+    study_dir = Path(study_dir) if study_dir is not None else out / "update-study"
+    caps = {} if quick else FULL_CAPS
+    tasks = _tasks(runs_dir, quick, caps)
+    say = progress or (lambda *a: None)
+    say(f"reproduce: {len(tasks)} scenario runs ({'quick' if quick else 'full'} form), {jobs} jobs")
+    run_many(tasks, jobs=jobs, reuse=reuse, progress=lambda t, s: say(f"  {Path(t[2]).name}: {s.get('status')}"))
+    say("reproduce: update-rate study")
+    study = run_study(study_dir, quick=quick, jobs=jobs, reuse=reuse,
+                      progress=lambda t, s: say(f"  {Path(t[2]).name}: {s.get('status')}"))
+    runs = claims_mod.Runs(runs_dir)
+    say("reproduce: claims")
+    results = claims_mod.evaluate_all(runs, quick=quick)
+    # figures
+    fig_files: dict[str, list[str]] = {}
+    for _, _, names in SECTIONS:
+        for n in names:
+            try:
+                fig_files[n] = _scenario_figure(runs, n, fig_dir)
+            except claims_mod.CannotEvaluate:
+                fig_files[n] = []
+    import shutil
+
+    study_fig = fig_dir / "update_rate_summary.png"
+    shutil.copyfile(study["figure"], study_fig)
+
+    counts = {k: sum(1 for _, v in results if v.verdict == k) for k in ("agrees", "differs", "cannot be evaluated")}
+    L = [f"# flexarm reproduction report{' (quick form)' if quick else ''}", "",
+         f"Generated by `flexarm reproduce{' --quick' if quick else ''}` on "
+         f"{_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} in {time.time() - t0:.0f} s ({jobs} jobs). Every value in "
+         "the *measured* columns is computed by this run (FMUs and the fmpy master for simulations, plant/ and "
+         "controllers/ for the design tables, the unit tests for the structural identities); the *source* columns "
+         "are the report's and the paper's numbers as the reference notes give them (design §5: compared, never "
+         "copied).", "",
+         f"Claims: {len(results)} in all; {counts['agrees']} agree, {counts['differs']} differ, "
+         f"{counts['cannot be evaluated']} cannot be evaluated (each says why).", ""]
+    if quick:
+        L += ["**Quick form**: one scenario per simulated section with shortened durations "
+              f"({', '.join(f'{k} {v} s' for k, v in QUICK.items())}), a 2-point update sweep of 1 s runs, and the "
+              "structural test nodes not re-run; most simulation claims therefore say which run is missing.", ""]
+    elif caps:
+        L += ["Durations capped in this form (reading): " + ", ".join(f"{k} {v} s" for k, v in caps.items()) +
+              " (the flexible arm needs 20 us steps; its claims are measured on the capped runs).", ""]
+    L += _key_numbers(runs) + [""]
+    for key, title, names in SECTIONS:
+        sec = [(c, v) for c, v in results if c.section == key]
+        L += [f"## {title}", ""]
+        if names:
+            L += ["### Settings used", ""] + _settings_rows(runs, names) + [""]
+            rd = _readings(runs, names)
+            if rd:
+                L += ["Readings chosen where the source is ambiguous (from the presets and FMUs of these runs):", ""]
+                L += rd + [""]
+            figs = [f for n in names for f in fig_files.get(n, [])]
+            if figs:
+                L += ["### Figures", ""] + [f"![{f}](report/{f})" for f in figs] + [""]
+        L += _design_tables(key)
+        L += ["### Claims", ""] + _claims_table(sec) + [""]
+    L += _study_md(study, "report/update_rate_summary.png", runs) + [""]
+    report = out / "REPORT.md"
+    report.write_text("\n".join(L) + "\n", encoding="utf-8")
+    say(f"reproduce: wrote {report} in {time.time() - t0:.0f} s")
+    return report
+
+
+# ------------------------------------------------------------------------------------------------ CLI
+def _cmd(args: argparse.Namespace) -> int:
+    reproduce(args.out, quick=args.quick, jobs=args.jobs, runs_dir=args.runs, reuse=not args.fresh)
+    return 0
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add ``reproduce`` to the ``flexarm`` subcommands (harness/cli.py)."""
+    p = subparsers.add_parser("reproduce", help="run every case of both sources and write REPORT.md")
+    p.add_argument("--out", default="reproduce", metavar="DIR", help="output folder (default: reproduce)")
+    p.add_argument("--quick", action="store_true", help="one short scenario per section, reduced sweep (CI)")
+    p.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel runs (default 2)")
+    p.add_argument("--runs", default=None, metavar="DIR", help="scenario run folder (default: OUT/runs)")
+    p.add_argument("--fresh", action="store_true", help="re-run even when a run folder can be reused")
+    p.set_defaults(func=_cmd)
+    return p

@@ -1,0 +1,102 @@
+"""flexarm reproduce: the claims registry covers every claim of the four reference notes, the design claims
+agree, and the quick form runs end to end and writes a report whose every claim row is measured or explained."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from harness import claims
+
+# shared/ sits beside the project root (on developer machines and in CI alike)
+REF = Path(__file__).resolve().parents[2].parent / "shared" / "docs" / "reference"
+
+
+def _section(text: str, start: str, stop: str = "\n## ") -> str:
+    i = text.index(start)
+    j = text.find(stop, i + len(start))
+    return text[i: j if j > 0 else None]
+
+
+def _note_ids() -> set[str]:
+    ids: set[str] = set()
+    m = (REF / "models-ch2-4.md").read_text()
+    ids |= {f"M-{x}" for x in re.findall(r"^\| (C\d+) \|", _section(m, "## 4. Checkable claims"), re.M)}
+    c = (REF / "controllers-ch5.md").read_text()
+    ids |= {f"C5-{x}" for x in re.findall(r"^- ([CS]\d+) \(", _section(c, "## 13. Checkable claims"), re.M)}
+    a = (REF / "adaptive-ch6.md").read_text()
+    ids |= {f"A6-{x}" for x in re.findall(r"^(\d+)\. ", _section(a, "## 8. Checkable claims"), re.M)}
+    d = (REF / "ced-modal-2link.md").read_text()
+    for fig in re.findall(r"^- (Fig\. \d+|Section V)", _section(d, "## 6."), re.M):
+        ids.add("CED-" + fig.replace("Fig. ", "Fig").replace("Section ", "Sec"))
+    if "Table 3" in _section(d, "## 4."):
+        ids.add("CED-Table3")
+    if "Table 4" in _section(d, "## 6."):
+        ids.add("CED-Table4")
+    return ids
+
+
+@pytest.mark.skipif(not REF.exists(), reason="reference notes not available")
+def test_registry_covers_every_claim_of_the_notes():
+    ids = _note_ids()
+    assert len(ids) >= 30 + 27 + 19 + 6
+    have = set(claims.claims_by_id())
+    assert not ids - have, f"claims without an evaluator: {sorted(ids - have)}"
+    assert len(have) == len(claims.CLAIMS), "duplicate claim ids"
+
+
+def test_every_claim_has_a_source_reference_and_statement():
+    for c in claims.CLAIMS:
+        assert c.lines and c.statement and c.source_value, c.id
+
+
+def test_design_claims_agree():
+    ctx = claims.Context(runs=claims.Runs(None), tests=None, quick=True)
+    must = ["M-C1", "M-C24", "M-C25", "C5-C1", "C5-C2", "C5-C3", "C5-C4", "C5-C5", "C5-C6", "A6-4", "CED-Table3",
+            "CED-Table4"]
+    by = claims.claims_by_id()
+    for cid in must:
+        v = by[cid].evaluate(ctx)
+        assert v.verdict == "agrees", (cid, v)
+        assert v.measured and v.measured != "—"
+
+
+def test_table3_within_half_a_percent():
+    from harness.tables import ced_tables
+
+    t = ced_tables()
+    for th in (0.0, 0.1):
+        assert t[("table3", th)]["rel_Kv"] < 0.005
+        assert t[("table3", th)]["rel_Kp"] < 0.005
+
+
+def test_simulation_claims_without_runs_say_why():
+    ctx = claims.Context(runs=claims.Runs(None), tests=None, quick=True)
+    for c in claims.CLAIMS:
+        if c.kind == "sim":
+            v = c.evaluate(ctx)
+            assert v.verdict == "cannot be evaluated" and v.why, c.id
+
+
+def test_quick_reproduce_writes_report(tmp_path):
+    from harness.reproduce import reproduce
+
+    report = reproduce(tmp_path, quick=True, jobs=2, progress=None)
+    text = report.read_text()
+    assert "Update-rate study" in text and "report/update_rate_summary.png" in text
+    assert (tmp_path / "report" / "update_rate_summary.png").exists()
+    rows = [r for r in text.splitlines() if re.match(r"^\| (M-C|C5-|A6-|CED-)", r)]
+    ids = {r.split("|")[1].strip() for r in rows}
+    assert ids == set(claims.claims_by_id())
+    for r in rows:
+        cells = [x.strip() for x in re.split(r"(?<!\\)\|", r.strip().strip("|"))]
+        measured, verdict, why = cells[4], cells[5], cells[6]
+        assert verdict in ("agrees", "**differs**", "cannot be evaluated"), r
+        assert (measured and measured != "—") or why, r
+        if verdict == "cannot be evaluated":
+            assert why, r
+    # the quick runs themselves produced measured rows (one scenario per simulated section)
+    assert "ch6-6link-100hz-zero" in text and "twolink-rigid-ced" in text and "t3776-case2" in text
+    pngs = list((tmp_path / "report").glob("*.png"))
+    assert len(pngs) >= 4
