@@ -31,6 +31,7 @@ import numpy as np
 import pytest
 
 from harness.system import System
+from tests.harness.test_scenarios import scenario_fmus  # noqa: F401  (shared session fixture)
 
 TOL = 1e-9  # rad
 SHORT = 0.5  # s, default runs
@@ -45,11 +46,20 @@ def _need(tool: str) -> None:
 
 
 # ------------------------------------------------------------------------------------------- systems
+_BUILD_DIR: list[Path] = []  # the session's catalog FMUs (built in a child process, see test_scenarios)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _fmu_dir(scenario_fmus):
+    _BUILD_DIR[:] = [scenario_fmus]
+    yield
+
+
 def _prepared(name: str, sets: list[str]):
     from harness.run import build_system
     from harness.scenarios import load_scenario
 
-    return build_system(load_scenario(name, sets))
+    return build_system(load_scenario(name, sets), _BUILD_DIR[0])
 
 
 @pytest.fixture(scope="module")
