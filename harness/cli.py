@@ -84,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     from . import commands, reproduce
 
     commands.register(sub)  # run, sweep, export-ssp
+    from . import bench; bench.register(sub)  # bench (issue 8)
     reproduce.register(sub)
     commands._one_line_errors(p)
     return p

@@ -10,6 +10,7 @@ added, for use before they are wired there.
 
     flexarm run SCENARIO [--out DIR] [--set k=v]... [--master fmpy|libcosim|ecos] [--quiet] [--build-dir DIR]
     flexarm sweep SCENARIO --param NAME --values a,b,c [--jobs N] [--out DIR] [--set k=v]... [--build-dir DIR]
+                  [--executor local|dask --scheduler ADDRESS]
     flexarm export-ssp SCENARIO --out FILE.ssp [--set k=v]... [--build-dir DIR]
 
 Errors a user can cause (unknown scenario, bad --set, unreadable or invalid scenario file, unknown
@@ -134,7 +135,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                   flush=True)
 
     rows = sweep(sc, args.param, values, args.jobs, out, build_dir=args.build_dir, sets=args.set or [],
-                 progress=progress)
+                 progress=progress, executor=args.executor, scheduler=args.scheduler)
     bad = sum(1 for r in rows if r.get("status") != "ok")
     print(f"{sc.name}: {len(values)} value(s) of {args.param}, {bad} not ok; wrote {out}/sweep.csv, {out}/sweep.png")
     return 0
@@ -222,6 +223,10 @@ def register(subparsers) -> None:
                     help="any --set key (update_interval, controller.Kp, plant.payload_mass, ...)")
     ps.add_argument("--values", required=True, metavar="a,b,c", help="comma-separated values (lists in brackets)")
     ps.add_argument("--jobs", type=int, default=None, metavar="N", help="parallel processes (default: CPUs)")
+    ps.add_argument("--executor", default="local", choices=("local", "dask"),
+                    help="local processes (default) or an existing Dask distributed cluster (extra: dask)")
+    ps.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                    help="Dask scheduler address for --executor dask (tcp://host:port)")
     ps.add_argument("--out", metavar="DIR", default=None, help="output folder (default: sweeps/SCENARIO-PARAM)")
     ps.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], help="override for every point")
     ps.add_argument("--quiet", action="store_true", help="no line per finished point")

@@ -12,6 +12,12 @@ Outputs in ``out_dir``: ``sweep.csv`` (one row per value, and per variant for sc
 the value, status, t_end, wall_s, rtf and the summary metrics flattened per joint/coordinate/motor),
 ``sweep.png`` (max tracking error per joint against the value; diverged points marked) and, per value,
 ``points/<NN>_<param>=<value>/`` with that run's summary.json and results.csv.
+
+``executor="dask"`` with ``scheduler="ADDRESS"`` (``tcp://host:port``) sends the points to an existing Dask
+distributed cluster instead (optional extra ``dask``: ``pip install "dask[distributed]"``): the FMUs are still
+built once here, each point is one ``client.submit`` of the same task a local process runs (so the workers
+must see the same ``out_dir`` and ``build_dir``, e.g. a shared file system, and have flexarm installed),
+and the rows keep the order of ``values``; the table is the one a local run gives (apart from wall_s/rtf).
 """
 from __future__ import annotations
 
@@ -28,7 +34,9 @@ import numpy as np
 
 from .scenarios import Scenario, ScenarioError, load_scenario, parse_value
 
-__all__ = ["sweep", "split_values", "SweepPoint"]
+__all__ = ["sweep", "split_values", "SweepPoint", "EXECUTORS"]
+
+EXECUTORS = ("local", "dask")
 
 
 def split_values(text: str) -> list[str]:
@@ -97,13 +105,27 @@ def _flatten(summary: dict, prefix: str = "") -> dict[str, Any]:
 
 def sweep(scenario: Scenario | str | os.PathLike, param: str, values: Sequence[str] | str, jobs: int | None = None,
           out_dir: str | os.PathLike = "sweep", *, build_dir: str | os.PathLike | None = None,
-          sets: Iterable[str] = (), progress: Callable[[str, dict], None] | None = None) -> list[dict[str, Any]]:
+          sets: Iterable[str] = (), progress: Callable[[str, dict], None] | None = None,
+          executor: str = "local", scheduler: str | None = None) -> list[dict[str, Any]]:
     """Run ``scenario`` once per value of ``param``; write sweep.csv and sweep.png; return the rows.
 
     ``values``: strings as on the command line (each parsed as a --set value) or one comma-separated
     string. ``sets``: further overrides applied to every point. ``progress(value_text, summary)`` is
-    called in the parent as each point finishes (in value order)."""
+    called in the parent as each point finishes (in value order). ``executor``: ``"local"`` (processes
+    here, ``jobs`` at a time) or ``"dask"`` (the cluster at ``scheduler``; ``jobs`` is ignored)."""
     from .run import build_system
+
+    if executor not in EXECUTORS:
+        raise ScenarioError(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if executor == "dask":
+        if not scheduler:
+            raise ScenarioError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ScenarioError('--executor dask needs the optional extra: pip install "dask[distributed]"') from None
+    elif scheduler:
+        raise ScenarioError("--scheduler is only used with --executor dask")
 
     base = load_scenario(scenario, sets)
     texts = split_values(values) if isinstance(values, str) else [str(v) for v in values]
@@ -134,7 +156,9 @@ def sweep(scenario: Scenario | str | os.PathLike, param: str, values: Sequence[s
     out.mkdir(parents=True, exist_ok=True)
     jobs = jobs or min(len(tasks), os.cpu_count() or 1)
     summaries: list[dict] = []
-    if jobs == 1 or len(tasks) == 1:
+    if executor == "dask":
+        summaries = _run_dask(scheduler, points, tasks, progress)
+    elif jobs == 1 or len(tasks) == 1:
         for p, t in zip(points, tasks):
             summaries.append(_run_point(t))
             if progress:
@@ -158,6 +182,31 @@ def sweep(scenario: Scenario | str | os.PathLike, param: str, values: Sequence[s
     _write_csv(rows, out / "sweep.csv")
     _plot(rows, param, base, out / "sweep.png")
     return rows
+
+
+def _run_dask(scheduler: str, points: list[SweepPoint], tasks: list, progress) -> list[dict]:
+    """Run the tasks on the Dask cluster at ``scheduler``; summaries in task order."""
+    from distributed import Client
+
+    try:
+        client = Client(scheduler, timeout=30, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise ScenarioError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({exc})") from None
+    try:
+        futures = [client.submit(_run_point, t, pure=False, key=f"flexarm-sweep-{os.getpid()}-{i}-{p.folder}")
+                   for i, (p, t) in enumerate(zip(points, tasks))]
+        out = []
+        for p, f in zip(points, futures):
+            try:
+                s = f.result()
+            except Exception as exc:  # a worker lost or a task that cannot be sent: a row with status error
+                s = {"status": "error", "message": f"dask: {type(exc).__name__}: {exc}"}
+            out.append(s)
+            if progress:
+                progress(p.text, s)
+        return out
+    finally:
+        client.close()
 
 
 def _write_csv(rows: list[dict], path: Path) -> None:

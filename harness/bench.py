@@ -1,0 +1,471 @@
+"""``flexarm bench [--quick] [--out DIR]``: the speed figures of issue 8, measured side by side in one run.
+
+``bench(out_dir, quick=False)`` measures, prints a table and writes ``out_dir/bench.json``:
+
+* ``dynamics``: microseconds per forward-dynamics evaluation of ``ch6-6link`` and ``t3776-case2`` by the
+  numpy path (``Dynamics[lagrange]``) and the accelerated backend (``Dynamics[pinocchio]``), and raw
+  ``pinocchio.aba`` called from Python on the same (rigid-equivalent, armature-folded) Pinocchio model, with
+  the ratios (timing code: benchmarks/bench_dynamics.py);
+* ``cosim``: for ``twolink-rigid-ctc``, ``t3776-case2`` and ``ch6-6link-100hz-zero``: wall time and real-time
+  factor under our master (Jacobi, as the third-party masters can only run Jacobi; our default Gauss-Seidel
+  run too), libcosim, Ecos (same exported FMUs, same steps) and the monolithic reference
+  (harness.reference, same equations in one process); the ratios; and where the time of our master's
+  stepping goes (FMU doStep code, FMI get/set calls, the master's own bookkeeping), by wrapping the FMI
+  functions with timers after initialization (the wrapper cost is calibrated and reported separately);
+* ``scaling``: forward-dynamics time against the number of coordinates for generated revolute chains
+  (2..48 coordinates), with the fitted exponent (log-log least squares), per path; co-simulation time of
+  ``twolink-rigid-ctc`` against the number of steps, with its exponent;
+* ``study``: the ``ch6-6link-100hz-zero`` study's real-time factor (default plant backend and numpy-only);
+* ``sweep``: the update-rate sweep (``update_interval`` of ``ch6-6link-100hz-zero``) with 1 and 2 jobs, the
+  speed-up, and whether the tables are identical apart from wall time;
+* ``targets``: every target of issue 8 with the measured value, ``met`` and, when missed, the gap and cause.
+
+``quick=True``: short runs (fractions of a second simulated), few chain sizes, few sweep points; the figures
+are then indicative only (setup costs weigh more), and the JSON says ``"quick": true``.
+Speed is reported as ratios measured in the same run, never asserted in tests (design §5).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ["bench", "register", "cmd_bench", "TARGETS", "fit_exponent", "chain"]
+
+ROOT = Path(__file__).resolve().parent.parent
+ROBOTS = ("ch6-6link", "t3776-case2")
+SCENARIOS = ("twolink-rigid-ctc", "t3776-case2", "ch6-6link-100hz-zero")
+MASTERS3 = ("libcosim", "ecos")
+
+FULL_DURATION = {"t3776-case2": 1.0}
+"""Full-form durations shorter than the scenario's (t3776-case2: 10 s at 0.1 ms steps is 100 000 steps, some
+100 s per master at rtf 0.1; 1 s = 10 000 steps keeps the full bench within minutes; per-step costs and the
+ratios do not depend on the length once setup is small against stepping)."""
+
+TARGETS = {
+    "ours_over_ecos": 1.2, "ours_over_libcosim": 1.1, "ours_over_monolithic": 1.5,
+    "accelerated_over_pinocchio": 2.0, "numpy_over_pinocchio": 50.0, "scaling_exponent": 2.0,
+    "study_rtf_min": 1.0, "sweep_speedup_min": 1.8,
+}
+
+
+def _bench_dynamics_module():
+    sys.path.insert(0, str(ROOT))
+    import importlib
+
+    return importlib.import_module("benchmarks.bench_dynamics")
+
+
+def fit_exponent(x, y) -> float:
+    """Slope of log y against log x (least squares)."""
+    lx, ly = np.log(np.asarray(x, float)), np.log(np.asarray(y, float))
+    return float(np.polyfit(lx, ly, 1)[0])
+
+
+# ------------------------------------------------------------------------------------------ dynamics
+def _dynamics(quick: bool) -> dict:
+    bd = _bench_dynamics_module()
+    blocks, block_ms = (3, 10.0) if quick else (15, 40.0)
+    out = {}
+    for name in ROBOTS:
+        r = bd.bench_robot(name, blocks, block_ms)
+        us = {row["path"]: row["us"] for row in r["rows"]}
+        numpy_us = us.get("Dynamics[lagrange].forward_dynamics", float("nan"))
+        acc_us = us.get("Dynamics[pinocchio].forward_dynamics", float("nan"))
+        raw = r["raw_aba_us"]
+        out[name] = dict(nq=r["nq"], n_theta=r["n_theta"], n_beta=r["n_beta"], source=r["source"],
+                         numpy_us=numpy_us, accelerated_us=acc_us, rnea_us=us.get("Dynamics[rnea].forward_dynamics"),
+                         pinocchio_raw_aba_us=raw,
+                         numpy_over_pinocchio=(numpy_us / raw) if raw else None,
+                         accelerated_over_pinocchio=(acc_us / raw) if raw else None,
+                         agreement_vs_numpy=r["agreement_vs_lagrange"])
+    return out
+
+
+def chain(n: int):
+    """A generated n-joint revolute chain (axes alternating z, y; 0.3 m links; no springs, no motors)."""
+    from plant.description import Body, Link, RobotDescription
+
+    links = []
+    for j in range(n):
+        axis = (0.0, 0.0, 1.0) if j % 2 == 0 else (0.0, 1.0, 0.0)
+        links.append(Link(name=f"l{j + 1}", axis=axis, placement_translation=(0.3, 0.0, 0.0) if j else (0.0, 0.0, 0.0),
+                          body=Body(2.0 / (1 + 0.05 * j), (0.15, 0.0, 0.0), (0.01, 0.02, 0.02)), tip=(0.3, 0.0, 0.0)))
+    return RobotDescription(f"chain{n}", tuple(links), gravity=(0, 0, -9.81))
+
+
+def _scaling_dynamics(quick: bool) -> dict:
+    from plant.dynamics import Dynamics, available_backends
+    from plant.model import Model
+
+    bd = _bench_dynamics_module()
+    sizes = (2, 8, 24, 48) if quick else (2, 4, 8, 12, 16, 24, 32, 48)
+    blocks, block_ms = (3, 10.0) if quick else (9, 30.0)
+    res: dict[str, Any] = {"nq": list(sizes)}
+    for label, backend in (("numpy", "lagrange"), ("accelerated", "pinocchio")):
+        if backend not in available_backends():
+            res[f"{label}_us"] = None
+            res[f"{label}_exponent"] = None
+            continue
+        times = []
+        for n in sizes:
+            model = Model(chain(n))
+            dyn = Dynamics(model, backend=backend)
+            rng = np.random.default_rng(n)
+            q, qd, tau = rng.uniform(-1, 1, n), rng.normal(size=n), rng.normal(size=n)
+            times.append(bd.per_call_us(lambda: dyn.forward_dynamics(q, qd, tau=tau), blocks, block_ms))
+        res[f"{label}_us"] = times
+        res[f"{label}_exponent"] = fit_exponent(sizes, times)
+    return res
+
+
+# ------------------------------------------------------------------------------------------ co-simulation
+class _Timers:
+    """An observer that wraps every simulator's doStep / getReal / setReal with timers once initialized."""
+
+    def __init__(self):
+        self.do_step = self.get_set = 0.0
+        self.calls = 0
+        self.t_start = self.t_end = None
+
+    def setup(self, execution):
+        pass
+
+    def simulation_initialized(self, execution, step, time_):
+        pc = time.perf_counter
+        timers = self
+
+        def wrap(fn, attr):
+            def timed(*a):
+                t0 = pc()
+                r = fn(*a)
+                setattr(timers, attr, getattr(timers, attr) + pc() - t0)
+                timers.calls += 1
+                return r
+            return timed
+
+        for sim in execution.simulators.values():
+            sim._doStep = wrap(sim._doStep, "do_step")
+            sim._getReal = wrap(sim._getReal, "get_set")
+            sim._setReal = wrap(sim._setReal, "get_set")
+        self.t_start = pc()
+
+    def step_complete(self, execution, step, time_):
+        pass
+
+    def simulation_ended(self, execution, step, time_, error):
+        self.t_end = time.perf_counter()
+
+
+def _wrapper_cost_s() -> float:
+    """Seconds one timed wrapper adds around a call (timer pair + attribute update), calibrated here."""
+    pc = time.perf_counter
+
+    class T:
+        x = 0.0
+    t = T()
+
+    def f(*a):
+        return 0
+
+    def timed(*a):
+        t0 = pc()
+        r = f(*a)
+        t.x = t.x + pc() - t0
+        return r
+    n = 200000
+    t0 = pc()
+    for _ in range(n):
+        f(1, 2, 3)
+    bare = pc() - t0
+    t0 = pc()
+    for _ in range(n):
+        timed(1, 2, 3)
+    return max(0.0, (pc() - t0 - bare) / n)
+
+
+def _breakdown(scenario: str, sets: list[str], build_dir) -> dict:
+    """Where our master's stepping time goes (instrumented run, same settings as the timed one)."""
+    from .master import simulate
+    from .run import build_system
+    from .scenarios import load_scenario
+
+    sc = load_scenario(scenario, sets)
+    prepared = build_system(sc.resolved_variants()[0], build_dir)
+    timers = _Timers()
+    t0 = time.perf_counter()
+    r = simulate(prepared.system, sc.duration, record=prepared.record, interval=sc.record_interval,
+                 observers=[timers], manipulators=prepared.manipulators)
+    total = time.perf_counter() - t0
+    r.raise_for_status()
+    stepping = timers.t_end - timers.t_start
+    wrap = _wrapper_cost_s() * timers.calls
+    master = max(0.0, stepping - timers.do_step - timers.get_set - wrap)
+    return dict(total_s=total, setup_s=total - stepping, stepping_s=stepping, fmu_code_s=timers.do_step, fmi_get_set_s=timers.get_set,
+                master_overhead_s=master, instrumentation_s=wrap, fmi_calls=timers.calls,
+                fmu_code_share=timers.do_step / stepping, fmi_get_set_share=timers.get_set / stepping,
+                master_overhead_share=master / stepping)
+
+
+def _monolithic(scenario: str, sets: list[str], build_dir) -> dict:
+    from .run import build_system
+    from .scenarios import load_scenario
+
+    sys.path.insert(0, str(ROOT))
+    from harness.monolithic import reference_run  # the reference built from a prepared run
+
+    sc = load_scenario(scenario, sets)
+    prepared = build_system(sc.resolved_variants()[0], build_dir)
+    t0 = time.perf_counter()
+    ref = reference_run(prepared)
+    wall = time.perf_counter() - t0
+    return dict(wall_s=wall, rtf=sc.duration / wall, status=getattr(ref, "status", "ok"))
+
+
+def _run(scenario, master, sets, out, build_dir) -> dict:
+    from .run import run_scenario
+
+    s = run_scenario(scenario, out, master=master, sets=sets, quiet=True, build_dir=build_dir,
+                     write_csv=False, write_ssp=False, plots=False)
+    return dict(wall_s=s["wall_s"], rtf=s["rtf"], status=s["status"])
+
+
+def _cosim(out: Path, quick: bool, build_dir, log) -> dict:
+    from .scenarios import load_scenario
+    from .thirdparty import available
+
+    quick_duration = {"twolink-rigid-ctc": 0.5, "t3776-case2": 0.05, "ch6-6link-100hz-zero": 0.2}
+    res = {}
+    for name in SCENARIOS:
+        base = (["duration=%g" % quick_duration[name]] if quick else
+                ["duration=%g" % FULL_DURATION[name]] if name in FULL_DURATION else [])
+        sc = load_scenario(name, base)
+        jac = base + ["algorithm=jacobi"]
+        row: dict[str, Any] = dict(duration=sc.duration, base_step=sc.base_step, n_steps=sc.n_steps)
+        log(f"  cosim {name}: ours (jacobi)")
+        row["ours"] = _run(name, "fmpy", jac, out / "runs" / f"{name}-ours", build_dir)
+        row["ours_gauss_seidel"] = _run(name, "fmpy", base, out / "runs" / f"{name}-ours-gs", build_dir)
+        for m in MASTERS3:
+            why = available(m)
+            if why:
+                row[m] = dict(wall_s=None, rtf=None, status=f"unavailable: {why}")
+                continue
+            log(f"  cosim {name}: {m}")
+            row[m] = _run(name, m, jac, out / "runs" / f"{name}-{m}", build_dir)
+        log(f"  cosim {name}: monolithic reference")
+        row["monolithic"] = _monolithic(name, base, build_dir)
+        ours = row["ours"]["wall_s"]
+        for k in ("libcosim", "ecos", "monolithic"):
+            w = row[k]["wall_s"]
+            row[f"ours_over_{k}"] = (ours / w) if w else None
+        log(f"  cosim {name}: breakdown")
+        row["breakdown"] = _breakdown(name, jac, build_dir)
+        res[name] = row
+    return res
+
+
+def _scaling_steps(out: Path, quick: bool, build_dir) -> dict:
+    durations = (0.25, 0.5, 1.0) if quick else (1.0, 2.0, 4.0, 8.0)
+    walls, steps = [], []
+    for d in durations:
+        r = _run("twolink-rigid-ctc", "fmpy", [f"duration={d:g}"], out / "runs" / f"steps-{d:g}", build_dir)
+        walls.append(r["wall_s"])
+        steps.append(int(round(d / 1e-3)))
+    return dict(scenario="twolink-rigid-ctc", n_steps=steps, wall_s=walls, exponent=fit_exponent(steps, walls),
+                us_per_step=[w / n * 1e6 for w, n in zip(walls, steps)])
+
+
+def _study(out: Path, quick: bool, build_dir, cosim: dict) -> dict:
+    name = "ch6-6link-100hz-zero"
+    base = ["duration=0.2"] if quick else []
+    default = cosim[name]["ours_gauss_seidel"]
+    numpy_only = _run(name, "fmpy", base + ["plant.backend=1"], out / "runs" / f"{name}-numpy", build_dir)
+    return dict(scenario=name, duration=cosim[name]["duration"], rtf=default["rtf"], wall_s=default["wall_s"],
+                numpy_only_rtf=numpy_only["rtf"], numpy_only_wall_s=numpy_only["wall_s"])
+
+
+def _sweep_speedup(out: Path, quick: bool, build_dir) -> dict:
+    from .sweep import sweep
+
+    name = "ch6-6link-100hz-zero"
+    values = ["0.001", "0.002", "0.005", "0.01"]
+    sets = ["duration=0.5"] if quick else ["duration=2"]
+    walls, tables = {}, {}
+    for jobs in (1, 2):
+        t0 = time.perf_counter()
+        rows = sweep(name, "update_interval", values, jobs, out / f"sweep-jobs{jobs}", build_dir=build_dir, sets=sets)
+        walls[jobs] = time.perf_counter() - t0
+        tables[jobs] = [{k: v for k, v in r.items() if k not in ("wall_s", "rtf")} for r in rows]
+    return dict(scenario=name, param="update_interval", values=values, sets=sets, jobs1_s=walls[1],
+                jobs2_s=walls[2], speedup=walls[1] / walls[2], identical=tables[1] == tables[2],
+                cpus=os.cpu_count())
+
+
+# ------------------------------------------------------------------------------------------ targets
+def _targets(r: dict) -> list[dict]:
+    t: list[dict] = []
+
+    def add(name, value, target, kind, cause):
+        ok = None if value is None or not math.isfinite(value) else (value <= target if kind == "max" else value >= target)
+        t.append(dict(name=name, value=value, target=target, kind=kind, met=ok,
+                      gap=None if ok in (True, None) else (value - target if kind == "max" else target - value),
+                      cause=None if ok else cause))
+
+    for name, row in r["cosim"].items():
+        b = row["breakdown"]
+        where = (f"FMU code {100 * b['fmu_code_share']:.0f}%, FMI get/set {100 * b['fmi_get_set_share']:.0f}%, "
+                 f"master {100 * b['master_overhead_share']:.0f}% of our stepping")
+        add(f"{name}: ours/ecos", row["ours_over_ecos"], TARGETS["ours_over_ecos"], "max",
+            f"{where}; the master's own share is below the gap, so setup and FMU-side costs differ per tool")
+        add(f"{name}: ours/libcosim", row["ours_over_libcosim"], TARGETS["ours_over_libcosim"], "max",
+            f"{where}; the master's own share is below the gap, so setup and FMU-side costs differ per tool")
+        add(f"{name}: ours/monolithic", row["ours_over_monolithic"], TARGETS["ours_over_monolithic"], "max",
+            f"not the master: the FMUs' own per-step work (four Python FMUs, each doStep through the FMI C layer "
+            f"into pythonfmu) and FMU setup ({_f(b['setup_s'])} s of {_f(b['total_s'])} s); {where}")
+    for name, row in r["dynamics"].items():
+        add(f"{name}: accelerated/pinocchio", row["accelerated_over_pinocchio"], TARGETS["accelerated_over_pinocchio"],
+            "max", "facade cost around ABA (generalized input, passive forces, permutation) in Python")
+        add(f"{name}: numpy/pinocchio", row["numpy_over_pinocchio"], TARGETS["numpy_over_pinocchio"], "max",
+            "numpy path: per-body Python loops and small-array numpy overhead")
+    s = r["scaling"]["dynamics"]
+    add("scaling exponent (numpy)", s.get("numpy_exponent"), TARGETS["scaling_exponent"], "max",
+        "Lagrange path builds the full mass matrix (O(n^2) entries, O(n^3) solve)")
+    add("scaling exponent (accelerated)", s.get("accelerated_exponent"), TARGETS["scaling_exponent"], "max",
+        "facade overhead")
+    st = r["study"]
+    b = r["cosim"]["ch6-6link-100hz-zero"]["breakdown"]
+    add("ch6-6link-100hz-zero rtf (default backend)", st["rtf"], TARGETS["study_rtf_min"], "min",
+        f"FMU code is {100 * b['fmu_code_share']:.0f}% of the stepping; the numpy-only plant gives rtf "
+        f"{_f(st['numpy_only_rtf'])}: the accelerated kernel helps, but most of the per-step cost is the FMUs' "
+        "other Python work (adaptive controller, plant integrator, FMI wrappers) at 1 ms steps")
+    add("ch6-6link-100hz-zero rtf (numpy only)", st["numpy_only_rtf"], TARGETS["study_rtf_min"], "min",
+        "as the default backend: per-step Python work of the FMUs, plus the numpy forward dynamics")
+    add("sweep speed-up with 2 jobs", r["sweep"]["speedup"], TARGETS["sweep_speedup_min"], "min",
+        f"process start-up and FMU loading per worker, uneven points ({r['sweep']['cpus']} CPUs)")
+    return t
+
+
+# ------------------------------------------------------------------------------------------ driver
+def bench(out_dir: str | os.PathLike = "bench", quick: bool = False, *, build_dir: str | os.PathLike | None = None,
+          log: Callable[[str], None] | None = None) -> dict:
+    """Measure everything (see the module doc); write ``out_dir/bench.json``; return the dict."""
+    log = log or (lambda m: None)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_all = time.perf_counter()
+    env = dict(python=platform.python_version(), numpy=np.__version__, machine=platform.machine(),
+               cpus=os.cpu_count(), platform=platform.platform())
+    try:
+        import pinocchio
+
+        env["pinocchio"] = pinocchio.__version__
+    except ImportError:
+        env["pinocchio"] = None
+    r: dict[str, Any] = dict(quick=quick, environment=env, targets_spec=TARGETS)
+    log("dynamics kernel")
+    r["dynamics"] = _dynamics(quick)
+    log("co-simulation")
+    r["cosim"] = _cosim(out, quick, build_dir, log)
+    log("scaling")
+    r["scaling"] = dict(dynamics=_scaling_dynamics(quick), steps=_scaling_steps(out, quick, build_dir))
+    log("study")
+    r["study"] = _study(out, quick, build_dir, r["cosim"])
+    log("sweep")
+    r["sweep"] = _sweep_speedup(out, quick, build_dir)
+    r["targets"] = _targets(r)
+    r["bench_wall_s"] = time.perf_counter() - t_all
+    (out / "bench.json").write_text(json.dumps(r, indent=2, default=float))
+    return r
+
+
+def _f(x, d=3):
+    return "-" if x is None else (f"{x:.{d}g}" if isinstance(x, float) else str(x))
+
+
+def table_lines(r: dict) -> list[str]:
+    L = [f"flexarm bench{' --quick' if r['quick'] else ''} (python {r['environment']['python']}, "
+         f"{r['environment']['cpus']} CPUs, pinocchio {r['environment']['pinocchio']})", "",
+         "forward dynamics (us/eval)", f"  {'robot':<14}{'nq':>4}{'numpy':>10}{'accel.':>10}{'raw ABA':>10}"
+         f"{'numpy/raw':>11}{'accel/raw':>11}"]
+    for n, d in r["dynamics"].items():
+        L.append(f"  {n:<14}{d['nq']:>4}{_f(d['numpy_us']):>10}{_f(d['accelerated_us']):>10}"
+                 f"{_f(d['pinocchio_raw_aba_us']):>10}{_f(d['numpy_over_pinocchio']):>11}{_f(d['accelerated_over_pinocchio']):>11}")
+    L += ["", "co-simulation (wall s / rtf; ours = fmpy master, Jacobi)",
+          f"  {'scenario':<22}{'steps':>7}{'ours':>14}{'ours GS':>14}{'libcosim':>14}{'ecos':>14}{'monolithic':>14}"
+          f"{'o/lc':>7}{'o/ecos':>7}{'o/mono':>7}"]
+    for n, c in r["cosim"].items():
+        cells = "".join(f"{_f(c[k]['wall_s']) + '/' + _f(c[k]['rtf'], 2):>14}"
+                        for k in ("ours", "ours_gauss_seidel", "libcosim", "ecos", "monolithic"))
+        L.append(f"  {n:<22}{c['n_steps']:>7}{cells}{_f(c['ours_over_libcosim'], 2):>7}{_f(c['ours_over_ecos'], 2):>7}"
+                 f"{_f(c['ours_over_monolithic'], 2):>7}")
+    L += ["", "where our stepping time goes (share of stepping wall time)"]
+    for n, c in r["cosim"].items():
+        b = c["breakdown"]
+        L.append(f"  {n:<22} FMU code {100 * b['fmu_code_share']:5.1f}%  FMI get/set {100 * b['fmi_get_set_share']:5.1f}%"
+                 f"  master {100 * b['master_overhead_share']:5.1f}%  (timer cost {_f(b['instrumentation_s'])} s removed)")
+    sd, ss = r["scaling"]["dynamics"], r["scaling"]["steps"]
+    L += ["", f"scaling: forward dynamics vs nq {sd['nq']}",
+          f"  numpy us {[round(x, 1) for x in sd['numpy_us'] or []]} exponent {_f(sd['numpy_exponent'])}",
+          f"  accel us {[round(x, 1) for x in sd['accelerated_us'] or []]} exponent {_f(sd['accelerated_exponent'])}",
+          f"scaling: cosim wall vs steps {ss['n_steps']}: {[round(x, 3) for x in ss['wall_s']]} s, exponent {_f(ss['exponent'])}",
+          "", f"study {r['study']['scenario']} ({r['study']['duration']:g} s): rtf {_f(r['study']['rtf'])}, "
+          f"numpy-only rtf {_f(r['study']['numpy_only_rtf'])}",
+          f"sweep {r['sweep']['param']} x{len(r['sweep']['values'])}: jobs 1 {_f(r['sweep']['jobs1_s'])} s, jobs 2 "
+          f"{_f(r['sweep']['jobs2_s'])} s, speed-up {_f(r['sweep']['speedup'])}, identical {r['sweep']['identical']}",
+          "", "targets"]
+    for t in r["targets"]:
+        op = "<=" if t["kind"] == "max" else ">="
+        state = {True: "met", False: "MISSED", None: "n/a"}[t["met"]]
+        L.append(f"  {t['name']:<44} {_f(t['value']):>8} {op} {t['target']:<5} {state}"
+                 + (f"  (cause: {t['cause']})" if t["met"] is False else ""))
+    return L
+
+
+def markdown(r: dict) -> str:
+    """docs/performance.md body: the table, then the targets with met or the gap and its cause."""
+    L = ["# Performance (`flexarm bench`)", "",
+         f"Measured on this machine in one run ({'`--quick`' if r['quick'] else 'full form'}; "
+         f"{r['environment']['platform']}, {r['environment']['cpus']} CPUs, python {r['environment']['python']}, "
+         f"pinocchio {r['environment']['pinocchio']}); figures in [bench.json](bench.json). Every comparison is "
+         "a ratio of figures measured side by side in that run (design §5); tests never assert timings.", "",
+         "```", *table_lines(r), "```", "", "## Targets (issue 8)", "",
+         "| target | measured | bound | result | cause of the gap |", "|---|---|---|---|---|"]
+    for t in r["targets"]:
+        op = "<=" if t["kind"] == "max" else ">="
+        res = "met" if t["met"] else f"missed by {_f(t['gap'])}"
+        L.append(f"| {t['name']} | {_f(t['value'])} | {op} {t['target']} | {res} | {t['cause'] or ''} |")
+    return "\n".join(L) + "\n"
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Speed benchmarks (issue 8): dynamics kernel, co-simulation against libcosim/Ecos/monolithic, scaling,
+    sweep speed-up; prints a table and writes bench.json."""
+    out = Path(args.out or "bench")
+    log = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+    r = bench(out, quick=args.quick, build_dir=args.build_dir, log=log)
+    print("\n".join(table_lines(r)))
+    print(f"\nwrote {out / 'bench.json'}")
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("bench", help="speed benchmarks: writes bench.json", description=cmd_bench.__doc__)
+    p.add_argument("--quick", action="store_true", help="short runs, few sizes (< 2 min; indicative figures)")
+    p.add_argument("--out", metavar="DIR", default=None, help="output folder (default: bench)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--build-dir", metavar="DIR", default=None, help="FMU cache (default: fmus/build)")
+    p.set_defaults(func=cmd_bench)
+
+
+if __name__ == "__main__":
+    from harness.cli import main
+
+    sys.exit(main(["bench", *sys.argv[1:]]))
