@@ -187,8 +187,12 @@ class Simulator:
         self.step_size = math.nan  # set by the algorithm: m * h
         self._log = log
         self.unzipdir = extract_fmu(info)
-        self.fmu = FMU2Slave(guid=info.guid, unzipDirectory=str(self.unzipdir),
-                             modelIdentifier=info.model_identifier, instanceName=name)
+        try:
+            self.fmu = FMU2Slave(guid=info.guid, unzipDirectory=str(self.unzipdir),
+                                 modelIdentifier=info.model_identifier, instanceName=name)
+        except Exception as exc:  # fmpy raises a bare Exception when no binary fits this platform
+            raise ConfigError(f"{info.path}: cannot load the FMU binary of instance {name!r} on this platform "
+                              f"({' '.join(str(exc).split())})") from None
         self.state = "loaded"  # loaded, instantiated, initializing, stepping, failed, terminated, freed
         self.last_status = 0
         self.time: float | None = None

@@ -199,8 +199,6 @@ def test_ssp_without_ssd_and_with_malformed_xml(tmp_path):
         load_ssp(unsafe)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: load_ssp on a file that is not a zip raises zipfile.BadZipFile "
-                   "'File is not a zip file' (not a ConfigError, and the file is not named)")
 def test_ssp_that_is_not_a_zip(tmp_path):
     from harness.ssp import load_ssp
 
@@ -270,9 +268,6 @@ def test_fmu_for_another_platform_api_error(scenario_fmus, tmp_path):
     assert "linux64" in str(err.value) or "platform" in str(err.value), str(err.value)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: an FMU without binaries for this platform makes fmpy raise a bare "
-                   "Exception('Cannot find shared library ...') in Simulator.__init__; it is neither a ConfigError "
-                   "nor a SimulationError, so `flexarm run` prints a traceback and exits 1")
 def test_fmu_for_another_platform_cli(scenario_fmus, tmp_path):
     cache = tmp_path / "cache"
     shutil.copytree(scenario_fmus, cache)
