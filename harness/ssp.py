@@ -306,7 +306,7 @@ def load_ssp(path: str | os.PathLike, *, extract_to: str | os.PathLike | None = 
         else:
             root_dir = Path(extract_to)
             root_dir.mkdir(parents=True, exist_ok=True)
-        if not zipfile.is_zipfile(path):
+        if path.exists() and not zipfile.is_zipfile(path):  # a missing file stays an OSError
             raise ConfigError(f"{path}: not an SSP archive (not a zip file, or truncated)")
         with zipfile.ZipFile(path) as z:
             for n in z.namelist():
