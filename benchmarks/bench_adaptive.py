@@ -24,14 +24,9 @@ terms (``auto``: Pinocchio when installed, ``lagrange``: the numpy path).
 from __future__ import annotations
 
 import argparse
-import gc
-import importlib
-import importlib.util
 import json
 import platform
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -44,85 +39,14 @@ from controllers.trajectory import table_trajectory  # noqa: E402
 from plant.dynamics import Dynamics  # noqa: E402
 from plant.integrators import rk4_step  # noqa: E402
 from plant.presets import preset  # noqa: E402
+from benchmarks.timing import load_baseline as _load_baseline, per_call_us, per_call_us_interleaved  # noqa: E402
 
 ROBOT = "ch6-6link"
 
 
-def per_call_us(fn, blocks: int = 15, block_ms: float = 40.0) -> float:
-    """Median over blocks of the mean time per call (us); block length calibrated to ``block_ms``."""
-    fn()
-    n = 1
-    while True:
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        dt = time.perf_counter() - t0
-        if dt > block_ms * 1e-3 / 4 or n > 1 << 22:
-            break
-        n *= 2
-    n = max(1, int(n * (block_ms * 1e-3) / max(dt, 1e-9)))
-    samples = []
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        for _ in range(blocks):
-            t0 = time.perf_counter()
-            for _ in range(n):
-                fn()
-            samples.append((time.perf_counter() - t0) / n * 1e6)
-    finally:
-        if gc_was:
-            gc.enable()
-    return statistics.median(samples)
-
-
-def _calibrate(fn, block_ms: float) -> int:
-    fn()
-    n = 1
-    while True:
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        dt = time.perf_counter() - t0
-        if dt > block_ms * 1e-3 / 4 or n > 1 << 22:
-            break
-        n *= 2
-    return max(1, int(n * (block_ms * 1e-3) / max(dt, 1e-9)))
-
-
-def per_call_us_interleaved(fns: dict, blocks: int = 15, block_ms: float = 40.0) -> dict:
-    """:func:`per_call_us` of several functions, their blocks alternating (fair under a varying load)."""
-    ns = {k: _calibrate(f, block_ms) for k, f in fns.items()}
-    samples: dict = {k: [] for k in fns}
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        for _ in range(blocks):
-            for k, fn in fns.items():
-                n = ns[k]
-                t0 = time.perf_counter()
-                for _ in range(n):
-                    fn()
-                samples[k].append((time.perf_counter() - t0) / n * 1e6)
-    finally:
-        if gc_was:
-            gc.enable()
-    return {k: statistics.median(v) for k, v in samples.items()}
-
-
 def load_baseline(path: Path):
-    """The ``adaptive`` module of a copy of the controllers package at ``path`` (imported as
-    ``controllers_baseline``, its relative imports resolved inside the copy)."""
-    path = Path(path).resolve()
-    init = path / "__init__.py"
-    if not init.is_file():
-        raise SystemExit(f"--baseline {path}: not a package directory (no __init__.py)")
-    name = "controllers_baseline"
-    spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[str(path)])
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return importlib.import_module(f"{name}.adaptive")
+    """The ``adaptive`` module of a baseline copy of the controllers package."""
+    return _load_baseline(path, "adaptive")
 
 
 def _drop_caches(ctrl) -> None:

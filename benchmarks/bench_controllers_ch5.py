@@ -21,14 +21,9 @@ load from other jobs hits both alike; the ratio current / baseline is printed be
 from __future__ import annotations
 
 import argparse
-import gc
-import importlib
-import importlib.util
 import json
 import platform
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -40,62 +35,17 @@ import controllers.lyapunov as current_lyapunov  # noqa: E402
 from controllers.trajectory import table_trajectory  # noqa: E402
 from plant.dynamics import Dynamics, available_backends  # noqa: E402
 from plant.presets import preset  # noqa: E402
+from benchmarks.timing import load_baseline as _load_baseline  # noqa: E402
+from benchmarks.timing import per_call_us as _time, per_call_us_interleaved as _time_interleaved  # noqa: E402
 
 
 STATES = 16
 TARGET_UPDATE_US = 60.0  # the Pinocchio-backend target of the speed work (quiet machine)
 
 
-def _calls_per_block(fn, block_ms: float) -> int:
-    fn()  # warm-up
-    n = 1
-    while True:  # calls per block so a block lasts >= block_ms
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        if (time.perf_counter() - t0) * 1e3 >= block_ms:
-            return n
-        n *= 2
-
-
-def _time_interleaved(fns: dict, blocks: int, block_ms: float) -> dict:
-    """Median over blocks of the mean microseconds per call, the functions' blocks alternating."""
-    ns = {k: _calls_per_block(f, block_ms) for k, f in fns.items()}
-    per_call: dict = {k: [] for k in fns}
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        for _ in range(blocks):
-            for k, fn in fns.items():
-                n = ns[k]
-                t0 = time.perf_counter()
-                for _ in range(n):
-                    fn()
-                per_call[k].append((time.perf_counter() - t0) / n * 1e6)
-    finally:
-        if gc_was:
-            gc.enable()
-    return {k: statistics.median(v) for k, v in per_call.items()}
-
-
-def _time(fn, blocks: int, block_ms: float) -> float:
-    """Median over blocks of the mean microseconds per call."""
-    return _time_interleaved({"f": fn}, blocks, block_ms)["f"]
-
-
 def load_baseline(path: Path):
-    """The ``lyapunov`` module of a copy of the controllers package at ``path`` (imported as
-    ``controllers_baseline``, its relative imports resolved inside the copy)."""
-    path = Path(path).resolve()
-    init = path / "__init__.py"
-    if not init.is_file():
-        raise SystemExit(f"--baseline {path}: not a package directory (no __init__.py)")
-    name = "controllers_baseline"
-    spec = importlib.util.spec_from_file_location(name, init, submodule_search_locations=[str(path)])
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return importlib.import_module(f"{name}.lyapunov")
+    """The ``lyapunov`` module of a baseline copy of the controllers package."""
+    return _load_baseline(path, "lyapunov")
 
 
 def _states(count: int):

@@ -26,12 +26,10 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import gc
 import io
 import json
 import platform
 import pstats
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -44,6 +42,7 @@ from plant.description import Body, Link, RobotDescription, Spring, rot_x  # noq
 from plant.dynamics import Dynamics, available_backends  # noqa: E402
 from plant.model import Model  # noqa: E402
 from plant.motors import DCMotor  # noqa: E402
+from benchmarks.timing import per_call_us  # noqa: E402,F401  (harness/bench.py uses it from here)
 
 ROBOTS = ("t3776-case2", "ch6-6link")
 
@@ -108,35 +107,7 @@ def robot(name: str) -> tuple[RobotDescription, str]:
         return stand_in(name), f"stand-in (preset missing: {exc})"
 
 
-# ------------------------------------------------------------------------------------------- timing
-def per_call_us(fn, blocks: int = 15, block_ms: float = 40.0) -> float:
-    """Median over blocks of the mean time per call (us); block length calibrated to ``block_ms``."""
-    fn()
-    n = 1
-    while True:  # calibrate
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        dt = time.perf_counter() - t0
-        if dt > block_ms * 1e-3 / 4 or n > 1 << 22:
-            break
-        n *= 2
-    n = max(1, int(n * (block_ms * 1e-3) / max(dt, 1e-9)))
-    samples = []
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        for _ in range(blocks):
-            t0 = time.perf_counter()
-            for _ in range(n):
-                fn()
-            samples.append((time.perf_counter() - t0) / n * 1e6)
-    finally:
-        if gc_was:
-            gc.enable()
-    return statistics.median(samples)
-
-
+# ------------------------------------------------------------------------------------------- states
 def state(model: Model, seed: int = 0):
     rng = np.random.default_rng(seed)
     q = np.zeros(model.nq)
