@@ -328,6 +328,10 @@ class LyapunovModifiedController(_Ch5Controller):
     ``Q``: (Q1, Q2, Q3) diagonals (P from eq 5.43). ``c_star``: ``"right_inverse"`` (C+, eq 5.49) or
     ``"zero"`` (eq 5.50). ``eta_threshold``: u3 = 0 when eta' eta falls below it (counted in
     ``guard_count`` and ``info["guard"]``). ``rank_rcond``: relative singular-value floor for C+.
+    ``eta_damping`` (delta >= 0): the damped minimum-norm u3 = -(mu / (eta' eta + delta)) eta, a reading
+    (controllers-ch5.md §14 A14; docs/controllers.md): delta = 0 is eq 5.60 exactly; delta > 0 keeps u3
+    bounded (|u3| <= |mu| / (2 sqrt(delta))) and continuous where eq 5.60 drives eta to 0 in finite time, at
+    the price of dV/dt = -e'Qe + 2 mu delta / (eta' eta + delta) instead of -e'Qe.
     Continuous state: e3 = -int e1 dt (n_theta + n_beta entries).
     """
 
@@ -336,7 +340,7 @@ class LyapunovModifiedController(_Ch5Controller):
 
     def __init__(self, desc: RobotDescription, Kp, Kv, KI, Q, c_star: str = "zero",
                  eta_threshold: float = 1e-12, voltage_limit=None, backend: str | None = None,
-                 rank_rcond: float = 1e-10):
+                 rank_rcond: float = 1e-10, eta_damping: float = 0.0):
         if c_star not in self.C_STAR:
             raise ValueError(f"c_star: expected one of {self.C_STAR}, got {c_star!r}")
         if c_star == "right_inverse" and desc.n_beta > desc.n_theta:
@@ -349,9 +353,13 @@ class LyapunovModifiedController(_Ch5Controller):
         super().__init__(desc, Kp, Kv, KI, Q, voltage_limit=voltage_limit, backend=backend,
                          threshold=eta_threshold)
         self.eta_threshold = self.threshold
+        if not (np.isfinite(eta_damping) and eta_damping >= 0.0):
+            raise ValueError(f"eta_damping: expected a finite number >= 0, got {eta_damping!r}")
+        self.eta_damping = float(eta_damping)
         self.parameters = self._parameters({
             "c_star": Parameter(c_star, "", "C* of eq 5.46: 'right_inverse' (C+) or 'zero'"),
             "eta_threshold": Parameter(self.eta_threshold, "", "u3 = 0 when eta' eta is below this"),
+            "eta_damping": Parameter(self.eta_damping, "", "delta of u3 = -(mu / (eta' eta + delta)) eta"),
         })
 
     @classmethod
@@ -403,7 +411,7 @@ class LyapunovModifiedController(_Ch5Controller):
         # step 7, eq 5.60 with the guard
         eta_sq = float(eta @ eta)
         guard = not eta_sq > self.eta_threshold
-        u3 = np.zeros(nt) if guard else -(mu / eta_sq) * eta
+        u3 = np.zeros(nt) if guard else -(mu / (eta_sq + self.eta_damping)) * eta  # eq 5.60 at delta = 0
         # step 8, eq 5.46
         u = mod.f1 + A1inv_u1 + u3 if zero else mod.f1 + A1inv_u1 + Cs_u2 + u3
         return LyapunovTerms(e=e, u1=u1, u2=u2, model=mod, C_star=Cs, gamma=gamma, v=v, eta=eta, mu=mu,
@@ -519,7 +527,7 @@ IMPROPER_P_FACTOR = 100.0  # run 3b: vibratory part of every Q block raised 100-
 
 def t3776_case_controller(case: int, assumed_payload: float = 68.0, improper_p: bool = False, clip=None,
                           law: str = "modified", eta_threshold: float = 1e-12, backend: str | None = None,
-                          **preset_options):
+                          eta_damping: float = 0.0, **preset_options):
     """The report's Case 1/2/3 controller on the T3-776 (§11).
 
     ``assumed_payload``: the controller model's payload mass (kg; the report: 68, plant 91 or 227).
@@ -543,7 +551,7 @@ def t3776_case_controller(case: int, assumed_payload: float = 68.0, improper_p: 
     if law == "modified":
         return LyapunovModifiedController.from_poles(
             desc, d["poles_nominal"], Q, d["poles_vibratory"], c_star=d["c_star"], eta_threshold=eta_threshold,
-            voltage_limit=clip, backend=backend)
+            voltage_limit=clip, backend=backend, eta_damping=eta_damping)
     if law == "projection":
         return LyapunovProjectionController.from_poles(
             desc, d["poles_nominal"], Q, d["poles_vibratory"], psi_threshold=eta_threshold,

@@ -39,7 +39,8 @@ def reference_controller(prepared):
         return LyapunovModifiedController(
             assumed(), p.vector("controller", "Kp"), p.vector("controller", "Kv"), p.vector("controller", "KI"),
             (p.vector("controller", "Q1"), p.vector("controller", "Q2"), p.vector("controller", "Q3")),
-            c_star=c_star, eta_threshold=p.value("controller", "eta_threshold"), voltage_limit=vlim)
+            c_star=c_star, eta_threshold=p.value("controller", "eta_threshold"), voltage_limit=vlim,
+            eta_damping=p.value("controller", "eta_damping"))
     if kind in ("Adaptive", "NonAdaptive"):
         from controllers.adaptive import AdaptiveController
         from controllers.estimation import TerminationRule

@@ -40,6 +40,8 @@ class LyapunovSlave(ControllerSlave):
                            description="C* of eq 5.46: " + rt.codes_text(C_STAR) + " (C+ of eq 5.49)")
         self.add_parameter("eta_threshold", unit="1", start=ref.eta_threshold, min=0.0,
                            description="u3 = 0 when eta' eta is at or below this")
+        self.add_parameter("eta_damping", unit="1", start=ref.eta_damping, min=0.0,
+                           description="delta of the damped u3 = -(mu / (eta' eta + delta)) eta (0: eq 5.60)")
         rt.declare_payload(self, info, "assumed_payload", "payload the controller's model assumes", mass=68.0)
 
     def declare_diagnostics(self):
@@ -47,7 +49,7 @@ class LyapunovSlave(ControllerSlave):
                         description="evaluations with eta' eta at or below eta_threshold (u3 = 0)")
 
     def make_controller(self):
-        self.require_nonnegative("assumed_payload_mass")
+        self.require_nonnegative("assumed_payload_mass", "eta_threshold", "eta_damping")
         rt.require_psd(self, "assumed_payload_inertia")
         desc = rt.assumed_description(self._info, self.assumed_payload_mass, self.assumed_payload_com,
                                       self.assumed_payload_inertia)
@@ -55,7 +57,7 @@ class LyapunovSlave(ControllerSlave):
             desc, self.vector("Kp"), self.vector("Kv"), self.vector("KI"),
             (self.vector("Q1"), self.vector("Q2"), self.vector("Q3")),
             c_star=rt.code(self.c_star, "c_star", C_STAR), eta_threshold=float(self.eta_threshold),
-            voltage_limit=self.limit())
+            voltage_limit=self.limit(), eta_damping=float(self.eta_damping))
 
     def set_diagnostics(self, ctrl, out):
         self.guard_count = float(ctrl.guard_count)

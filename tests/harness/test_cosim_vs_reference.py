@@ -10,13 +10,11 @@ Default run: the three scenarios at their default steps over shortened durations
 durations and the deviation table for communication steps 0.1-10 ms. ``python -m
 tests.harness.test_cosim_vs_reference --docs`` writes docs/cosim-vs-reference.md and .png.
 
-t3776-case2 cannot meet a fixed tolerance over its run: its closed loop (the modified Lyapunov law, whose u3 =
--(mu / eta'eta) eta enforces dV/dt = -e'Qe exactly) amplifies a 1e-15 rad change of one initial angle to
-~1e-2 rad within 0.1 s, in the reference itself (a deviation grows ~1e3-fold per ms). Any two integrations
-that differ by round-off (the plant FMU evaluates the motor torque through the linear torque law, the
-reference through eq 3.59 folded) part after ~5 ms and differ by ~1e-3 rad at 10 ms. The tests therefore check t3776-case2 (a) to 1e-9 rad over the first 3 ms, (b)
-against the reference's own sensitivity band, and (c) the 1e-3 rad criterion as a strict xfail, which turns
-into a failure the day the loop becomes well-conditioned.
+t3776-case2 runs the damped minimum-norm u3 = -(mu / (eta'eta + delta)) eta with delta = 1e5 (the scenarios'
+reading, docs/controllers.md). Eq 5.60 itself (delta = 0) drives eta to zero in finite time, and its closed loop
+amplifies a 1e-15 rad change of one initial angle to ~1e-2 rad within 0.1 s in the reference itself, so no two
+integrations agree to a fixed tolerance there: the tests check the damped loop to 1e-3 rad (and to round-off),
+and the eq 5.60 loop (a) to 1e-9 rad over its first 3 ms and (b) against its own sensitivity band.
 """
 from __future__ import annotations
 
@@ -95,32 +93,43 @@ def test_joint_trajectories_agree_at_the_default_step(build_dir, name):
     assert dev < 1e-8, dev  # in fact the split is exact up to round-off (linear torque law, design §3.4)
 
 
-def test_t3776_case2_agrees_until_roundoff_is_amplified(build_dir):
+EQ_5_60 = ["controller.eta_damping=0"]  # the report's u3 exactly (no damping)
+
+
+def test_t3776_case2_joint_trajectories_agree_within_1e3_rad(build_dir):
+    prepared, result, ref, dev, motion = _compare("t3776-case2", SHORT["t3776-case2"], build_dir)
+    assert motion > 1e-3
+    assert dev < TOL, dev
+    assert dev < 1e-8, dev  # the damped loop is well-conditioned: the split is exact up to round-off
+
+
+def test_t3776_case2_damped_loop_is_well_conditioned(build_dir):
+    """The reading's criterion: with delta = 1e5 a 1e-15 rad change of theta0[1] stays below 1e-9 rad."""
+    prepared, result, ref, dev, motion = _compare("t3776-case2", SHORT["t3776-case2"], build_dir)
+    twin = reference_run(prepared, perturb=1e-15)
+    assert float(np.max(np.abs(twin.q[:, :prepared.n_theta] - ref.q[:, :prepared.n_theta]))) < 1e-9
+
+
+def test_eq_5_60_agrees_until_roundoff_is_amplified(build_dir):
     """Every 0.1 ms step over the first 3 ms (round-off grows ~1e3-fold per ms in this loop)."""
-    prepared, result, ref, dev, motion = _compare("t3776-case2", 0.003, build_dir, ["record_interval=1e-4"])
+    prepared, result, ref, dev, motion = _compare("t3776-case2", 0.003, build_dir,
+                                                  ["record_interval=1e-4", *EQ_5_60])
     assert motion > 1e-7
     assert dev < 1e-9, dev
 
 
-def test_t3776_case2_deviation_is_the_loops_own_sensitivity(build_dir):
-    """Over 0.3 s the co-simulation is as far from the reference as the reference is from itself after a
-    1e-15 rad change of theta0[1]: the deviation is the closed loop's amplification of round-off."""
-    prepared, result, ref, dev, motion = _compare("t3776-case2", SHORT["t3776-case2"], build_dir)
+def test_eq_5_60_deviation_is_the_loops_own_sensitivity(build_dir):
+    """Over 0.3 s the eq 5.60 co-simulation is as far from the reference as the reference is from itself
+    after a 1e-15 rad change of theta0[1]: the deviation is the closed loop's amplification of round-off."""
+    prepared, result, ref, dev, motion = _compare("t3776-case2", SHORT["t3776-case2"], build_dir, EQ_5_60)
     twin = reference_run(prepared, perturb=1e-15)
     band = float(np.max(np.abs(twin.q[:, :prepared.n_theta] - ref.q[:, :prepared.n_theta])))
     assert band > 1e-6  # a round-off-sized change does grow by > 1e9: the loop is ill-conditioned
     assert dev < 10.0 * band, (dev, band)
 
 
-@pytest.mark.xfail(strict=True, reason="t3776-case2's closed loop amplifies round-off (1e-15 rad -> 1e-2 rad "
-                   "in 0.1 s): no two integrations agree to 1e-3 rad over its run")
-def test_t3776_case2_joint_trajectories_agree_within_1e3_rad(build_dir):
-    prepared, result, ref, dev, motion = _compare("t3776-case2", SHORT["t3776-case2"], build_dir)
-    assert dev < TOL, dev
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["twolink-rigid-ctc", "ch6-6link-adaptive-zero"])
+@pytest.mark.parametrize("name", ["twolink-rigid-ctc", "ch6-6link-adaptive-zero"])  # t3776-case2 diverges at ~8 s
 def test_joint_trajectories_agree_over_the_full_run(build_dir, name):
     sc = load_scenario(name)
     prepared, result, ref, dev, motion = _compare(name, sc.duration, build_dir)
