@@ -41,8 +41,9 @@ SECTIONS = [
 QUICK = {"twolink-rigid-ced": 2.0, "t3776-case2": 0.3, "ch6-6link-100hz-zero": 1.5}
 """Quick form: one scenario per simulated source section, and its shortened duration (s)."""
 
-FULL_CAPS = {"twolink-flexible-ctc": 3.0, "twolink-flexible-ced": 3.0}
-"""Durations capped in the full form: the flexible arm needs 20 us steps (25 s takes ~25 min per run)."""
+FULL_CAPS: dict[str, float] = {}
+"""Durations capped in the full form (none: every scenario runs its full duration; the 25 s flexible-arm
+runs at 20 us steps are the longest, ~20-30 min each on this machine)."""
 
 
 # ------------------------------------------------------------------------------------------------ running
