@@ -30,7 +30,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 __all__ = ["run_many", "ABLATION", "INTERVALS_MS", "MODES", "STABLE_ERROR_DEG", "sweep_tasks", "run_study",
-           "stability_limits", "plot_summary", "ctc_scenario_file"]
+           "stability_limits", "plot_summary", "ctc_scenario_file", "study", "register", "REPRODUCTIONS"]
 
 INTERVALS_MS = (1, 2, 5, 10, 20, 50, 100)
 MODES = ("A", "B", "C")
@@ -234,21 +234,29 @@ def plot_summary(rows: list[dict], path: str | os.PathLike) -> Path:
     return path
 
 
+QUICK_SWEEP = dict(intervals_ms=(1, 20), modes=("A",), controllers=("Adaptive",), duration=1.0)
+"""The sweep of ``reproduce --quick`` (CI): two points of 1 s."""
+STUDY_QUICK_SWEEP = dict(intervals_ms=(1, 10, 100), modes=MODES, controllers=("Adaptive", "CTC"), duration=3.0)
+"""The sweep of ``flexarm study --quick``: every mode and both controllers at three intervals, 3 s runs."""
+
+
 def run_study(out_dir: str | os.PathLike, quick: bool = False, jobs: int = 2, reuse: bool = True,
-              progress=None) -> dict:
+              progress=None, sweep: dict | None = None, ablation_duration: float | None = None) -> dict:
     """The sweep and the ablation; returns {"rows", "limits", "ablation", "figure"} (the reproductions and
-    the non-adaptive run are scenarios of the list, run by :mod:`harness.reproduce`)."""
+    the non-adaptive run are scenarios of the list, run by :mod:`harness.reproduce`). ``sweep``: keywords of
+    :func:`sweep_tasks` (default: the full sweep, or :data:`QUICK_SWEEP` when ``quick``).
+    ``ablation_duration``: shortens the ablation runs (default: full length, 1 s when ``quick``); ``quick``
+    also drops the overestimated ablation run."""
     out = Path(out_dir)
-    if quick:
-        items = sweep_tasks(out, intervals_ms=(1, 20), modes=("A",), controllers=("Adaptive",), duration=1.0)
-    else:
-        items = sweep_tasks(out)
+    items = sweep_tasks(out, **(sweep if sweep is not None else QUICK_SWEEP if quick else {}))
+    if ablation_duration is None and quick:
+        ablation_duration = 1.0
     abl_items = []
     for name, (ref, sets) in ABLATION.items():
-        if quick:
-            if name.endswith("over"):
-                continue
-            sets = sets + ["duration=1.0"]
+        if quick and name.endswith("over"):
+            continue
+        if ablation_duration is not None:
+            sets = sets + [f"duration={ablation_duration!r}"]
         abl_items.append((name, (ref, sets, out / name, True)))
     from .run import build_system
     from .scenarios import load_scenario
@@ -267,3 +275,69 @@ def run_study(out_dir: str | os.PathLike, quick: bool = False, jobs: int = 2, re
         w.writerows(rows)
     return {"rows": rows, "limits": stability_limits(rows), "ablation": ablation, "figure": fig,
             "ablation_dirs": {name: Path(t[2]) for name, t in abl_items}}
+
+
+# ------------------------------------------------------------------------------------------------ flexarm study
+REPRODUCTIONS = ("ch6-6link-adaptive-zero", "ch6-6link-adaptive-over", "ch6-6link-100hz-zero",
+                 "ch6-6link-100hz-over", "ch6-6link-nonadaptive-100hz")
+"""The study's scenario runs: §6.4.6 continuous and §6.6 100 Hz for both initial-estimate sets, and §6.7."""
+
+
+def study(out_dir: str | os.PathLike = "study", quick: bool = False, jobs: int = 2, reuse: bool = True,
+          progress=print, duration: float | None = None) -> Path:
+    """The update-rate study on its own: the five reproductions (full length in both forms), the ablation and
+    the sweep (full: every interval and mode, 10 s runs; quick: :data:`STUDY_QUICK_SWEEP`). Writes
+    ``out_dir/STUDY.md`` (key numbers against the report, the sweep table, stability limits, the ablation)
+    and ``out_dir/update_rate_summary.png``; prints the key numbers and the limits; returns the .md path.
+    ``duration`` shortens every run (tests)."""
+    import time
+
+    from .claims import Runs
+    from .reproduce import _key_numbers, _study_md
+
+    t0 = time.time()
+    out = Path(out_dir)
+    say = progress or (lambda *a: None)
+    names = REPRODUCTIONS if not quick else REPRODUCTIONS[2:4]
+    say(f"study: {len(names)} reproductions ({'quick' if quick else 'full'} form), {jobs} jobs")
+    sets = [] if duration is None else [f"duration={duration!r}"]
+    run_many([(n, sets, out / "runs" / n, True) for n in names], jobs=jobs, reuse=reuse,
+             progress=lambda t, s: say(f"  {Path(t[2]).name}: {s.get('status')}"))
+    say("study: ablation and sweep")
+    sweep = dict(STUDY_QUICK_SWEEP if quick else {})
+    if duration is not None:
+        sweep["duration"] = duration
+    res = run_study(out, jobs=jobs, reuse=reuse, sweep=sweep, ablation_duration=duration,
+                    progress=lambda t, s: say(f"  {Path(t[2]).name}: {s.get('status')}"))
+    runs = Runs(out / "runs")
+    key = _key_numbers(runs)
+    lines = ["# flexarm update-rate study", "",
+             f"Generated by `flexarm study{' --quick' if quick else ''}` in {time.time() - t0:.0f} s. "
+             "The full comparison with both sources is `docs/REPORT.md` (`flexarm reproduce`).", ""]
+    lines += key + [""] + _study_md(res, "update_rate_summary.png", runs)
+    md = out / "STUDY.md"
+    md.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    for line in key[2:]:  # the measured ones (STUDY.md also lists what this form did not run)
+        if line.startswith("| ") and not line.startswith("|---") and "not measured" not in line:
+            say("  " + " | ".join(c.strip() for c in line.strip("|").split("|")))
+    say("largest stable interval (ms): " + ", ".join(
+        f"{c} {m}: {v if v is not None else 'none'}" for (c, m), v in sorted(res["limits"].items())
+        if v != "not applicable"))
+    say(f"study: wrote {md} and {res['figure']} (the report: docs/REPORT.md)")
+    return md
+
+
+def _cmd(args) -> int:
+    study(args.out, quick=args.quick, jobs=args.jobs, reuse=not args.fresh)
+    return 0
+
+
+def register(subparsers):
+    """Add ``study`` to the ``flexarm`` subcommands (harness/cli.py)."""
+    p = subparsers.add_parser("study", help="the update-rate study alone (report §6.6 and beyond): STUDY.md")
+    p.add_argument("--out", default="study", metavar="DIR", help="output folder (default: study)")
+    p.add_argument("--quick", action="store_true", help="the 100 Hz reproductions, 3 s sweep at 1/10/100 ms")
+    p.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel runs (default 2)")
+    p.add_argument("--fresh", action="store_true", help="re-run even when a run folder can be reused")
+    p.set_defaults(func=_cmd)
+    return p

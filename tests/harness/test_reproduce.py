@@ -100,3 +100,20 @@ def test_quick_reproduce_writes_report(tmp_path):
     assert "ch6-6link-100hz-zero" in text and "twolink-rigid-ced" in text and "t3776-case2" in text
     pngs = list((tmp_path / "report").glob("*.png"))
     assert len(pngs) >= 4
+
+
+def test_study_command_writes_key_numbers_limits_and_figure(tmp_path, capsys):
+    """`flexarm study --quick` (shortened to 2 s runs): the 100 Hz key numbers are measured (estimation stops
+    inside 2 s), every mode and both controllers are swept, and the limits are printed."""
+    from harness.update_study import study
+
+    md = study(tmp_path, quick=True, jobs=2, duration=2.0)
+    out = capsys.readouterr().out
+    text = md.read_text()
+    row = next(r for r in text.splitlines() if r.startswith("| 100 Hz zero-initial: estimation stop time"))
+    measured = float(row.split("|")[3])
+    assert 0.0 < measured < 2.0  # measured by the run, not copied (the report's 1.07 s is in the source column)
+    assert "largest stable interval (ms): Adaptive A:" in out and "CTC B:" in out
+    sweep = [r for r in text.splitlines() if re.match(r"^\| (Adaptive|CTC) \| [ABC] \| (1|10|100) \| [a-z ]+ \|", r)]
+    assert len(sweep) == 18
+    assert (tmp_path / "update_rate_summary.png").stat().st_size > 10_000
