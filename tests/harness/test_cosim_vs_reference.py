@@ -224,7 +224,7 @@ def test_deviation_table(build_dir, tmp_path):
     rows = deviation_table(build_dir, durations={n: SHORT[n] for n in CASES}, log=None)
     write_docs(rows, tmp_path / "table.md", tmp_path / "table.png")
     for r in rows:
-        if r["scenario"] != "t3776-case2" and r["status"] == "ok":
+        if r["status"] == "ok":
             assert r["dev_same"] < TOL, r
 
 
