@@ -1,6 +1,8 @@
 """The ``flexarm`` command line (design §3.6): small verbs that each do one thing and print plainly.
 
 Bad input ends with one clear message on stderr and exit code 2; ``--debug`` shows the traceback.
+Ctrl-C ends with one line and exit code 130: ``flexarm: interrupted at t = ... s; results in DIR`` when a
+run was stopped and its files written (harness/run.py ``RunInterrupted``), else ``flexarm: interrupted``.
 """
 from __future__ import annotations
 
@@ -86,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands.register(sub)  # run, sweep, export-ssp
     from . import bench; bench.register(sub)  # bench (issue 8)
     reproduce.register(sub)
+    from . import update_study; update_study.register(sub)  # study (issue 6: the update-rate study alone)
     commands._one_line_errors(p)
     return p
 
@@ -102,8 +105,10 @@ def main(argv: list[str] | None = None) -> int:
 
         print(f"flexarm: error: {one_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("flexarm: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        # a stopped run says where it stopped and where its files are; a bare Ctrl-C has nothing to say
+        saved = getattr(exc, "out_dir", None) is not None
+        print(f"flexarm: {exc}" if saved else "flexarm: interrupted", file=sys.stderr)
         return 130
 
 

@@ -14,9 +14,12 @@ added, for use before they are wired there.
     flexarm export-ssp SCENARIO --out FILE.ssp [--set k=v]... [--build-dir DIR]
 
 Errors a user can cause (unknown scenario, bad --set, unreadable or invalid scenario file, unknown
-parameter, a master that is not available, an output that cannot be written, bad arguments) print one line
-``flexarm: error: ...`` on stderr and exit with code 2. ``run`` exits 0 when the run's status is ``ok`` and
-1 when it is ``diverged`` or ``error`` (the files are written in every case).
+parameter, a parameter outside the min/max its FMU declares or refused by the FMU before the first step, a
+master that is not available, an output that cannot be written, bad arguments) print one line
+``flexarm: error: ...`` on stderr and exit with code 2. ``run`` exits 0 when the run's status is ``ok``, 1
+when it is ``diverged`` or ``error``, and 130 when it is ``interrupted`` (Ctrl-C: the run stops at its next
+communication step; one line ``flexarm: interrupted at t = ... s; results in DIR`` on stderr). The files are
+written in every one of these cases.
 """
 from __future__ import annotations
 
@@ -95,7 +98,8 @@ def _fmt(values, digits: int = 3) -> str:
 # ------------------------------------------------------------------------------------------------ run
 @_guard
 def cmd_run(args: argparse.Namespace) -> int:
-    """Run a scenario; print its status and the main metrics; exit 0 if ok, 1 if diverged or error."""
+    """Run a scenario; print its status and the main metrics; exit 0 if ok, 1 if diverged or error, 130 if
+    interrupted (Ctrl-C; the files are written with every row recorded)."""
     from .run import run_scenario
     from .scenarios import load_scenario
 

@@ -19,7 +19,8 @@ seen exactly as a misbehaving FMU binary would be):
 ``nonfinite``  ``fmi2GetReal`` after each step from ``time`` on returns NaN (``value``: another non-finite
                value, e.g. ``math.inf``) for ``variable`` (default: the instance's first exposed output);
 ``interrupt``  a :class:`KeyboardInterrupt` is raised at the start of the step at ``time`` (what SIGINT does
-               in the master's loop).
+               in the master's loop when no ``stop_on_sigint`` handler turns it into a stop request); the
+               master ends the run with status ``interrupted``, as for the request.
 
 Nothing here changes the master: the manipulator only uses ``setup`` / ``step_starting``
 (:class:`harness.master.Manipulator`). ``calls[instance]`` lists the life-cycle calls the master made after

@@ -47,9 +47,17 @@ the command computed from samples at t_k from t_k on; under Jacobi every mode ga
 
 Errors: any FMI call returning Discard, Error or Fatal (or raising) stops the run with a
 :class:`SimulationError` naming the instance, the FMI call, the time and step, and the FMU's own log
-messages (FMUs are instantiated with loggingOn so pythonfmu passes its messages, fmus/base.py quirk 4).
+messages (FMUs are instantiated with loggingOn so pythonfmu passes its messages, fmus/base.py quirk 4);
+its ``phase`` says whether it happened in setup, initialization or stepping.
 Warnings are kept in ``Execution.fmu_log``. Terminate (skipped after Error/Fatal) and free run for
 every instantiated FMU in ``terminate()``, which ``simulate`` calls in a ``finally``.
+
+Interruption: a KeyboardInterrupt raised in the master's loop (Ctrl-C landing in the master's Python, or a
+manipulator) and a stop asked through a :class:`StopRequest` (checked before every communication step) end
+the run the same way as an FMU failure, as an :class:`Interrupted` (a KeyboardInterrupt): every FMU is
+terminated and freed, the rows recorded are kept, and ``simulate`` returns status ``"interrupted"``.
+:func:`stop_on_sigint` turns SIGINT into such a request for the length of a run, so Ctrl-C never raises
+inside an FMU's Python (where pythonfmu would turn it into fmi2Fatal).
 
 FMUs are extracted once per file content per process (several instances share one folder, and a
 pythonfmu module loaded from there stays valid), and the folders are removed at exit.
@@ -58,10 +66,12 @@ from __future__ import annotations
 
 import atexit
 import collections
+import contextlib
 import ctypes
 import math
 import os
 import shutil
+import signal
 import tempfile
 import threading
 import time as _time
@@ -77,7 +87,8 @@ from .system import ALGORITHMS, ConfigError, Connection, FmuInfo, System, split_
 __all__ = [
     "Execution", "Simulator", "Algorithm", "FixedStepAlgorithm", "JacobiAlgorithm", "GaussSeidelAlgorithm",
     "Link", "Observer", "Recorder", "TimeSeries", "Manipulator", "Overrides", "TransferHook", "SetAt",
-    "SimulationError", "RunResult", "simulate", "apply_update_mode", "UPDATE_MODES",
+    "SimulationError", "Interrupted", "StopRequest", "stop_on_sigint", "RunResult", "simulate",
+    "apply_update_mode", "UPDATE_MODES",
 ]
 
 _STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal", 5: "fmi2Pending"}
@@ -85,15 +96,76 @@ _LOG_KEEP = 200  # FMU log messages kept per instance
 
 
 class SimulationError(RuntimeError):
-    """An FMU failed during a run. ``result`` holds the partial :class:`RunResult` when ``simulate`` made it."""
+    """An FMU failed during a run. ``result`` holds the partial :class:`RunResult` when ``simulate`` made it;
+    ``phase`` is where it failed: "setup" (instantiate, setupExperiment), "initialization" (values, the
+    initialization mode, the first exchange) or "stepping"."""
 
     def __init__(self, message: str, *, instance: str | None = None, call: str | None = None,
                  time: float | None = None, step: int | None = None, status: str | None = None,
-                 fmu_messages: Sequence[str] = ()):
+                 fmu_messages: Sequence[str] = (), phase: str = "stepping"):
         self.instance, self.call, self.time, self.step, self.status = instance, call, time, step, status
         self.fmu_messages = list(fmu_messages)
+        self.phase = phase
         self.result: RunResult | None = None
         super().__init__(message)
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was interrupted at ``time`` (step ``step``): a KeyboardInterrupt in the master's loop or a
+    :class:`StopRequest`. A KeyboardInterrupt itself, so code that re-raises it (``raise_for_status``,
+    ``raise_on_error``) stops its caller as Ctrl-C always did. ``result``: the partial :class:`RunResult`."""
+
+    def __init__(self, time: float, step: int, reason: str = ""):
+        self.time, self.step, self.reason = time, step, reason
+        self.result: RunResult | None = None
+        super().__init__(f"interrupted at t = {time:.12g} s (step {step})" + (f": {reason}" if reason else ""))
+
+    def __reduce__(self):  # the message is not the constructor's argument list
+        return type(self), (self.time, self.step, self.reason)
+
+
+class StopRequest:
+    """Ask a run to stop before its next communication step, from a signal handler or another thread.
+
+    Only an attribute is set (atomic under the GIL): nothing is raised where the run happens to be, and the
+    master reads it once per step at the cost of one attribute lookup."""
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+
+    def set(self, reason: str = "stop requested") -> None:
+        if self.reason is None:  # the first reason is the one reported
+            self.reason = reason
+
+    def is_set(self) -> bool:
+        return self.reason is not None
+
+
+@contextlib.contextmanager
+def stop_on_sigint(stop: StopRequest):
+    """While inside, SIGINT (Ctrl-C) only sets ``stop`` ("SIGINT"); the run then ends at its next
+    communication step with status "interrupted" and its rows kept. Without this, the KeyboardInterrupt is
+    raised wherever the main thread is, usually inside an FMU's Python (pythonfmu: fmi2Fatal, status error).
+
+    The first SIGINT puts the previous handler back, so a second one interrupts at once (a run that does
+    not reach its next step is not waited for). The previous handler is restored on leaving. A no-op
+    outside the main thread (only it may set handlers), and when SIGINT is ignored or was set outside
+    Python (then there is nothing to restore)."""
+    previous = signal.getsignal(signal.SIGINT)
+    if (threading.current_thread() is not threading.main_thread() or previous is None
+            or previous is signal.SIG_IGN):
+        yield stop
+        return
+
+    def handler(signum, frame):
+        stop.set("SIGINT")
+        signal.signal(signal.SIGINT, previous)
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -791,7 +863,8 @@ class Execution:
     """
 
     def __init__(self, system: System | None = None, *, base_step: float | None = None,
-                 start_time: float | None = None, algorithm: str | Algorithm | None = None):
+                 start_time: float | None = None, algorithm: str | Algorithm | None = None,
+                 stop: StopRequest | None = None):
         if system is None:
             system = System("execution", base_step=1e-3 if base_step is None else base_step,
                             start_time=0.0 if start_time is None else start_time)
@@ -816,6 +889,7 @@ class Execution:
         self.error: BaseException | None = None
         self._log = _FmuLog()
         self._step_actions: list[Manipulator] = []
+        self.stop = stop if stop is not None else StopRequest()  # checked before every communication step
 
     # ------------------------------------------------------------------ building
     def _require(self, *phases: str) -> None:
@@ -903,6 +977,11 @@ class Execution:
             for sim in self.simulators.values():
                 sim.instantiate()
                 sim.setup_experiment(sysm.start_time, stop)
+        except SimulationError as exc:
+            exc.phase = "setup"
+            self.error = exc  # the phase stays "building": no observer was told the run started
+            self.terminate()
+            raise
         except BaseException:
             self.terminate()
             raise
@@ -929,8 +1008,13 @@ class Execution:
                 sim.read(t0, 0)
             self.algorithm.initialize()
         except SimulationError as exc:
+            exc.phase = "initialization"
             self._fail(exc)
             raise
+        except KeyboardInterrupt as exc:
+            err = self._interruption(0, exc)
+            self._fail(err)
+            raise err from None
         self.phase = "initialized"
         self.step_count = 0
         for o in self.observers:
@@ -942,9 +1026,12 @@ class Execution:
         algo = self.algorithm
         observers = self.observers
         actions = self._step_actions
+        stop = self.stop
         k = self.step_count
         try:
             for _ in range(n):
+                if stop.reason is not None:
+                    raise Interrupted(self.time_of(k), k, stop.reason)
                 if actions:
                     t = self.time_of(k)
                     for m in actions:
@@ -956,9 +1043,13 @@ class Execution:
                     t = self.time_of(k)
                     for o in observers:
                         o.step_complete(self, k, t)
-        except SimulationError as exc:
+        except (SimulationError, Interrupted) as exc:
             self._fail(exc)
             raise
+        except KeyboardInterrupt as exc:  # not an Exception, but it ends the run the same way: data kept
+            err = self._interruption(k, exc)
+            self._fail(err)
+            raise err from None
         except Exception as exc:  # a manipulator or observer failed: stop the same way, keep the data
             err = SimulationError(f"run stopped at t={self.time_of(k):.12g} (step {k}): {type(exc).__name__}: "
                                   f"{exc}", time=self.time_of(k), step=k, call="master")
@@ -980,6 +1071,13 @@ class Execution:
     def _fail(self, exc: BaseException) -> None:
         self.error = exc
         self.phase = "failed"
+
+    def _interruption(self, step: int, exc: KeyboardInterrupt) -> Interrupted:
+        """The :class:`Interrupted` for a KeyboardInterrupt caught at ``step`` (its text kept as the reason)."""
+        if isinstance(exc, Interrupted):
+            return exc
+        text = str(exc)
+        return Interrupted(self.time_of(step), step, f"KeyboardInterrupt: {text}" if text else "KeyboardInterrupt")
 
     def terminate(self) -> list[str]:
         """Tell observers the run ended, then terminate and free every FMU. Idempotent; returns problems."""
@@ -1025,7 +1123,8 @@ class Execution:
 # ------------------------------------------------------------------------------------------------
 @dataclass
 class RunResult:
-    """What a run produced. ``status`` is "ok" or "error" (design §3.6 summary.json)."""
+    """What a run produced. ``status`` is "ok", "error" (an FMU or the master failed) or "interrupted"
+    (:class:`Interrupted`); ``harness.run.classify`` adds "diverged" (design §3.6 summary.json)."""
 
     status: str
     message: str
@@ -1055,14 +1154,17 @@ class RunResult:
 def simulate(system: System, stop_time: float | None = None, *, algorithm: str | None = None,
              record: Iterable[str] | None = None, interval: float | None = None,
              csv: str | os.PathLike | None = None, observers: Iterable[Observer] = (),
-             manipulators: Iterable[Manipulator] = (), raise_on_error: bool = False) -> RunResult:
+             manipulators: Iterable[Manipulator] = (), raise_on_error: bool = False,
+             stop: StopRequest | None = None) -> RunResult:
     """Run ``system`` to ``stop_time`` (default: ``system.stop_time``), recording ``record`` (default every
     output) every ``interval`` (default the base step). A ConfigError is raised before anything runs; an
     FMU failure gives status "error" with the data recorded until then (``raise_on_error``: raise it,
-    with the partial result as ``exc.result``)."""
+    with the partial result as ``exc.result``). A KeyboardInterrupt during initialization or stepping, or
+    ``stop`` set (e.g. by :func:`stop_on_sigint`), gives status "interrupted" the same way (every FMU freed,
+    the rows kept; ``raise_on_error`` raises the :class:`Interrupted`)."""
     if algorithm is not None and algorithm not in ALGORITHMS:
         raise ConfigError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
-    ex = Execution(system, algorithm=algorithm)
+    ex = Execution(system, algorithm=algorithm, stop=stop)
     recorder = ex.add_observer(Recorder(record, interval=interval, csv=csv))
     for o in observers:
         ex.add_observer(o)
@@ -1075,8 +1177,8 @@ def simulate(system: System, stop_time: float | None = None, *, algorithm: str |
             raise ConfigError("no stop time: give one or set system.stop_time")
         ex.initialize()
         ex.run()
-    except SimulationError:
-        pass
+    except (SimulationError, Interrupted):
+        pass  # kept in ex.error: the result says what happened
     finally:
         problems = ex.terminate()
     wall = _time.perf_counter() - wall0
@@ -1086,7 +1188,8 @@ def simulate(system: System, stop_time: float | None = None, *, algorithm: str |
     message = str(err) if err is not None else "ok"
     if problems:
         message += " (cleanup: " + "; ".join(problems) + ")"
-    result = RunResult(status="error" if err is not None else "ok", message=message, t_end=t_end,
+    status = "ok" if err is None else "interrupted" if isinstance(err, Interrupted) else "error"
+    result = RunResult(status=status, message=message, t_end=t_end,
                        steps=ex.step_count, wall_s=wall, rtf=simulated / wall if wall > 0 else math.inf,
                        series=recorder.series if recorder.series is not None else recorder.result(),
                        warnings=list(ex.warnings), error=err, fmu_log=ex.fmu_log)

@@ -27,10 +27,21 @@ t = 0 as their start values (part of the system, so ``system.ssp`` carries it), 
 
 Status: ``ok``; ``diverged`` when the monitor finds a non-finite value or a bound exceeded, or an FMU
 rejects a step because its state became non-finite or its integration failed (the time is in the message);
-``error`` for any other FMU failure. The files are written in every case.
+``error`` for any other FMU failure; ``interrupted`` when the run was stopped by Ctrl-C (SIGINT, which
+:func:`run_one` turns into a stop at the next communication step, see ``harness.master.stop_on_sigint``) or
+a KeyboardInterrupt in the master's loop. The files are written in every case, with every row recorded.
+``run_scenario`` then raises :class:`RunInterrupted` (a KeyboardInterrupt: a sweep or reproduction over
+runs stops as on any Ctrl-C; ``flexarm run`` prints one line and exits 130).
+
+Bad input is refused before any step: parameter and start values outside the ``min``/``max`` their FMU
+declares are a ConfigError of :func:`build_system` naming the value and where it came from (scenario file
+or ``--set``); an FMU that still refuses its configuration (fmi2Instantiate to fmi2ExitInitializationMode,
+before the first doStep: e.g. a value it checks itself) makes :func:`run_one` raise a ConfigError carrying
+the FMU's message, and leaves no output behind (not even the system.ssp written before the run).
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -42,13 +53,14 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .master import Manipulator, Observer, RunResult, SetAt, simulate
+from .master import (Interrupted, Manipulator, Observer, RunResult, SetAt, SimulationError, StopRequest, simulate,
+                     stop_on_sigint)
 from .scenarios import Scenario, ScenarioError, load_scenario
-from .system import ConfigError, FmuInfo, System
+from .system import ConfigError, FmuInfo, System, range_problem
 
 __all__ = [
     "run_scenario", "run_one", "build_system", "ensure_fmus", "Prepared", "DivergenceMonitor", "ProgressBar",
-    "Diverged", "MASTERS", "DEFAULT_BUILD_DIR", "classify",
+    "Diverged", "RunInterrupted", "MASTERS", "DEFAULT_BUILD_DIR", "classify",
 ]
 
 DEFAULT_BUILD_DIR = Path(__file__).resolve().parent.parent / "fmus" / "build"
@@ -60,6 +72,21 @@ _ROLE_KIND = {"plant": "Plant", "motors": "Motors", "trajectory": "Trajectory"}
 
 class Diverged(Exception):
     """Raised by :class:`DivergenceMonitor` to stop a run (the master wraps it in a SimulationError)."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """``run_scenario`` was interrupted; the files of what ran are written. ``summary`` (status
+    "interrupted") is the one written to ``out_dir``/summary.json, ``time`` where the run stopped."""
+
+    def __init__(self, summary: Mapping[str, Any], out_dir: str | os.PathLike, time: float | None,
+                 variant: str | None = None):
+        self.summary, self.out_dir, self.time, self.variant = dict(summary), Path(out_dir), time, variant
+        when = "" if time is None else f" at t = {time:.6g} s"
+        which = "" if variant is None else f" (variant {variant})"
+        super().__init__(f"interrupted{when}{which}; results in {self.out_dir}")
+
+    def __reduce__(self):  # sweep workers send it back to the parent process
+        return type(self), (self.summary, str(self.out_dir), self.time, self.variant)
 
 
 # ------------------------------------------------------------------------------------------------ FMUs
@@ -226,6 +253,18 @@ def _expand(info: FmuInfo, instance: str, name: str, value: Any, where: str,
     return {n: float(value) for n in names}
 
 
+def _in_range(info: FmuInfo, instance: str, values: dict[str, Any], where: str) -> dict[str, Any]:
+    """``values`` if each is within the min/max its FMU declares; else a ConfigError naming the first.
+
+    Checked here, before any FMU is instantiated, because the FMU itself only refuses such a value when it
+    leaves initialization mode, after the run has started (and as an FMU failure, not bad input)."""
+    for name, value in values.items():
+        problem = range_problem(info.variables[name], value)
+        if problem:
+            raise ConfigError(f"{where}: {instance}.{name} = {value!r} {problem} (declared by {info.model_name})")
+    return values
+
+
 def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None, *, log=None) -> Prepared:
     """The System of one scenario (without variants: pass one of ``scenario.resolved_variants()``)."""
     from fmus.runtime import robot_info
@@ -262,15 +301,17 @@ def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None,
             raise ConfigError(f"{where}: parameters for instance {role!r}, which this scenario does not have")
         inst = system.instances[role]
         for name, value in params.items():
-            inst.parameters.update(_expand(infos[role], role, name, value, set_origin.get(f"{role}.{name}", where)))
+            origin = set_origin.get(f"{role}.{name}", where)
+            inst.parameters.update(_in_range(infos[role], role, _expand(infos[role], role, name, value, origin),
+                                             origin))
     plant = system.instances["plant"]
     for key, value in sc.initial.items():
         base = key.removesuffix("_deg")
         vals = [math.radians(x) for x in value] if key.endswith("_deg") else list(value)
         if base in ("beta", "beta_dot") and not info.n_beta:
             raise ConfigError(f"{where}: initial.{key}: robot {sc.robot} has no vibratory coordinates")
-        plant.parameters.update(_expand(infos["plant"], "plant", base + "0", vals if len(vals) > 1 else vals[0],
-                                        f"{where} [initial]"))
+        values = _expand(infos["plant"], "plant", base + "0", vals if len(vals) > 1 else vals[0], f"{where} [initial]")
+        plant.parameters.update(_in_range(infos["plant"], "plant", values, f"{where} [initial]"))
     manipulators: list[Manipulator] = []
     notes: list[str] = []
     if sc.disturbance is not None:
@@ -284,6 +325,7 @@ def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None,
         if d.time == 0.0:
             for n, x in zip(names, torque):
                 plant.start_values[n] = float(x)
+            _in_range(infos["plant"], "plant", plant.start_values, f"{where} [disturbance]")
         else:
             for n, x in zip(names, torque):
                 manipulators.append(SetAt(d.time, f"plant.{n}", float(x)))
@@ -477,10 +519,12 @@ def _want_progress(quiet: bool, stream=None) -> bool:
 
 def classify(result: RunResult) -> tuple[str, str]:
     """(status, message) of a run: ok, diverged (monitor, or an FMU whose state became non-finite or whose
-    integration failed) or error."""
+    integration failed), interrupted (Ctrl-C or a KeyboardInterrupt in the loop) or error."""
     err = result.error
     if err is None:
         return "ok", "ok"
+    if isinstance(err, Interrupted):
+        return "interrupted", str(err)
     cause = err.__cause__
     if isinstance(cause, Diverged):
         return "diverged", str(cause)
@@ -498,43 +542,78 @@ def classify(result: RunResult) -> tuple[str, str]:
 def run_one(prepared: Prepared, out_dir: str | os.PathLike, *, quiet: bool = True, write_csv: bool = True,
             write_ssp: bool = True, plots: bool = True, progress_label: str | None = None,
             master: str = "fmpy") -> dict[str, Any]:
-    """Run one prepared system into ``out_dir``; returns the summary (also written as summary.json)."""
-    from . import results
+    """Run one prepared system into ``out_dir``; returns the summary (also written as summary.json).
 
+    With the fmpy master, Ctrl-C (SIGINT) during the run stops it at the next communication step with
+    status "interrupted" (a second Ctrl-C interrupts at once); the files are written as for any status.
+    An FMU refusing its configuration before the first step raises a ConfigError and writes nothing."""
     sc = prepared.scenario
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
-    if write_ssp:
-        from .ssp import export_ssp
+    stop = StopRequest()
+    # Only our master checks the stop request between steps; a third-party one keeps Ctrl-C as it is.
+    sigint = stop_on_sigint(stop) if master == "fmpy" else contextlib.nullcontext()
+    with sigint:
+        if write_ssp:
+            from .ssp import export_ssp
 
-        export_ssp(prepared.system, out / "system.ssp")
-        files.append("system.ssp")
+            export_ssp(prepared.system, out / "system.ssp")
+            files.append("system.ssp")
+        try:
+            result = _simulate(prepared, master, quiet, progress_label, stop)
+            _refused_before_the_first_step(result, sc.where)
+        except ConfigError:
+            if write_ssp:  # the system it describes cannot run: do not leave it looking like a run's output
+                (out / "system.ssp").unlink(missing_ok=True)
+            raise
+        return _write_outputs(prepared, result, out, files, write_csv=write_csv, plots=plots)
+
+
+def _simulate(prepared: Prepared, master: str, quiet: bool, progress_label: str | None,
+              stop: StopRequest) -> RunResult:
+    sc = prepared.scenario
     observers: list[Observer] = [DivergenceMonitor(prepared)]
     if _want_progress(quiet):
         observers.append(ProgressBar(sc.n_steps, progress_label or sc.label))
     if master == "fmpy":
-        result = simulate(prepared.system, sc.duration, record=prepared.record, interval=sc.record_interval,
-                          observers=observers, manipulators=prepared.manipulators)
-    else:
-        from .thirdparty import UnsupportedByMaster, simulate_with
+        return simulate(prepared.system, sc.duration, record=prepared.record, interval=sc.record_interval,
+                        observers=observers, manipulators=prepared.manipulators, stop=stop)
+    from .thirdparty import UnsupportedByMaster, simulate_with
 
-        if prepared.manipulators:
-            raise UnsupportedByMaster(master, "a step load after t = 0 is applied by the fmpy master (SetAt)")
-        result = simulate_with(prepared.system, master, sc.duration, record=prepared.record,
-                               interval=sc.record_interval)
+    if prepared.manipulators:
+        raise UnsupportedByMaster(master, "a step load after t = 0 is applied by the fmpy master (SetAt)")
+    return simulate_with(prepared.system, master, sc.duration, record=prepared.record, interval=sc.record_interval)
+
+
+def _refused_before_the_first_step(result: RunResult, where: str) -> None:
+    """An FMU that fails before its first doStep (instantiation, setup, initialization) almost always
+    refused a value it was given: bad input, reported as a ConfigError carrying the FMU's own message (which
+    names the variable), not as a run that failed. Nothing ran, so there are no results to keep."""
+    err = result.error
+    if isinstance(err, SimulationError) and err.phase in ("setup", "initialization"):
+        raise ConfigError(f"{where}: the system cannot be initialized, nothing was run: {err}") from err
+
+
+def _write_outputs(prepared: Prepared, result: RunResult, out: Path, files: list[str], *, write_csv: bool,
+                   plots: bool) -> dict[str, Any]:
+    """results.csv, the plots and summary.json of a run (whatever its status); returns the summary."""
+    from . import results
+
     status, message = classify(result)
     series = result.series
     summary = results.summarize(prepared, series, result, status, message)
     if write_csv and series is not None:
         results.write_results_csv(series, out / "results.csv")
         files.append("results.csv")
+    summary["files"] = sorted(files + ["summary.json"])
+    results.write_summary(summary, out / "summary.json")  # before the plots (seconds): a Ctrl-C there keeps it
     if plots and series is not None and len(series) > 0:
         from . import plots as plotting
 
         files += plotting.plot_run(prepared, series, out)
-    summary["files"] = sorted(files + ["summary.json"])
-    results.write_summary(summary, out / "summary.json")
+        summary["files"] = sorted(files + ["summary.json"])
+        results.write_summary(summary, out / "summary.json")
     return summary
 
 
@@ -547,6 +626,9 @@ def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathL
     run by that tool; Jacobi only, and modes a tool cannot express raise a clear error). ``quiet``: no progress bar (there is none anyway when stderr is
     not a terminal). ``build_dir``: the FMU cache (default fmus/build). ``log``: a callable for one-line
     messages (FMU builds), default: none.
+
+    An interrupted run (status "interrupted") raises :class:`RunInterrupted` once its files are written;
+    with variants, the variants not yet run are skipped and the combined summary covers those that ran.
     """
     if master not in MASTERS:
         raise ScenarioError(f"unknown master {master!r}; available: {', '.join(MASTERS)}")
@@ -555,8 +637,11 @@ def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathL
     parts = sc.resolved_variants()
     prepared = [build_system(p, build_dir, log=log) for p in parts]  # every error before anything runs
     if not sc.variants:
-        return run_one(prepared[0], out, quiet=quiet, write_csv=write_csv, write_ssp=write_ssp, plots=plots,
-                       master=master)
+        summary = run_one(prepared[0], out, quiet=quiet, write_csv=write_csv, write_ssp=write_ssp, plots=plots,
+                          master=master)
+        if summary["status"] == "interrupted":
+            raise RunInterrupted(summary, out, summary.get("t_end"))
+        return summary
     from . import results
 
     summaries = {}
@@ -564,12 +649,17 @@ def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathL
         summaries[p.scenario.variant] = run_one(p, out / p.scenario.variant, quiet=quiet, write_csv=write_csv,
                                                write_ssp=write_ssp, plots=plots,
                                                progress_label=f"{sc.name} {p.scenario.variant}", master=master)
+        if summaries[p.scenario.variant]["status"] == "interrupted":
+            break  # Ctrl-C stops the scenario, not only the variant running
     summary = results.combine(sc, summaries)
     files = []
     if plots:
         from . import plots as plotting
 
-        files = plotting.plot_comparison(prepared, out)
+        files = plotting.plot_comparison([p for p in prepared if p.scenario.variant in summaries], out)
     summary["files"] = sorted(files + ["summary.json"]) + [f"{v}/" for v in summaries]
     results.write_summary(summary, out / "summary.json")
+    last = list(summaries)[-1]
+    if summaries[last]["status"] == "interrupted":
+        raise RunInterrupted(summary, out, summaries[last].get("t_end"), last)
     return summary

@@ -57,7 +57,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 __all__ = [
-    "ConfigError", "SystemError_", "System", "Instance", "Connection", "VariableInfo", "FmuInfo",
+    "ConfigError", "SystemError_", "System", "Instance", "Connection", "VariableInfo", "FmuInfo", "range_problem",
     "fmu_info", "split_name", "ALGORITHMS",
 ]
 
@@ -106,6 +106,32 @@ class VariableInfo:
     start: str | None
     unit: str | None
     description: str | None
+    minimum: float | None = None  # the declared min/max (on the variable, else on its declared type)
+    maximum: float | None = None
+
+
+def range_problem(variable: VariableInfo, value: Any) -> str | None:
+    """Why ``value`` is outside ``variable``'s declared min/max (None: inside, or nothing declared, or not
+    a number). An FMU may refuse such a value, or worse, compute with it (FMI 2.0 §2.2.7)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return None
+    if variable.minimum is not None and value < variable.minimum:
+        return f"is below its minimum {variable.minimum:g}"
+    if variable.maximum is not None and value > variable.maximum:
+        return f"is above its maximum {variable.maximum:g}"
+    return None
+
+
+def _bound(v, attr: str) -> float | None:
+    """A variable's min or max as a float, from the variable or else its declared type (None if absent)."""
+    raw = getattr(v, attr, None)
+    if raw is None and v.declaredType is not None:
+        raw = getattr(v.declaredType, attr, None)
+    try:
+        x = float(raw) if raw is not None else None
+    except (TypeError, ValueError):
+        return None
+    return x if x is not None and math.isfinite(x) else None
 
 
 @dataclass
@@ -163,7 +189,7 @@ def fmu_info(path: str | os.PathLike) -> FmuInfo:
         variables[v.name] = VariableInfo(
             name=v.name, value_reference=int(v.valueReference), type=v.type, causality=v.causality,
             variability=v.variability, initial=v.initial, start=v.start, unit=unit,
-            description=v.description)
+            description=v.description, minimum=_bound(v, "min"), maximum=_bound(v, "max"))
     inputs = tuple(n for n, v in variables.items() if v.causality == "input")
     feedthrough: dict[str, tuple[str, ...]] = {n: inputs for n, v in variables.items() if v.causality == "output"}
     for u in md.outputs:  # an output missing from ModelStructure keeps "depends on every input"

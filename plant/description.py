@@ -24,6 +24,16 @@ Conventions (each preset documents the readings it chooses):
 
 The description is data only; :mod:`plant.model` compiles it into the arrays the algorithms use, in the way
 Pinocchio separates ``Model`` (here: :class:`plant.model.Model`) from ``Data``.
+
+Validation: every field is checked when a record is made (finite numbers, masses >= 0, positive
+semidefinite inertias, non-zero axes, ...), each error naming its field. A description read as *data*
+(:meth:`RobotDescription.from_dict`, hence :func:`load_description` of TOML/JSON files) is also refused when a
+body's inertia violates the rigid-body triangle inequality Ixx <= Iyy + Izz (of its principal moments),
+which no mass distribution does, unless its top-level ``allow_nonphysical_inertia = true`` says that is
+deliberate: the T3-776 and Ch. 6 presets set it because the source's own tables violate it
+(adaptive-ch6.md §9 D3). Descriptions built in code are not held to it (the Ch. 4 worked examples give
+moments about one axis only, and synthetic test chains draw random PSD inertias);
+:meth:`RobotDescription.check_physical_inertia` applies the check on request.
 """
 from __future__ import annotations
 
@@ -131,9 +141,37 @@ def _inertia(where: str, value: Any) -> Mat3:
     eig = np.linalg.eigvalsh(mat)
     if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
         raise DescriptionError(f"{where} must be positive semidefinite, eigenvalues {eig.tolist()}")
-    # The triangle inequality of rigid-body inertia is deliberately *not* enforced: the report's own
-    # tables violate it (link 2 of the T3-776, the Ch. 6 payload; adaptive-ch6.md §9 D3).
+    # The triangle inequality is checked by RobotDescription, which knows whether it is waived.
     return tuple(tuple(float(x) for x in row) for row in mat)
+
+
+_TRIANGLE_RTOL = 1e-9  # round-off of a lamina (Izz = Ixx + Iyy exactly) or a rod computed in floating point
+
+
+def _triangle_problem(where: str, inertia: Mat3) -> str | None:
+    """Why ``inertia`` cannot belong to a rigid body (None: it can).
+
+    A body's principal moments obey I1 <= I2 + I3 (each pair of moments sums the same r^2 terms as the
+    third plus a non-negative one), so a larger moment means a mass distribution that does not exist,
+    however positive definite the matrix. Diagonal inertias are named by axis, others by principal moments.
+    """
+    mat = np.asarray(inertia, dtype=float)
+    diagonal = not np.any(mat - np.diag(np.diag(mat)))
+    moments = np.diag(mat) if diagonal else np.linalg.eigvalsh(mat)
+    k = int(np.argmax(moments))
+    others = [float(moments[i]) for i in range(3) if i != k]
+    top = float(moments[k])
+    if top - sum(others) <= _TRIANGLE_RTOL * top:
+        return None
+    if diagonal:
+        names = ["Ixx", "Iyy", "Izz"]
+        rest = [names[i] for i in range(3) if i != k]
+        detail = f"{names[k]} = {top:.6g} > {rest[0]} + {rest[1]} = {sum(others):.6g}"
+    else:
+        detail = (f"principal moments {', '.join(f'{m:.6g}' for m in moments)}: "
+                  f"{top:.6g} > {others[0]:.6g} + {others[1]:.6g}")
+    return (f"{where} violates the triangle inequality Ixx <= Iyy + Izz ({detail}: no rigid body has it); "
+            "set allow_nonphysical_inertia = true to accept it")
 
 
 def axis_angle(axis: Sequence[float], angle: float) -> np.ndarray:
@@ -394,11 +432,19 @@ class RobotDescription:
     rotor_inertia: bool = True  # add the reflected rotor inertia N^2 J_m on theta (eq 3.58)
     notes: str = ""
     readings: tuple[tuple[str, str], ...] = ()  # (option, value) pairs: the readings a preset chose
+    # Accept inertias no rigid body has (see _triangle_problem) when the description is read as data.
+    # Off by default: in a file such a value is almost always a typo; presets that reproduce a source's
+    # own impossible tables set it, saying why.
+    allow_nonphysical_inertia: bool = False
 
     def __post_init__(self):
         where = self.name or "robot"
         if not isinstance(self.links, (tuple, list)) or len(self.links) == 0:
             raise DescriptionError(f"{where}.links must list at least one link")
+        allow = self.allow_nonphysical_inertia
+        if not isinstance(allow, (bool, np.bool_)):
+            raise DescriptionError(f"{where}.allow_nonphysical_inertia must be true or false, got {allow!r}")
+        object.__setattr__(self, "allow_nonphysical_inertia", bool(allow))
         links = tuple(link.validated(f"{where}.links[{i}]") for i, link in enumerate(self.links))
         object.__setattr__(self, "links", links)
         if self.payload is not None:
@@ -411,6 +457,26 @@ class RobotDescription:
         if any(actuated) and not all(actuated):
             missing = [i for i, a in enumerate(actuated) if not a]
             raise DescriptionError(f"{where}.links{missing}.actuator missing: either every joint or none has a motor")
+
+    def inertia_problem(self, where: str | None = None) -> str | None:
+        """The first body (links, then payload) whose inertia no rigid body has, as a message naming its
+        field; None if every one is physical. Ignores ``allow_nonphysical_inertia``."""
+        where = where or self.name or "robot"
+        bodies = [(f"{where}.links[{i}].body", link.body) for i, link in enumerate(self.links)]
+        if self.payload is not None:
+            bodies.append((f"{where}.payload", self.payload))
+        for name, body in bodies:
+            problem = _triangle_problem(f"{name}.inertia", body.inertia)
+            if problem:
+                return problem
+        return None
+
+    def check_physical_inertia(self, where: str | None = None) -> "RobotDescription":
+        """Raise DescriptionError naming the first impossible inertia, unless the description waives it."""
+        problem = None if self.allow_nonphysical_inertia else self.inertia_problem(where)
+        if problem:
+            raise DescriptionError(problem)
+        return self
 
     # -------------------------------------------------------------------------- counts and conveniences
     @property
@@ -463,7 +529,12 @@ class RobotDescription:
 
     # ---------------------------------------------------------------------------------- serialisation
     def to_dict(self) -> dict:
-        return _plain(asdict(self))
+        """Plain data for TOML/JSON. A description built in code with an impossible inertia is written with
+        ``allow_nonphysical_inertia = true``, so what was accepted once reads back (and the file says so)."""
+        data = _plain(asdict(self))
+        if not self.allow_nonphysical_inertia and self.inertia_problem() is not None:
+            data["allow_nonphysical_inertia"] = True
+        return data
 
     @classmethod
     def from_dict(cls, data: Mapping, where: str = "robot") -> "RobotDescription":
@@ -481,7 +552,7 @@ class RobotDescription:
             if isinstance(readings, Mapping):
                 readings = list(readings.items())
             data["readings"] = tuple(tuple(r) for r in readings)
-        return cls(**data)
+        return cls(**data).check_physical_inertia(where)
 
 
 def _plain(obj):

@@ -76,6 +76,11 @@ T3776_INERTIA = (
     (27.2, (0.12, 0.12, 0.06)),
 )
 T3776_PAYLOAD_INERTIA = (0.06, 0.06, 0.06)
+#: The report's own inertia tables are no rigid bodies' (adaptive-ch6.md §9 D3): link 1's (0, 0, 29.3) has
+#: Izz > Ixx + Iyy = 0, link 2's (5.9, 52.7, 43.9) has Iyy > Ixx + Izz, and the Table 6.11 payload has
+#: principal moments (20, 2.3, 2.3) about its CoM. The dynamics stay well posed (M remains positive
+#: definite), so the T3-776 and Ch. 6 presets reproduce the tables and waive the triangle-inequality check.
+SOURCE_INERTIA_NONPHYSICAL = True
 #: Table 5.3 / 6.9 rows as printed: rotor inertia (kg m^2), damping (N m s/rad), resistance (ohm),
 #: the row labelled "Torque Constant", gear ratio, the row labelled "Back emf Const.".
 T3776_ACTUATORS = {
@@ -112,7 +117,8 @@ def payload_from_table(a: tuple[float, ...] | np.ndarray) -> Body:
     The table's inertia is about the gripper point p; our Body needs it about the CoM, by the parallel-axis
     theorem I_c = I_p - m((r.r) I - r r'). For Table 6.11: r = (0.1, 0.1, 0.1) m and
     I_c = [[8.2, 5.9, 5.9], [5.9, 8.2, 5.9], [5.9, 5.9, 8.2]] kg m^2 (eigenvalues 20, 2.3, 2.3: PSD but not
-    a physical rigid body, adaptive-ch6.md §9 D3; our validation accepts PSD).
+    a physical rigid body, adaptive-ch6.md §9 D3; a description holding it must set
+    ``allow_nonphysical_inertia``, as the Ch. 6 presets do).
     """
     a = np.asarray(a, dtype=float)
     m = a[0]
@@ -405,7 +411,8 @@ def _build_case(name: str):
         payload = Body(mass=o["payload_mass"], com=T3776_PAYLOAD_COM, inertia=_diag(T3776_PAYLOAD_INERTIA))
         return RobotDescription(
             name=name, links=tuple(links), payload=payload, gravity=(0.0, 0.0, -o["gravity"]),
-            rotor_inertia=o["rotor_inertia"], notes=_prose(PRESETS[name], o), readings=tuple(o.items()))
+            rotor_inertia=o["rotor_inertia"], notes=_prose(PRESETS[name], o), readings=tuple(o.items()),
+            allow_nonphysical_inertia=SOURCE_INERTIA_NONPHYSICAL)  # Table 5.2 links 1-2 (adaptive-ch6.md §9 D3)
 
     def notes(o: dict) -> list[str]:
         lines = _t3776_common_notes(o)
@@ -448,7 +455,8 @@ def _build_ch6_6link(o: dict) -> RobotDescription:
                             upper_spring_pair=False)
     return RobotDescription(
         name="ch6-6link", links=tuple(links), payload=_ch6_payload(o), gravity=(0.0, 0.0, -o["gravity"]),
-        rotor_inertia=o["rotor_inertia"], notes=_prose(PRESETS["ch6-6link"], o), readings=tuple(o.items()))
+        rotor_inertia=o["rotor_inertia"], notes=_prose(PRESETS["ch6-6link"], o), readings=tuple(o.items()),
+        allow_nonphysical_inertia=SOURCE_INERTIA_NONPHYSICAL)  # Table 6.8 links 1-2, the Table 6.11 payload (D3)
 
 
 def _ch6_notes_common() -> list[str]:
@@ -506,7 +514,8 @@ def _build_ch6_3link(o: dict) -> RobotDescription:
     return RobotDescription(
         name="ch6-3link", links=tuple(_ch6_3link_links(o)), payload=_ch6_payload(o),
         gravity=(0.0, 0.0, -o["gravity"]), rotor_inertia=o["rotor_inertia"],
-        notes=_prose(PRESETS["ch6-3link"], o), readings=tuple(o.items()))
+        notes=_prose(PRESETS["ch6-3link"], o), readings=tuple(o.items()),
+        allow_nonphysical_inertia=SOURCE_INERTIA_NONPHYSICAL)  # Table 6.8 links 1-2, the Table 6.11 payload (D3)
 
 
 def _ch6_3link_notes(o: dict) -> list[str]:
@@ -592,8 +601,12 @@ def _build_twolink(flexible: bool):
                  actuator=motors[1], tip=(L2, 0.0, 0.0)),
         )
         payload = Body(mass=o["payload_mass"])
+        # Table 1 gives each hub's moment about its joint axis only, so a hub body is diag(0, 0, Ih): no
+        # rigid body has that (Izz > Ixx + Iyy = 0), but a planar arm only ever uses Izz. The armature
+        # reading carries the hubs as rotor inertias and needs no waiver.
         return RobotDescription(name=name, links=links, payload=payload, gravity=(0.0, -o["gravity"], 0.0),
-                                rotor_inertia=True, notes=_prose(PRESETS[name], o), readings=tuple(o.items()))
+                                rotor_inertia=True, notes=_prose(PRESETS[name], o), readings=tuple(o.items()),
+                                allow_nonphysical_inertia=not armature)
 
     def notes(o: dict) -> list[str]:
         lines = [

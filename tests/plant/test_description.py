@@ -164,3 +164,80 @@ def test_description_is_immutable_and_model_counts():
     m = Model(desc)
     assert (m.n_theta, m.n_beta, m.nq) == (2, 1, 3)
     assert m.coordinate_names == ("theta[1]", "theta[2]", "beta[1]")
+
+
+# ----------------------------------------------------------------------------------------- triangle inequality
+IMPOSSIBLE = [
+    ([1.0, 0.1, 0.1], r"links\[0\].body.inertia violates the triangle inequality Ixx <= Iyy \+ Izz \(Ixx = 1 > "),
+    ([0.0, 0.0, 0.5], r"Izz = 0.5 > Ixx \+ Iyy = 0"),  # a moment about one axis only
+    ([[8.2, 5.9, 5.9], [5.9, 8.2, 5.9], [5.9, 5.9, 8.2]],  # the Table 6.11 payload about its CoM
+     r"principal moments 2.3, 2.3, 20: 20 > 2.3 \+ 2.3"),
+]
+
+
+@pytest.mark.parametrize("inertia,match", IMPOSSIBLE, ids=["Ixx", "Izz-only", "table6.11"])
+def test_inertia_no_rigid_body_has_is_refused_naming_the_field(inertia, match):
+    with pytest.raises(DescriptionError, match=match) as info:
+        RobotDescription.from_dict(with_change(("links", 0, "body", "inertia"), inertia), where="arm")
+    assert "arm.links[0].body.inertia" in str(info.value) and "allow_nonphysical_inertia" in str(info.value)
+    d = base_dict()
+    d["payload"]["inertia"] = inertia
+    with pytest.raises(DescriptionError, match=r"arm.payload.inertia violates the triangle inequality"):
+        RobotDescription.from_dict(d, where="arm")
+
+
+@pytest.mark.parametrize("inertia", [[0.1, 0.2, 0.3], [0.0, 0.5, 0.5], [0.0, 0.0, 0.0],
+                                     [0.01, 0.02, 0.03, 0.001, 0, 0]], ids=["lamina", "rod", "point", "products"])
+def test_physical_and_limiting_inertias_are_accepted(inertia):
+    """The limits a real body reaches (a lamina Izz = Ixx + Iyy, a rod, a point mass) pass, with round-off."""
+    desc = RobotDescription.from_dict(with_change(("links", 0, "body", "inertia"), inertia))
+    assert desc.inertia_problem() is None and not desc.allow_nonphysical_inertia
+
+
+def test_the_opt_out_accepts_validates_and_round_trips(tmp_path):
+    d = with_change(("links", 0, "body", "inertia"), [1.0, 0.1, 0.1])
+    d["allow_nonphysical_inertia"] = True
+    desc = RobotDescription.from_dict(d)
+    assert desc.allow_nonphysical_inertia and "links[0].body.inertia" in desc.inertia_problem()
+    for bad in ("yes", 1, None):
+        with pytest.raises(DescriptionError, match=r"arm.allow_nonphysical_inertia must be true or false"):
+            RobotDescription.from_dict(dict(d, allow_nonphysical_inertia=bad), where="arm")
+    assert RobotDescription.from_dict(json.loads(json.dumps(desc.to_dict()))) == desc
+    path = tmp_path / "arm.json"
+    save_description(desc, path)
+    assert load_description(path) == desc
+    toml = tmp_path / "arm.toml"
+    toml.write_text('name = "arm"\nallow_nonphysical_inertia = true\n[[links]]\ntip = [0.5, 0, 0]\n'
+                    '[links.body]\nmass = 2.0\ninertia = [1.0, 0.1, 0.1]\n')
+    assert load_description(toml).allow_nonphysical_inertia
+    refused = tmp_path / "refused.toml"
+    refused.write_text(toml.read_text().replace("allow_nonphysical_inertia = true\n", ""))
+    with pytest.raises(DescriptionError, match=r"refused.toml: arm.links\[0\].body.inertia violates"):
+        load_description(refused)
+
+
+def test_a_description_built_in_code_is_saved_with_the_opt_out_it_needs(tmp_path):
+    """Code may build what a file may not (the Ch. 4 examples: moments about one axis only); saving it
+    writes the opt-out explicitly, so it reads back."""
+    link = Link(body=Body(1.0, (0.2, 0.0, 0.0), (0.0, 0.0, 0.1)), tip=(0.5, 0.0, 0.0))
+    desc = RobotDescription("code", (link,))
+    assert not desc.allow_nonphysical_inertia and desc.inertia_problem() is not None
+    with pytest.raises(DescriptionError, match=r"code.links\[0\].body.inertia"):
+        desc.check_physical_inertia()
+    path = tmp_path / "code.json"
+    save_description(desc, path)
+    again = load_description(path)
+    assert again.allow_nonphysical_inertia and again.links == desc.links
+
+
+@pytest.mark.parametrize("name", [n for n, _ in list_presets()])
+def test_presets_waive_the_check_exactly_when_their_source_tables_need_it(name):
+    """The T3-776 and Ch. 6 tables violate the inequality (adaptive-ch6.md §9 D3); the two-link arm's
+    default reading does not (its hub inertias are rotor inertias), its 'body' reading does (Izz only)."""
+    desc = preset(name)
+    if name.startswith(("t3776", "ch6")):
+        assert desc.allow_nonphysical_inertia and desc.inertia_problem() is not None
+    else:
+        assert not desc.allow_nonphysical_inertia and desc.inertia_problem() is None
+        body = preset(name, hub_inertia="body")
+        assert body.allow_nonphysical_inertia and "links[0].body.inertia" in body.inertia_problem()

@@ -47,10 +47,10 @@ DESCRIPTION_FILES = [
     ("wrong-type-links", 'name = "arm"\nlinks = 3\n', ["links"]),
     ("negative-mass", GOOD_TOML.replace("mass = 2.0", "mass = -2.0"), ["links[0].body.mass"]),
     ("non-pd-inertia", GOOD_TOML.replace("[0.1, 0.2, 0.2]", "[0.1, -0.2, 0.2]"), ["links[0].body.inertia"]),
-    pytest.param("triangle-violating-inertia", GOOD_TOML.replace("[0.1, 0.2, 0.2]", "[1.0, 0.1, 0.1]"),
-                 ["links[0].body.inertia"], id="triangle-violating-inertia",
-                 marks=pytest.mark.xfail(strict=True, reason="gap: a positive-definite but physically impossible "
-                                         "inertia (Ixx > Iyy + Izz) is accepted; only positive definiteness is checked")),
+    ("triangle-violating-inertia", GOOD_TOML.replace("[0.1, 0.2, 0.2]", "[1.0, 0.1, 0.1]"),
+     ["links[0].body.inertia", "triangle inequality", "allow_nonphysical_inertia"]),
+    ("opt-out-not-a-bool", "allow_nonphysical_inertia = 1\n" + GOOD_TOML,
+     ["allow_nonphysical_inertia", "true or false"]),
     ("zero-axis", GOOD_TOML.replace("axis = [0, 0, 1]", "axis = [0, 0, 0]"), ["links[0].axis"]),
     ("nan-tip", GOOD_TOML.replace("tip = [0.5, 0, 0]", "tip = [nan, 0, 0]"), ["links[0].tip"]),
     ("malformed-toml", GOOD_TOML.replace("mass = 2.0", "mass = "), ["malformed TOML"]),
@@ -132,14 +132,27 @@ def test_scenario_files_through_the_cli(scenario_fmus, tmp_path, case, text, fra
         assert str(f) in line, line
 
 
-@pytest.mark.xfail(strict=True, reason="bug: a negative FMU parameter (plant.payload_mass = -1) is only refused by "
-                   "the FMU at fmi2ExitInitializationMode: the run ends with status error and exit code 1, not "
-                   "a one-line bad-input error with exit code 2")
 def test_negative_mass_fmu_parameter_is_bad_input(scenario_fmus, tmp_path):
+    """Refused before any FMU is instantiated, from the min the FMU's modelDescription declares."""
     f = tmp_path / "neg.toml"
     f.write_text(MINIMAL + "[parameters.plant]\npayload_mass = -1\n")
     rc, out, err = cli_inproc("run", f, "--quiet", "--build-dir", scenario_fmus, "--out", tmp_path / "out")
-    assert_one_line(rc, err, "payload_mass")
+    assert_one_line(rc, err, "payload_mass = -1", "below its minimum 0", "TwoLinkRigidPlant", str(f))
+    assert not any((tmp_path / "out").iterdir())
+    rc, out, err = cli_inproc("run", "twolink-rigid-ctc", "--set", "plant.payload_mass=-1", "--quiet",
+                              "--build-dir", scenario_fmus, "--out", tmp_path / "out2")
+    assert_one_line(rc, err, "--set plant.payload_mass=-1", "below its minimum 0")
+
+
+def test_fmu_refusing_its_configuration_before_the_first_step_is_bad_input(scenario_fmus, tmp_path):
+    """The safety net: a value no min/max declares but the FMU refuses (plant.armature >= 0, checked when it
+    leaves initialization mode) is a one-line error carrying the FMU's message, exit 2, nothing written."""
+    f = tmp_path / "arm.toml"
+    f.write_text(MINIMAL + "[parameters.plant]\narmature = [-1, 0]\n")
+    out = tmp_path / "out"
+    rc, _, err = cli_inproc("run", f, "--quiet", "--build-dir", scenario_fmus, "--out", out)
+    assert_one_line(rc, err, str(f), "cannot be initialized", "fmi2ExitInitializationMode", "armature[1]", "-1")
+    assert not any(out.iterdir()), list(out.iterdir())  # no summary, no results.csv, no system.ssp
 
 
 # ----------------------------------------------------------------------------------------- --set values (CLI)
