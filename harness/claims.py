@@ -389,8 +389,10 @@ def _sim(fn, *names, early: bool = False):
                 return Verdict(f"{inner}; note: {exc}", part.verdict, "the claim concerns the start of the run")
             why = "our run did not complete (a divergence bound was exceeded)"
             if any(n.startswith("t3776") for n in names):
-                why += ("; the modified law's u3 drives eta to zero in finite time (docs/controllers.md), so the "
-                        "outcome depends on the u3 guard threshold, a reading the report does not fix")
+                why += ("; the modified law's u3 = -(mu/eta'eta) eta drives eta to zero in finite time "
+                        "(docs/controllers.md): the runs use the damped u3 (delta = 1e5, a conditioning reading), "
+                        "which is then close to zero and leaves the beta coupling gamma uncompensated; eq 5.60 "
+                        "itself (delta = 0) diverges too, at a time set by round-off")
             return Verdict(f"{exc}; {inner}", "differs", why)
         return fn(ctx.runs)
     return ev

@@ -23,16 +23,15 @@ from __future__ import annotations
 
 import csv
 import math
-import multiprocessing
 import os
 import re
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
 from .scenarios import Scenario, ScenarioError, load_scenario, parse_value
+from .workers import process_pool
 
 __all__ = ["sweep", "split_values", "SweepPoint", "EXECUTORS"]
 
@@ -164,8 +163,7 @@ def sweep(scenario: Scenario | str | os.PathLike, param: str, values: Sequence[s
             if progress:
                 progress(p.text, summaries[-1])
     else:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        with process_pool(jobs) as pool:
             for p, s in zip(points, pool.map(_run_point, tasks)):
                 summaries.append(s)
                 if progress:

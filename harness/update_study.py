@@ -21,13 +21,13 @@ a transient of some 35 deg). Mode A (parameter hold) needs model terms: CTC decl
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
+
+from .workers import process_pool
 
 __all__ = ["run_many", "ABLATION", "INTERVALS_MS", "MODES", "STABLE_ERROR_DEG", "sweep_tasks", "run_study",
            "stability_limits", "plot_summary", "ctc_scenario_file", "study", "register", "REPRODUCTIONS"]
@@ -91,6 +91,8 @@ def _reusable(out: Path, sets: Sequence[str]) -> dict | None:
         s = json.loads(f.read_text())
     except ValueError:
         return None
+    if s.get("status") == "interrupted":  # stopped by the user: never a result to keep
+        return None
     got = s.get("sets")
     if isinstance(got, dict):  # variants: every variant carries the same sets
         got = next(iter(got.values()), None)
@@ -117,8 +119,7 @@ def run_many(tasks: Iterable[tuple[str, Sequence[str], str | os.PathLike, bool]]
                 if progress:
                     progress(tasks[i], results[i])
         else:
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx) as pool:
+            with process_pool(min(jobs, len(todo))) as pool:
                 for i, s in zip(todo, pool.map(_run_task, [tasks[i] for i in todo])):
                     results[i] = s
                     if progress:

@@ -250,3 +250,24 @@ def test_cli_errors_that_need_the_fmus(scenario_fmus, tmp_path):
     afile.write_text("x")
     assert_one_line_error(cli("run", "twolink-rigid-ctc", "--out", afile / "sub", *b, cwd=tmp_path),
                           "cannot create output folder")
+
+
+def test_workers_drop_fmu_resource_folders_from_the_path(tmp_path, monkeypatch):
+    """A process that loaded an FMU in-process has its resources/ first on sys.path (pythonfmu); spawned
+    sweep workers inherit it, and must not import the FMU's bundled packages instead of the installed ones."""
+    import importlib
+    import sys
+
+    from harness.workers import drop_fmu_resource_paths
+
+    (tmp_path / "modelDescription.xml").write_text("<fmiModelDescription/>")
+    res = tmp_path / "resources"
+    (res / "flexarm_bundled_probe").mkdir(parents=True)
+    (res / "flexarm_bundled_probe" / "__init__.py").write_text("")
+    plain = tmp_path / "elsewhere" / "resources"  # a folder named resources that is not an FMU's: kept
+    plain.mkdir(parents=True)
+    monkeypatch.setattr(sys, "path", [str(res), str(plain), *sys.path])
+    importlib.import_module("flexarm_bundled_probe")
+    assert drop_fmu_resource_paths() == [str(res)]
+    assert str(res) not in sys.path and str(plain) in sys.path
+    assert "flexarm_bundled_probe" not in sys.modules
