@@ -8,7 +8,7 @@ no spaces, so a column splits at its last ``" ["`` (:func:`read_results`).
 ``summary.json`` (design §3.6), a JSON object; lists are per joint / vibratory coordinate / motor, and
 a value that is not finite is written as null:
 
-* ``scenario``, ``variant`` (null without variants), ``status`` (``ok`` | ``diverged`` | ``error``),
+* ``scenario``, ``variant`` (null without variants), ``status`` (``ok`` | ``diverged`` | ``interrupted`` | ``error``),
   ``message``, ``t_end`` (s, where the run stopped), ``steps``, ``wall_s``, ``rtf`` (simulated s per wall s);
 * ``rms_tracking_error_deg``, ``max_tracking_error_deg``: theta - theta_ref over the recorded samples (deg
   for revolute joints; prismatic ones would be in m);
@@ -44,7 +44,7 @@ SUMMARY_KEYS = ("scenario", "status", "message", "t_end", "wall_s", "rtf", "rms_
 ADAPTIVE_KEYS = ("estimation_stop_time_s", "trace_R_at_stop", "final_estimate", "final_estimate_error")
 """Keys a summary of an adaptive (or non-adaptive Ch. 6) controller adds."""
 
-_STATUS_ORDER = {"ok": 0, "diverged": 1, "error": 2}
+_STATUS_ORDER = {"ok": 0, "diverged": 1, "interrupted": 2, "error": 3}
 
 
 class Series:
@@ -236,7 +236,7 @@ def combine(scenario, summaries: Mapping[str, Mapping[str, Any]]) -> dict[str, A
     for s in summaries.values():
         keys += [k for k in s if k not in keys]
     out: dict[str, Any] = {"scenario": scenario.name, "variants": names}
-    worst = max((s["status"] for s in summaries.values()), key=lambda x: _STATUS_ORDER.get(x, 3))
+    worst = max((s["status"] for s in summaries.values()), key=lambda x: _STATUS_ORDER.get(x, 4))
     out["status"] = worst
     msgs = [f"{n}: {s['message']}" for n, s in summaries.items()]
     out["message"] = "ok" if worst == "ok" else "; ".join(m for m in msgs if not m.endswith(": ok"))
