@@ -373,6 +373,24 @@ class _Diverged(Exception):
     pass
 
 
+def _continuous_note(runs: Runs, names) -> str:
+    """What the continuous-control reference of the same scenario did (harness.reproduce.continuous_check),
+    for the runs that have one: tells a divergence of the sampled loop from one of the model."""
+    notes = []
+    for n in names:
+        try:
+            c = runs.summary(f"{n}-continuous-reference")
+        except CannotEvaluate:
+            continue
+        what = "ran to the end" if c["status"] == "ok" else f"stopped at {_f(c['t_end'])} s ({c['status']})"
+        notes.append(f"the continuous-control reference of {n} (controller at every stage of SDIRK2, "
+                     f"{_f(c['h'] * 1e3)} ms) {what}, max |beta| {_f(max(c['max_deflection']))}")
+    if not notes:
+        return ""
+    return "; " + "; ".join(notes) + (" (continuous control reaches the same deflections: the growth is the "
+                                       "model's, not the 20 us sampling's)" if all("stopped" in x for x in notes) else "")
+
+
 def _sim(fn, *names, early: bool = False):
     """A simulation claim on the runs ``names``. When a run did not end ok, the claim is still measured on the
     recorded part, and the verdict is "differs" unless ``early`` (the claim is about the start of the run)."""
@@ -388,6 +406,7 @@ def _sim(fn, *names, early: bool = False):
             if early and part is not None:
                 return Verdict(f"{inner}; note: {exc}", part.verdict, "the claim concerns the start of the run")
             why = "our run did not complete (a divergence bound was exceeded)"
+            why += _continuous_note(ctx.runs, names)
             if any(n.startswith("t3776") for n in names):
                 why += ("; the modified law's u3 = -(mu/eta'eta) eta drives eta to zero in finite time "
                         "(docs/controllers.md): the runs use the damped u3 (delta = 1e5, a conditioning reading), "

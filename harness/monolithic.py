@@ -58,9 +58,12 @@ def reference_controller(prepared):
     raise NotImplementedError(f"no reference controller for {kind}")
 
 
-def reference_run(prepared, perturb: float = 0.0, h: float | None = None):
+def reference_run(prepared, perturb: float = 0.0, h: float | None = None, continuous_with: str | None = None):
     """The monolithic reference of a prepared run (same plant parameters, controller, trajectory, sampling,
-    internal integrator and step). ``perturb`` is added to theta0[1]; ``h`` replaces the base step."""
+    internal integrator and step). ``perturb`` is added to theta0[1]; ``h`` replaces the base step.
+    ``continuous_with``: instead, evaluate the controller at every stage of this integrator (``"sdirk2"``:
+    L-stable, for loops whose sampled form needs tiny steps), one step of ``h`` per step: the
+    continuous-control reading the sources simulated."""
     from controllers.trajectory import Quintic
     from fmus import runtime as rt
     from harness.reference import simulate_reference
@@ -89,6 +92,9 @@ def reference_run(prepared, perturb: float = 0.0, h: float | None = None):
     interval = sc.update_interval if h == sc.base_step else h
     if mode == "B" and abs(interval - h) < 1e-12 * h:
         mode = "A"  # sampled at every base step: reference.py's mode A (the parameter hold is the controller's)
+    integrator = rt.INTEGRATORS[int(p.value("plant", "integrator"))]
+    if continuous_with is not None:
+        mode, integrator, substeps = "continuous", continuous_with, 1
     return simulate_reference(dyn, reference_controller(prepared), traj, x0, sc.duration, h, mode=mode,
-                              control_interval=interval, integrator=rt.INTEGRATORS[int(p.value("plant", "integrator"))],
-                              substeps=substeps, record_interval=sc.record_interval)
+                              control_interval=interval, integrator=integrator, substeps=substeps,
+                              record_interval=sc.record_interval)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
+import json
 import math
 import os
 import time
@@ -47,6 +48,39 @@ runs at 20 us steps are the longest, ~20-30 min each on this machine)."""
 
 
 # ------------------------------------------------------------------------------------------------ running
+CONTINUOUS_CHECKS = ("twolink-flexible-ctc",)
+"""Scenarios whose sampled runs are also checked against a continuous-control monolithic reference (the
+controller evaluated at every stage of the L-stable SDIRK2 at 1 ms, the paper's continuous control): the
+flexible arm's 20 us sampled loop and its continuous form are compared in the claims."""
+CONTINUOUS_SUFFIX = "continuous-reference"
+
+
+def continuous_check(name: str, runs_dir: Path, reuse: bool = True, h: float = 1e-3) -> dict:
+    """Run the scenario's continuous-control reference (harness.monolithic.reference_run with
+    ``continuous_with="sdirk2"``); writes and returns ``runs_dir/<name>-continuous-reference/summary.json``
+    (status, message, t_end, max |beta| per coordinate, max tracking error per joint in deg, wall s)."""
+    from .monolithic import reference_run
+    from .run import build_system
+    from .scenarios import load_scenario
+
+    out = runs_dir / f"{name}-{CONTINUOUS_SUFFIX}"
+    f = out / "summary.json"
+    if reuse and f.is_file():
+        return json.loads(f.read_text())
+    t0 = time.time()
+    prepared = build_system(load_scenario(name))
+    ref = reference_run(prepared, h=h, continuous_with="sdirk2")
+    nt = prepared.n_theta
+    err = np.degrees(np.abs(ref.q[:, :nt] - ref.reference))
+    summary = {"scenario": name, "variant": CONTINUOUS_SUFFIX, "status": ref.status, "message": ref.message or "ok",
+               "t_end": float(ref.time[-1]), "h": h, "integrator": "sdirk2",
+               "max_deflection": np.max(np.abs(ref.q[:, nt:prepared.n_theta + prepared.n_beta]), axis=0).tolist(),
+               "max_tracking_error_deg": np.max(err, axis=0).tolist(), "wall_s": time.time() - t0}
+    out.mkdir(parents=True, exist_ok=True)
+    f.write_text(json.dumps(summary, indent=1))
+    return summary
+
+
 def _tasks(runs_dir: Path, quick: bool, caps: dict[str, float]):
     from .scenarios import list_scenarios
 
@@ -331,6 +365,10 @@ def reproduce(out_dir: str | os.PathLike = "reproduce", quick: bool = False, job
     say = progress or (lambda *a: None)
     say(f"reproduce: {len(tasks)} scenario runs ({'quick' if quick else 'full'} form), {jobs} jobs")
     run_many(tasks, jobs=jobs, reuse=reuse, progress=lambda t, s: say(f"  {Path(t[2]).name}: {s.get('status')}"))
+    if not quick:
+        for name in CONTINUOUS_CHECKS:
+            s = continuous_check(name, runs_dir, reuse=reuse)
+            say(f"  {name} {CONTINUOUS_SUFFIX}: {s['status']} at {s['t_end']:.3g} s")
     say("reproduce: update-rate study")
     study = run_study(study_dir, quick=quick, jobs=jobs, reuse=reuse,
                       progress=lambda t, s: say(f"  {Path(t[2]).name}: {s.get('status')}"))
