@@ -82,13 +82,18 @@ wheel, not only the sources; tests/fmus/test_base.py exercises each workaround),
    deletes the extraction afterwards: each FMU appends its own copy to the ``__path__`` of a bundled
    package imported from elsewhere, so submodules not imported yet are still found).
 10. The wrapper puts ``resources/`` at ``sys.path[0]`` on every instantiation (``sys.path`` grows by one
-    entry per instance) and passes it as ``resources=`` (``self.resources``); it strips ``file://`` and
-    decodes only ``%20``, so a ``file:/x`` URI or other %-escapes break the path (``self.resources`` is
-    normalised here, the wrapper's own import is not). At build time ``resources`` is the builder's
+    entry per instance; ``__init__`` drops the repeats) and passes it as ``resources=``
+    (``self.resources``); it strips ``file://`` and decodes only ``%20``, so a ``file:/x`` URI or other
+    %-escapes break the path (``self.resources`` is normalised here, the wrapper's own import is not). At build time ``resources`` is the builder's
     temporary folder, laid out like the FMU's resources/.
 11. The wrapper finds the class by importing the module and then *executing its source a second
     time* in the module's namespace; it takes the class deepest below Fmi2Slave. -> slave scripts have
-    no import-time side effects and define (or import) exactly one concrete slave class.
+    no import-time side effects and define (or import) exactly one concrete slave class. That second run
+    leaks: the wrapper never releases the MRO lists it builds, so the class the run defines stays alive
+    with its functions and code objects (7-38 KiB per fmi2Instantiate, a bare pythonfmu slave too). ->
+    ``_SlaveMeta`` hands back the class already defined for a re-run of the same class body (and re-adds
+    the module-dict reference the wrapper over-releases); what still leaks is the wrapper's MRO lists and
+    class reprs, ~3-5 KiB per instantiation (docs/reliability.md, Memory).
 12. Python hosts share their interpreter with the FMU: same GIL, ``sys.modules``, numpy and warning
     filters (numpy overflow warnings inside a step would reach the host, so ``step`` runs under
     ``np.errstate(all="ignore")`` and non-finite results are reported instead). Each FMU's binary is
@@ -112,6 +117,9 @@ import os
 import struct
 import sys
 import traceback
+import types
+import weakref
+from abc import ABCMeta
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, ClassVar, Iterable, Mapping, Sequence
@@ -235,6 +243,109 @@ def _compensate_wrapper_release(slave: "FlexarmSlave") -> None:
             incref(obj)
     except Exception:  # pragma: no cover - only without a usable libpython symbol table
         pass
+
+
+# ---------------------------------------------------------------------------------------------
+# instantiation: what the pythonfmu 0.7.0 wrapper's fmi2Instantiate leaves behind (quirks 10 and 11)
+# ---------------------------------------------------------------------------------------------
+def _same_member(a: Any, b: Any) -> bool:
+    """Whether two class-namespace values come from the same source: functions by code, defaults and
+    closure; literals by value; anything else only if it is the very same object."""
+    if a is b:
+        return True
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, types.FunctionType):
+        if a.__code__ != b.__code__ or not _same_member(a.__defaults__, b.__defaults__) \
+                or not _same_member(a.__kwdefaults__, b.__kwdefaults__):
+            return False
+        ca, cb = a.__closure__ or (), b.__closure__ or ()
+        try:
+            return len(ca) == len(cb) and all(_same_member(x.cell_contents, y.cell_contents) for x, y in zip(ca, cb))
+        except ValueError:  # an empty cell
+            return False
+    if isinstance(a, (staticmethod, classmethod)):
+        return _same_member(a.__func__, b.__func__)
+    if isinstance(a, property):
+        return all(_same_member(getattr(a, f), getattr(b, f)) for f in ("fget", "fset", "fdel"))
+    if isinstance(a, tuple):
+        return len(a) == len(b) and all(map(_same_member, a, b))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same_member(a[k], b[k]) for k in a)
+    if isinstance(a, (str, bytes, int, float, complex)):
+        return a == b
+    return False
+
+
+_NAMESPACE_KEYS: "weakref.WeakKeyDictionary[type, frozenset]" = weakref.WeakKeyDictionary()
+"""Slave class -> the names its class body defined (to tell a re-execution of the same source)."""
+
+
+class _SlaveMeta(ABCMeta):
+    """Metaclass of FlexarmSlave: a class statement the pythonfmu wrapper re-executes gives back the class
+    already defined (quirk 11, leak).
+
+    On every fmi2Instantiate the 0.7.0 wrapper compiles the slave module's source and executes it with the
+    module's dict as globals and a fresh dict as locals, then takes the class from the *module* (not from
+    that run). While looking for the class it never releases ``list(cls.__mro__)`` (nor the reprs) of each
+    class bound in that run, so the class the run creates stays alive forever, with its functions and code
+    objects: 7-30 KiB per instantiation (a bare pythonfmu slave leaks the same way). Here a class statement
+    executed that way (globals = the module's dict, separate locals) whose body matches the class the module
+    already holds (same names, same code) returns that class instead of building a copy; the body's new
+    functions are freed. The wrapper also releases its borrowed reference to the module dict once per
+    instantiation (balanced today by the leaked functions, which hold the dict as ``__globals__``), so the
+    reuse adds that reference back (one ``Py_IncRef``; should pythonfmu stop the release, the dict merely
+    keeps one reference too many per instantiation, which costs nothing).
+    """
+
+    def __new__(mcls, name, bases, namespace, **kwargs):
+        old = _reexecuted_class(mcls, name, bases, namespace)
+        if old is not None:
+            return old
+        cls = super().__new__(mcls, name, bases, namespace, **kwargs)
+        _NAMESPACE_KEYS[cls] = frozenset(k for k in namespace if k != "__classcell__")
+        return cls
+
+
+def _reexecuted_class(mcls, name: str, bases: tuple, namespace: dict):
+    """The class to give back for a re-executed class statement (see _SlaveMeta), else None."""
+    try:
+        frame = sys._getframe(2)  # the class statement's frame (_SlaveMeta.__new__ -> here)
+    except ValueError:  # pragma: no cover
+        return None
+    module = sys.modules.get(namespace.get("__module__"))
+    if module is None or frame.f_globals is not vars(module) or frame.f_code.co_name != "<module>" \
+            or frame.f_locals is frame.f_globals:
+        return None  # an import, or a class statement in a function or class body: build the class
+    old = vars(module).get(name)
+    keys = _NAMESPACE_KEYS.get(old) if isinstance(old, mcls) else None
+    if keys is None or old.__qualname__ != namespace.get("__qualname__") or old.__bases__ != bases \
+            or keys != frozenset(k for k in namespace if k != "__classcell__"):
+        return None
+    cell = namespace.get("__classcell__")
+    if cell is not None:
+        cell.cell_contents = old  # zero-argument super() in the discarded functions (and __build_class__'s check)
+    if not all(_same_member(namespace[k], vars(old).get(k)) for k in keys if k != "__qualname__"):
+        if cell is not None:
+            del cell.cell_contents
+        return None
+    try:
+        incref = ctypes.pythonapi.Py_IncRef
+        incref.argtypes = [ctypes.py_object]
+        incref.restype = None
+        incref(vars(module))
+    except Exception:  # pragma: no cover - no usable libpython symbol table: build the class (leaks, as before)
+        if cell is not None:
+            del cell.cell_contents
+        return None
+    return old
+
+
+def _drop_repeated_path(entry: str | None) -> None:
+    """The wrapper inserts the resources folder at sys.path[0] on every instantiation (quirk 10): keep the
+    first occurrence only (later duplicates are never reached first, so imports resolve the same)."""
+    if entry and sys.path and sys.path[0] == entry:
+        sys.path[1:] = [p for p in sys.path[1:] if p != entry]
 
 
 def _fmi_callback(func: Callable) -> Callable:
@@ -400,7 +511,133 @@ def decode_state(data: bytes) -> dict[str, Any]:
     return state
 
 
-class FlexarmSlave(Fmi2Slave):
+_RUNTIME_ATTRS = frozenset({"_hot", "_trial_stale"})
+"""Bookkeeping attributes the base class adds after __init__ (neither variables nor state)."""
+
+_ndarray = np.ndarray
+_isfinite = math.isfinite
+_sum = np.add.reduce
+
+
+class _HotPath:
+    """What do_step, get_real and set_real need per call, built once from the declarations.
+
+    Every vector variable's storage is a view of one float buffer, laid out as [inputs | parameters |
+    outputs and locals] (group by group, elements in order), so the per-step work is a few operations on
+    that buffer instead of one Python call per scalar: the non-finite input check is one reduction over
+    the inputs, the rollback snapshot one copy, a getReal one gather and a setReal of inputs one scatter
+    (plans cached per value-reference list). Scalar variables stay plain float attributes. A slave that
+    rebinds a vector variable (``self.y = array``) instead of writing into it is repaired by ``sync``
+    after each hook (the value is copied into the buffer and the view put back).
+    """
+
+    __slots__ = ("buf", "inputs", "scalar_inputs", "views", "out_views", "after_idx", "after_others",
+                 "after_names", "after_contiguous", "scratch", "scalar_names", "state_names", "capture_plan", "get_plans", "set_plans",
+                 "vr_slot")
+
+    def __init__(self, slave: "FlexarmSlave"):
+        d = slave.__dict__
+        groups = list(slave._groups.values())
+        sections = (("input",), ("parameter",), ("output", "local"))
+        vectors = [g for sec in sections for g in groups if g.causality in sec and g.size is not None]
+        total = sum(g.size for g in vectors)
+        buf = np.zeros(total + 1)  # the last slot stands in for scalars in a gather (see get_plan)
+        spans: dict[str, tuple[int, int]] = {}
+        views: list[tuple[str, np.ndarray]] = []
+        pos = 0
+        for g in vectors:
+            a, b = pos, pos + g.size
+            buf[a:b] = np.asarray(d[g.name], dtype=float).reshape(-1)
+            view = buf[a:b]
+            d[g.name] = view  # storage becomes a view of the buffer (values unchanged)
+            spans[g.name] = (a, b)
+            views.append((g.name, view))
+            pos = b
+        self.buf = buf
+        self.scratch = total
+        n_in = sum(g.size for g in vectors if g.causality == "input")
+        self.inputs = buf[:n_in] if n_in else None
+        self.scalar_inputs = [g.name for g in groups if g.causality == "input" and g.size is None]
+        self.views = views
+        self.out_views = [(n, v) for n, v in views if slave._groups[n].causality in ("output", "local")]
+        # the after-step check: vector parts in one gather, the rest (states, scalars) one by one
+        self.after_names = list(slave._checked_after_step())
+        idx = [i for n in self.after_names if n in spans for i in range(*spans[n])]
+        self.after_contiguous = bool(idx) and idx == list(range(idx[0], idx[-1] + 1))
+        if self.after_contiguous:  # every output and local: a view of the buffer's last section
+            self.after_idx = buf[idx[0]:idx[-1] + 1]
+        else:  # a subset: gathered by position
+            self.after_idx = np.asarray(idx, dtype=np.intp) if idx else None
+        self.after_others = [n for n in self.after_names if n not in spans]
+        # the rollback snapshot, in the order (and with the keys) of FlexarmSlave._capture
+        names = slave._names("input", "parameter", "output", "local", states=True)
+        self.scalar_names = [n for n in names if n in slave._groups and n not in spans]
+        self.state_names = [n for n in names if n not in slave._groups]
+        sc = {n: k for k, n in enumerate(self.scalar_names)}
+        st = {n: k for k, n in enumerate(self.state_names)}
+        self.capture_plan = [(n, "v", spans[n]) if n in spans else (n, "s", sc[n]) if n in sc else (n, "t", st[n])
+                             for n in names]
+        # value reference -> (group, element index or None, buffer position or -1)
+        vr_of = {v.name: vr for vr, v in slave.vars.items()}
+        slot: dict[int, tuple[_Group, int | None, int]] = {}
+        for g in groups:
+            if g.size is None:
+                slot[vr_of[g.name]] = (g, None, -1)
+            else:
+                a = spans.get(g.name, (None,))[0]
+                for i, elem in enumerate(g.element_names()):
+                    slot[vr_of[elem]] = (g, i, a + i)
+        self.vr_slot = slot
+        self.get_plans: dict[tuple, Any] = {}
+        self.set_plans: dict[tuple, Any] = {}
+
+    def sync(self, d: dict, views) -> None:
+        """Put the buffer views back where a hook rebound a vector variable (copying its value in)."""
+        for name, view in views:
+            value = d[name]
+            if value is not view:
+                view[...] = value
+                d[name] = view
+
+    def get_plan(self, vrs: tuple):
+        """(positions, [(k, scalar name)], reads a feedthrough output) for a getReal, or False."""
+        slot = self.vr_slot
+        idx, scalars, ft = [], [], False
+        for k, vr in enumerate(vrs):
+            entry = slot.get(vr)
+            if entry is None:
+                return False  # not ours: the generic path raises the proper error
+            g, i, p = entry
+            ft = ft or bool(g.depends_on)
+            if i is None:
+                scalars.append((k, g.name))
+                idx.append(self.scratch)
+            else:
+                idx.append(p)
+        return np.asarray(idx, dtype=np.intp), scalars, ft
+
+    def set_plan(self, vrs: tuple):
+        """(positions, [(k, scalar name)]) for a setReal of inputs only (no repeats), or False."""
+        if len(set(vrs)) != len(vrs):
+            return False
+        slot = self.vr_slot
+        idx, ks, scalars = [], [], []
+        for k, vr in enumerate(vrs):
+            entry = slot.get(vr)
+            if entry is None or entry[0].causality != "input":
+                return False  # parameters, outputs and foreign references take the generic path
+            g, i, p = entry
+            if i is None:
+                scalars.append((k, g.name))
+            else:
+                idx.append(p)
+                ks.append(k)
+        if len(ks) == len(vrs):
+            return np.asarray(idx, dtype=np.intp), None, scalars
+        return np.asarray(idx, dtype=np.intp), np.asarray(ks, dtype=np.intp), scalars
+
+
+class FlexarmSlave(Fmi2Slave, metaclass=_SlaveMeta):
     """Base of every flexarm FMU slave. Subclasses declare variables, then override the hooks
     ``validate_parameters``, ``initialize``, ``step`` and, for direct feedthrough, ``update_outputs``."""
 
@@ -432,6 +669,7 @@ class FlexarmSlave(Fmi2Slave):
         self._current_time = 0.0
         self._name_cache: dict[tuple, list[str]] = {}
         if self._in_fmu:
+            _drop_repeated_path(kwargs.get("resources"))
             self._check_origins()
         self._base_attrs = frozenset(self.__dict__) | {"_base_attrs"}
 
@@ -488,6 +726,7 @@ class FlexarmSlave(Fmi2Slave):
         _check_state_value(name, value)
         setattr(self, name, value)
         self._state_names.append(name)
+        self.__dict__.pop("_hot", None)  # the hot path is rebuilt from the new declarations
         return value
 
     def add_constant(self, name: str, value: Any):
@@ -539,6 +778,7 @@ class FlexarmSlave(Fmi2Slave):
         setattr(self, name, value)
         self._groups[name] = group
         self._register_group(group)
+        self.__dict__.pop("_hot", None)  # the hot path is rebuilt from the new declarations
         return value
 
     def _start_value(self, group: _Group, start: Any):
@@ -668,7 +908,8 @@ class FlexarmSlave(Fmi2Slave):
     def uncovered_attributes(self) -> list[str]:
         """Instance attributes that are neither variables, declared state nor declared constants:
         each one is a piece of state that save/restore and rollback would silently miss."""
-        known = self._base_attrs | set(self._groups) | set(self._state_names) | set(self._constant_names)
+        known = (self._base_attrs | set(self._groups) | set(self._state_names) | set(self._constant_names)
+                 | _RUNTIME_ATTRS)
         return sorted(k for k in self.__dict__ if k not in known)
 
     # ------------------------------------------------------------------ failure paths
@@ -682,7 +923,7 @@ class FlexarmSlave(Fmi2Slave):
     def _step_failed(self, t: float, h: float, reason: str, snapshot: dict | None) -> bool:
         """Roll back, log 'do_step(t=..., h=...): reason', report Discard (or Fatal, by policy)."""
         if snapshot is not None:
-            self._restore(snapshot)
+            self._restore(self._expand(snapshot) if isinstance(snapshot, tuple) else snapshot)
         message = f"do_step(t={t:.9g}, h={h:.9g}): {reason}"
         if self.step_failure_status >= Fmi2Status.fatal:
             self._fatal(message)
@@ -740,11 +981,55 @@ class FlexarmSlave(Fmi2Slave):
     # ------------------------------------------------------------------ FMI callbacks
     enter_initialization_mode = _fmi_callback(Fmi2Slave.enter_initialization_mode)
     terminate = _fmi_callback(Fmi2Slave.terminate)
-    get_real = _fmi_callback(Fmi2Slave.get_real)
+    @_fmi_callback
+    def get_real(self, vrs):
+        if not self._initialized:  # initialization mode: per-variable getters (trial initialization)
+            return Fmi2Slave.get_real(self, vrs)
+        hot = self.__dict__.get("_hot") or self._build_hot()
+        key = tuple(vrs)
+        plan = hot.get_plans.get(key)
+        if plan is None:
+            plan = hot.get_plans[key] = hot.get_plan(key)
+        if plan is False:
+            return Fmi2Slave.get_real(self, vrs)
+        idx, scalars, ft = plan
+        if ft and self._outputs_stale:
+            self._refresh_feedthrough()
+        out = hot.buf[idx].tolist()
+        if scalars:
+            d = self.__dict__
+            for k, name in scalars:
+                out[k] = float(d[name])
+        return out
+
     get_integer = _fmi_callback(Fmi2Slave.get_integer)
     get_boolean = _fmi_callback(Fmi2Slave.get_boolean)
     get_string = _fmi_callback(Fmi2Slave.get_string)
-    set_real = _fmi_callback(Fmi2Slave.set_real)
+    @_fmi_callback
+    def set_real(self, vrs, values):
+        hot = self.__dict__.get("_hot")
+        if hot is None:
+            if not self._initialized:  # declarations may still grow (builder): per-variable setters
+                return Fmi2Slave.set_real(self, vrs, values)
+            hot = self._build_hot()
+        key = tuple(vrs)
+        plan = hot.set_plans.get(key)
+        if plan is None:
+            plan = hot.set_plans[key] = hot.set_plan(key)
+        if plan is False or len(values) != len(key):
+            return Fmi2Slave.set_real(self, vrs, values)
+        idx, ks, scalars = plan
+        if ks is None:
+            hot.buf[idx] = values
+        else:
+            if len(ks):
+                hot.buf[idx] = np.asarray(values, dtype=float)[ks]
+            d = self.__dict__
+            for k, name in scalars:
+                d[name] = float(values[k])
+        self._outputs_stale = True
+        self._trial_stale = True
+
     set_integer = _fmi_callback(Fmi2Slave.set_integer)
     set_boolean = _fmi_callback(Fmi2Slave.set_boolean)
     set_string = _fmi_callback(Fmi2Slave.set_string)
@@ -789,10 +1074,17 @@ class FlexarmSlave(Fmi2Slave):
             if not (math.isfinite(step_size) and step_size > 0.0):
                 return self._step_failed(current_time, step_size,
                                          "communication step size must be finite and > 0", None)
-            bad = self._first_nonfinite(self._names("input"))
-            if bad:
-                return self._step_failed(current_time, step_size, f"input '{bad[0]}' is {bad[1]} (not "
-                                         "finite); step rejected, state unchanged", None)
+            hot = self.__dict__.get("_hot") or self._build_hot()
+            d = self.__dict__
+            # one reduction over every vector input (NaN or inf make the sum non-finite; an overflowing
+            # sum of finite values only costs the per-variable pass, which then finds nothing)
+            inputs = hot.inputs
+            if ((inputs is not None and not _isfinite(_sum(inputs)))
+                    or (hot.scalar_inputs and not all(_isfinite(d[n]) for n in hot.scalar_inputs))):
+                bad = self._first_nonfinite(self._names("input"))
+                if bad:
+                    return self._step_failed(current_time, step_size, f"input '{bad[0]}' is {bad[1]} (not "
+                                             "finite); step rejected, state unchanged", None)
             if self._params_dirty:
                 problem = self._parameter_problem()
                 if problem:
@@ -800,19 +1092,23 @@ class FlexarmSlave(Fmi2Slave):
                                              f"{problem}; step rejected, state unchanged", None)
                 self.parameters_changed()
                 self._params_dirty = False
-            snapshot = self._capture()
+            snapshot = self._snapshot(hot)
             with np.errstate(all="ignore"):  # overflow shows up as non-finite results, reported below
                 accepted = self.step(current_time, step_size)
                 if accepted is not False:
                     self.update_outputs()
+            hot.sync(d, hot.out_views)
             if accepted is False:
                 return self._step_failed(current_time, step_size,
                                          "step rejected by the model; state rolled back", snapshot)
             self._outputs_stale = False
-            bad = self._first_nonfinite(self._checked_after_step())
-            if bad:
-                return self._step_failed(current_time, step_size, f"'{bad[0]}' became {bad[1]} (not "
-                                         "finite); step rejected, state rolled back", snapshot)
+            idx = hot.after_idx
+            if ((idx is not None and not _isfinite(_sum(idx if hot.after_contiguous else hot.buf[idx])))
+                    or (hot.after_others and self._first_nonfinite(hot.after_others))):
+                bad = self._first_nonfinite(hot.after_names)
+                if bad:
+                    return self._step_failed(current_time, step_size, f"'{bad[0]}' became {bad[1]} (not "
+                                             "finite); step rejected, state rolled back", snapshot)
             self._current_time = current_time + step_size
             return True
         except FmuFatalError:
@@ -821,19 +1117,30 @@ class FlexarmSlave(Fmi2Slave):
             return self._step_failed(current_time, step_size,
                                      f"{_describe(exc)}; step rejected, state rolled back", snapshot)
 
+    def _build_hot(self) -> _HotPath:
+        hot = self.__dict__["_hot"] = _HotPath(self)
+        return hot
+
+    def _refresh_feedthrough(self) -> None:
+        """Recompute the direct-feedthrough outputs after an input changed (NaN if that fails)."""
+        self._outputs_stale = False
+        try:
+            self.update_outputs()
+        except Exception as exc:
+            self.log(f"update_outputs failed: {_describe(exc)}; outputs set to NaN", Fmi2Status.error)
+            for out in self._feedthrough:
+                value = getattr(self, out)
+                if isinstance(value, np.ndarray):
+                    value[...] = np.nan
+                else:
+                    setattr(self, out, math.nan)
+        hot = self.__dict__.get("_hot")
+        if hot is not None:
+            hot.sync(self.__dict__, hot.out_views)
+
     def _read_feedthrough(self, name: str, i: int | None):
         if self._outputs_stale and self._initialized:
-            self._outputs_stale = False
-            try:
-                self.update_outputs()
-            except Exception as exc:
-                self.log(f"update_outputs failed: {_describe(exc)}; outputs set to NaN", Fmi2Status.error)
-                for out in self._feedthrough:
-                    value = getattr(self, out)
-                    if isinstance(value, np.ndarray):
-                        value[...] = np.nan
-                    else:
-                        setattr(self, out, math.nan)
+            self._refresh_feedthrough()
         value = getattr(self, name)
         return value if i is None else value[i]
 
@@ -855,6 +1162,31 @@ class FlexarmSlave(Fmi2Slave):
                 current[...] = value
             else:
                 setattr(self, name, _copy_value(value))
+        hot = self.__dict__.get("_hot")
+        if hot is not None:
+            hot.sync(self.__dict__, hot.views)
+
+    def _snapshot(self, hot: _HotPath) -> tuple:
+        """What _capture holds, taken cheaply for the rollback of one step (see _expand)."""
+        d = self.__dict__
+        states = [d[n] for n in hot.state_names]
+        return (hot.buf.copy(), [d[n] for n in hot.scalar_names],
+                [v.copy() if isinstance(v, _ndarray) else v for v in states],
+                (self._initialized, self._params_dirty, self._outputs_stale, self._current_time))
+
+    def _expand(self, snapshot: tuple) -> dict[str, Any]:
+        """A rollback snapshot as the dict _capture returns (same keys, same order)."""
+        buf, scalars, states, flags = snapshot
+        out: dict[str, Any] = {}
+        for name, kind, where in self.__dict__["_hot"].capture_plan:
+            if kind == "v":
+                out[name] = buf[where[0]:where[1]]
+            elif kind == "s":
+                out[name] = scalars[where]
+            else:
+                out[name] = states[where]
+        out.update(zip(self._FLAGS, flags))
+        return out
 
     @_fmi_callback
     def _get_fmu_state(self):

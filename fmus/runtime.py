@@ -34,7 +34,7 @@ import numpy as np
 
 from plant.description import Body, RobotDescription
 from plant.dynamics import Dynamics
-from plant.integrators import Stepper
+from plant.integrators import Stepper, rk4_advance
 from plant.kinematics import forward_kinematics, tool_jacobian, tool_pose
 from plant.model import Model
 from plant.presets import PRESETS, initial_configuration, preset
@@ -299,6 +299,11 @@ class CoupledArm:
     (the motor FMU's torque and its derivatives at the step start), integrated together with
     I*(q) q_dd + f(q, q_d) + [0; K beta] = [tau; 0] (plant.dynamics, rotor inertia J in I*) by a fixed-step
     method in equal substeps of at most ``internal_step``.
+
+    On the Pinocchio backend with RK4 the step runs the lean path: the torque law, springs and dissipation
+    folded into one affine map of the state per step (``Dynamics.torque_law_derivative``) and
+    ``plant.integrators.rk4_advance``; the tool point comes from Pinocchio's forward kinematics. Both agree
+    with the general path (``Stepper`` on ``Dynamics.forward_dynamics``, ``plant.kinematics``) to round-off.
     """
 
     def __init__(self, dyn: Dynamics, method: str, internal_step: float):
@@ -309,6 +314,11 @@ class CoupledArm:
         self.method = method
         self.internal_step = float(internal_step)
         self.data = dyn.model.create_data()
+        self._lean = method == "rk4" and dyn.backend_name == "pinocchio"
+        self._tool = None
+        if dyn.backend_name == "pinocchio":
+            model = dyn.model
+            self._tool = dyn.kernel.tool_kinematics(model.tool_segment, model.tool_point)
 
     def rhs(self, tau0: np.ndarray, dthd: np.ndarray, dth: np.ndarray):
         nt, nq, fd = self.nt, self.nq, self.dyn.forward_dynamics
@@ -326,11 +336,15 @@ class CoupledArm:
         # tau0 collects everything constant over the step, so tau(x) = tau0 + dthd theta_dot + dth theta
         tau0 = np.asarray(torque, dtype=float) + np.asarray(disturbance, dtype=float) \
             - dthd * x[nq:nq + nt] - dth * x[:nt]
+        if self._lean:
+            return rk4_advance(self.dyn.torque_law_derivative(tau0, dthd, dth), t, x, h, self.internal_step)
         stepper = Stepper(self.rhs(tau0, dthd, dth), self.method, self.internal_step)
         return stepper.advance(t, x, h)
 
     def tip(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Tool-point position and velocity (plant.kinematics)."""
+        """Tool-point position and velocity (plant.kinematics, or Pinocchio's on that backend)."""
+        if self._tool is not None:
+            return self._tool(q, qd)
         model = self.dyn.model
         forward_kinematics(model, self.data, q)
         p, _ = tool_pose(model, self.data)
@@ -357,6 +371,16 @@ HOLD_MODES = ("hold", "hold+latency")
 
 _CTRL_STATE = ("xc", "t_last", "guard_count", "hold_valid", "hold_t", "hold_q", "hold_qd", "hold_Z0",
                "hold_U")
+
+
+_CTRL_ATTRS = tuple(f"_c_{k}" for k in _CTRL_STATE)
+
+
+@functools.lru_cache(maxsize=None)
+def _measurement_types():
+    from controllers.base import Measurement, Reference
+
+    return Measurement, Reference
 
 
 def controller_state(ctrl) -> dict[str, Any]:
@@ -496,13 +520,14 @@ class ControllerSlave(FlexarmSlave):
         return None if v == 0.0 else v
 
     def measurement(self):
-        from controllers.base import Measurement, Reference
-
-        nb = self._info.n_beta
-        beta = self.beta if nb else np.zeros(0)
-        beta_dot = self.beta_dot if nb else np.zeros(0)
-        m = Measurement(self.theta.copy(), self.theta_dot.copy(), np.array(beta), np.array(beta_dot))
-        r = Reference(self.theta_ref.copy(), self.theta_ref_dot.copy(), self.theta_ref_ddot.copy())
+        Measurement, Reference = _measurement_types()
+        d = self.__dict__
+        if self._info.n_beta:
+            beta, beta_dot = d["beta"].copy(), d["beta_dot"].copy()
+        else:
+            beta, beta_dot = np.zeros(0), np.zeros(0)
+        m = Measurement(d["theta"].copy(), d["theta_dot"].copy(), beta, beta_dot)
+        r = Reference(d["theta_ref"].copy(), d["theta_ref_dot"].copy(), d["theta_ref_ddot"].copy())
         return m, r
 
     # ------------------------------------------------------------------ hooks
@@ -554,8 +579,8 @@ class ControllerSlave(FlexarmSlave):
             self.voltage[:] = self._cmd[nt:]
 
     def _pull(self, ctrl) -> None:
-        for key, value in controller_state(ctrl).items():
-            setattr(self, f"_c_{key}", value)
+        state = controller_state(ctrl)
+        self.__dict__.update(zip(_CTRL_ATTRS, map(state.__getitem__, _CTRL_STATE)))
 
     def step(self, t, h):
         ctrl = self._ctrl

@@ -10,15 +10,18 @@
   factor under our master (Jacobi, as the third-party masters can only run Jacobi; our default Gauss-Seidel
   run too), libcosim, Ecos (same exported FMUs, same steps) and the monolithic reference
   (harness.reference, same equations in one process); the ratios; and where the time of our master's
-  stepping goes (FMU doStep code, FMI get/set calls, the master's own bookkeeping), by wrapping the FMI
-  functions with timers after initialization (the wrapper cost is calibrated and reported separately);
+  stepping goes (FMU doStep code, FMI get/set calls, the master's own bookkeeping; and per FMU the
+  microseconds per doStep and per get/set call), by wrapping the FMI functions with timers after
+  initialization (the wrapper cost is calibrated and reported separately);
 * ``scaling``: forward-dynamics time against the number of coordinates for generated revolute chains
   (2..48 coordinates), with the fitted exponent (log-log least squares), per path; co-simulation time of
   ``twolink-rigid-ctc`` against the number of steps, with its exponent;
 * ``study``: the ``ch6-6link-100hz-zero`` study's real-time factor (default plant backend and numpy-only);
 * ``sweep``: the update-rate sweep (``update_interval`` of ``ch6-6link-100hz-zero``) with 1 and 2 jobs, the
   speed-up, and whether the tables are identical apart from wall time;
-* ``targets``: every target of issue 8 with the measured value, ``met`` and, when missed, the gap and cause.
+* ``targets``: every target of issue 8 with the measured value, ``met`` and, when missed, the gap and the
+  cause, written from the run's own figures (a sweep whose 2-job table differs from the serial one meets
+  nothing: its time is then no speed-up).
 
 ``quick=True``: short runs (fractions of a second simulated), few chain sizes, few sweep points; the figures
 are then indicative only (setup costs weigh more), and the JSON says ``"quick": true``.
@@ -135,6 +138,7 @@ class _Timers:
         self.do_step = self.get_set = 0.0
         self.calls = 0
         self.t_start = self.t_end = None
+        self.per_fmu: dict[str, list] = {}  # instance -> [doStep s, doStep calls, get/set s, get/set calls]
 
     def setup(self, execution):
         pass
@@ -143,19 +147,23 @@ class _Timers:
         pc = time.perf_counter
         timers = self
 
-        def wrap(fn, attr):
+        def wrap(fn, attr, acc, k):
             def timed(*a):
                 t0 = pc()
                 r = fn(*a)
-                setattr(timers, attr, getattr(timers, attr) + pc() - t0)
+                dt = pc() - t0
+                setattr(timers, attr, getattr(timers, attr) + dt)
                 timers.calls += 1
+                acc[k] += dt
+                acc[k + 1] += 1
                 return r
             return timed
 
-        for sim in execution.simulators.values():
-            sim._doStep = wrap(sim._doStep, "do_step")
-            sim._getReal = wrap(sim._getReal, "get_set")
-            sim._setReal = wrap(sim._setReal, "get_set")
+        for name, sim in execution.simulators.items():
+            acc = self.per_fmu.setdefault(name, [0.0, 0, 0.0, 0])
+            sim._doStep = wrap(sim._doStep, "do_step", acc, 0)
+            sim._getReal = wrap(sim._getReal, "get_set", acc, 2)
+            sim._setReal = wrap(sim._setReal, "get_set", acc, 2)
         self.t_start = pc()
 
     def step_complete(self, execution, step, time_):
@@ -209,10 +217,14 @@ def _breakdown(scenario: str, sets: list[str], build_dir) -> dict:
     stepping = timers.t_end - timers.t_start
     wrap = _wrapper_cost_s() * timers.calls
     master = max(0.0, stepping - timers.do_step - timers.get_set - wrap)
+    cost = _wrapper_cost_s()
+    per_fmu = {name: dict(do_step_us=(a[0] - cost * a[1]) / max(a[1], 1) * 1e6, do_step_calls=a[1],
+                          get_set_us=(a[2] - cost * a[3]) / max(a[3], 1) * 1e6, get_set_calls=a[3])
+               for name, a in timers.per_fmu.items()}
     return dict(total_s=total, setup_s=total - stepping, stepping_s=stepping, fmu_code_s=timers.do_step, fmi_get_set_s=timers.get_set,
                 master_overhead_s=master, instrumentation_s=wrap, fmi_calls=timers.calls,
                 fmu_code_share=timers.do_step / stepping, fmi_get_set_share=timers.get_set / stepping,
-                master_overhead_share=master / stepping)
+                master_overhead_share=master / stepping, per_fmu=per_fmu)
 
 
 def _monolithic(scenario: str, sets: list[str], build_dir) -> dict:
@@ -298,25 +310,39 @@ def _sweep_speedup(out: Path, quick: bool, build_dir) -> dict:
     name = "ch6-6link-100hz-zero"
     values = ["0.001", "0.002", "0.005", "0.01"]
     sets = ["duration=0.5"] if quick else ["duration=2"]
-    walls, tables = {}, {}
+    walls, tables, statuses, messages = {}, {}, {}, {}
+    load_before = _load_average()
     for jobs in (1, 2):
         t0 = time.perf_counter()
         rows = sweep(name, "update_interval", values, jobs, out / f"sweep-jobs{jobs}", build_dir=build_dir, sets=sets)
         walls[jobs] = time.perf_counter() - t0
         tables[jobs] = [{k: v for k, v in r.items() if k not in ("wall_s", "rtf")} for r in rows]
+        statuses[jobs] = [str(r.get("status")) for r in rows]
+        messages[jobs] = sorted({str(r.get("message")) for r in rows if r.get("status") != "ok"})
     return dict(scenario=name, param="update_interval", values=values, sets=sets, jobs1_s=walls[1],
                 jobs2_s=walls[2], speedup=walls[1] / walls[2], identical=tables[1] == tables[2],
-                cpus=os.cpu_count())
+                statuses={str(k): v for k, v in statuses.items()},
+                messages={str(k): v for k, v in messages.items()}, cpus=os.cpu_count(),
+                load_average=[load_before, _load_average()])
+
+
+def _load_average() -> float | None:
+    """The 1-minute load average (how busy the CPUs already are with other work), where the OS has one."""
+    try:
+        return float(os.getloadavg()[0])
+    except (AttributeError, OSError):
+        return None
 
 
 # ------------------------------------------------------------------------------------------ targets
 def _targets(r: dict) -> list[dict]:
     t: list[dict] = []
 
-    def add(name, value, target, kind, cause):
+    def add(name, value, target, kind, cause, valid=True):
         ok = None if value is None or not math.isfinite(value) else (value <= target if kind == "max" else value >= target)
+        ok = ok and valid  # a figure from a failed measurement meets nothing
         t.append(dict(name=name, value=value, target=target, kind=kind, met=ok,
-                      gap=None if ok in (True, None) else (value - target if kind == "max" else target - value),
+                      gap=None if ok in (True, None) or not valid else (value - target if kind == "max" else target - value),
                       cause=None if ok else cause))
 
     for name, row in r["cosim"].items():
@@ -327,12 +353,28 @@ def _targets(r: dict) -> list[dict]:
             f"{where}; the master's own share is below the gap, so setup and FMU-side costs differ per tool")
         add(f"{name}: ours/libcosim", row["ours_over_libcosim"], TARGETS["ours_over_libcosim"], "max",
             f"{where}; the master's own share is below the gap, so setup and FMU-side costs differ per tool")
+        n = row["n_steps"]
+        per = b.get("per_fmu") or {}
+        dosteps = ", ".join(f"{k} {v['do_step_us']:.0f}" for k, v in per.items())
+        calls = sum(v["do_step_calls"] + v["get_set_calls"] for v in per.values()) / max(n, 1)
+        getset = (sum(v["get_set_us"] * v["get_set_calls"] for v in per.values())
+                  / max(sum(v["get_set_calls"] for v in per.values()), 1))
         add(f"{name}: ours/monolithic", row["ours_over_monolithic"], TARGETS["ours_over_monolithic"], "max",
-            f"not the master: the FMUs' own per-step work (four Python FMUs, each doStep through the FMI C layer "
-            f"into pythonfmu) and FMU setup ({_f(b['setup_s'])} s of {_f(b['total_s'])} s); {where}")
+            f"not the master ({100 * b['master_overhead_share']:.0f}% of our stepping): ours "
+            f"{1e6 * row['ours']['wall_s'] / n:.0f} us per step against the monolithic "
+            f"{1e6 * row['monolithic']['wall_s'] / n:.0f} us; doStep us: {dosteps} (FMU code "
+            f"{100 * b['fmu_code_share']:.0f}%, FMI get/set {100 * b['fmi_get_set_share']:.0f}%, "
+            f"{calls:.0f} FMI calls per step at {getset:.1f} us per get/set through the C wrapper). "
+            "The model work (controller law, reference, forward dynamics) is the monolithic's; on top of it "
+            "the FMU path does what the one-process loop has no need for: every FMI call into pythonfmu's "
+            "wrapper, the motor FMU's outputs, the plant's tool-point kinematics, the controllers' diagnostic "
+            "outputs, input/output copies and the rollback snapshot")
     for name, row in r["dynamics"].items():
+        raw, acc = row["pinocchio_raw_aba_us"], row["accelerated_us"]
         add(f"{name}: accelerated/pinocchio", row["accelerated_over_pinocchio"], TARGETS["accelerated_over_pinocchio"],
-            "max", "facade cost around ABA (generalized input, passive forces, permutation) in Python")
+            "max", f"the facade around ABA costs {_f(acc - raw if raw else None)} us per call next to "
+                   f"{_f(raw)} us of raw ABA: gathers of q and qd into Pinocchio's order and of qdd back, the "
+                   "generalized force [u; -K beta] and one Python call; a lower ratio needs that in C")
         add(f"{name}: numpy/pinocchio", row["numpy_over_pinocchio"], TARGETS["numpy_over_pinocchio"], "max",
             "numpy path: per-body Python loops and small-array numpy overhead")
     s = r["scaling"]["dynamics"]
@@ -346,10 +388,24 @@ def _targets(r: dict) -> list[dict]:
         f"FMU code is {100 * b['fmu_code_share']:.0f}% of the stepping; the numpy-only plant gives rtf "
         f"{_f(st['numpy_only_rtf'])}: the accelerated kernel helps, but most of the per-step cost is the FMUs' "
         "other Python work (adaptive controller, plant integrator, FMI wrappers) at 1 ms steps")
+    numpy_us = r["dynamics"].get("ch6-6link", {}).get("numpy_us")
+    evals = 8  # ch6-6link plant: RK4 (4 evaluations) at 0.5 ms internal steps, 2 per 1 ms communication step
     add("ch6-6link-100hz-zero rtf (numpy only)", st["numpy_only_rtf"], TARGETS["study_rtf_min"], "min",
-        "as the default backend: per-step Python work of the FMUs, plus the numpy forward dynamics")
-    add("sweep speed-up with 2 jobs", r["sweep"]["speedup"], TARGETS["sweep_speedup_min"], "min",
-        f"process start-up and FMU loading per worker, uneven points ({r['sweep']['cpus']} CPUs)")
+        f"the numpy forward dynamics alone: {evals} evaluations per 1 ms step at {_f(numpy_us)} us each are "
+        f"{_f(evals * numpy_us / 1000.0 if numpy_us else None)} ms of every 1 ms step, before any other work")
+    sw = r["sweep"]
+    failed = [m for ms in (sw.get("messages") or {}).values() for m in ms]
+    if not sw.get("identical", True):
+        cause = ("the 2-job sweep did not reproduce the serial table (point statuses "
+                 + "; ".join(f"{k} job(s): {', '.join(v)}" for k, v in (sw.get("statuses") or {}).items())
+                 + (f"; {failed[0]}" if failed else "") + "), so its time is not a speed-up")
+    else:
+        load = [x for x in (sw.get("load_average") or []) if x is not None]
+        busy = (f"; load average {min(load):.1f}-{max(load):.1f} around the sweep on {sw['cpus']} CPUs: "
+                "the second worker competes with other work" if load else "")
+        cause = f"process start-up and FMU loading per worker, uneven points ({sw['cpus']} CPUs){busy}"
+    add("sweep speed-up with 2 jobs", sw["speedup"], TARGETS["sweep_speedup_min"], "min", cause,
+        valid=bool(sw.get("identical", True)))
     return t
 
 
@@ -411,6 +467,10 @@ def table_lines(r: dict) -> list[str]:
         b = c["breakdown"]
         L.append(f"  {n:<22} FMU code {100 * b['fmu_code_share']:5.1f}%  FMI get/set {100 * b['fmi_get_set_share']:5.1f}%"
                  f"  master {100 * b['master_overhead_share']:5.1f}%  (timer cost {_f(b['instrumentation_s'])} s removed)")
+        if b.get("per_fmu"):
+            L.append("  " + " " * 22 + " us per doStep: " + ", ".join(
+                f"{k} {v['do_step_us']:.0f}" for k, v in b["per_fmu"].items())
+                + "; us per get/set call: " + ", ".join(f"{k} {v['get_set_us']:.1f}" for k, v in b["per_fmu"].items()))
     sd, ss = r["scaling"]["dynamics"], r["scaling"]["steps"]
     L += ["", f"scaling: forward dynamics vs nq {sd['nq']}",
           f"  numpy us {[round(x, 1) for x in sd['numpy_us'] or []]} exponent {_f(sd['numpy_exponent'])}",
@@ -440,7 +500,7 @@ def markdown(r: dict) -> str:
          "| target | measured | bound | result | cause of the gap |", "|---|---|---|---|---|"]
     for t in r["targets"]:
         op = "<=" if t["kind"] == "max" else ">="
-        res = "met" if t["met"] else f"missed by {_f(t['gap'])}"
+        res = "met" if t["met"] else "not measured" if t["gap"] is None else f"missed by {_f(t['gap'])}"
         L.append(f"| {t['name']} | {_f(t['value'])} | {op} {t['target']} | {res} | {t['cause'] or ''} |")
     return "\n".join(L) + "\n"
 

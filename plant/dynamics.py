@@ -45,6 +45,9 @@ class Blocks:
     A2: np.ndarray | None = None
 
 
+_NDARRAY = np.ndarray
+_F64 = np.dtype(np.float64)
+
 COND_MAX = 1e12  # condition number above which I* (or a block of it) is treated as singular
 
 
@@ -92,6 +95,7 @@ class Dynamics:
         self.backend_name = name = resolve_backend(model, backend)
         self.nt, self.nb, self.nq = nt, nb, nq = model.n_theta, model.n_beta, model.nq
         self._fd_torque = self._fd_voltage = None
+        self._input_shape = (nt,)
         if name == "lagrange":
             self._m = lambda q: lagrange.mass_matrix(model, self.data, q)
             self._f = lambda q, qd: lagrange.nonlinear_effects(model, self.data, q, qd)
@@ -124,6 +128,7 @@ class Dynamics:
             A_voltage[:nt, nt:2 * nt] = -np.diag(model.Kc)
             A_voltage[:nt, nt + nq:nt + nq + nt] = -np.diag(model.Dm)
             self._fd_torque = kern.linear_forward_dynamics(A_torque)
+            self._A_torque_state = A_torque[:, nt:].copy()  # the state columns: force = [u; 0] + this @ x
             self._fd_voltage = kern.linear_forward_dynamics(A_voltage)
             self._zero_input = np.zeros(nt)
             self.kernel = kern
@@ -186,17 +191,24 @@ class Dynamics:
         Give ``tau`` (joint-side v, motors not folded) or ``voltage`` (motors folded in, eq 3.59).
         ``tau_ext`` is an optional generalized force on all coordinates (disturbances).
         """
-        q = np.asarray(q, dtype=float)
-        qd = np.asarray(qd, dtype=float)
-        if self._fd_torque is not None and tau_ext is None and (tau is None or voltage is None):
+        fd = self._fd_torque
+        if fd is not None and tau_ext is None and (tau is None or voltage is None):
             if voltage is None:
-                fd, u = self._fd_torque, (self._zero_input if tau is None else tau)
+                u = self._zero_input if tau is None else tau
             else:
                 fd, u = self._fd_voltage, voltage
-            u = np.asarray(u, dtype=float)
-            if u.shape != (self.nt,):
-                u = np.broadcast_to(u, (self.nt,))
+            # the lean path wants float64 vectors of the right length: pass those through untouched
+            if not (type(u) is _NDARRAY and u.dtype is _F64 and u.shape == self._input_shape):
+                u = np.asarray(u, dtype=float)
+                if u.shape != (self.nt,):
+                    u = np.broadcast_to(u, (self.nt,))
+            if not (type(q) is _NDARRAY and q.dtype is _F64):
+                q = np.asarray(q, dtype=float)
+            if not (type(qd) is _NDARRAY and qd.dtype is _F64):
+                qd = np.asarray(qd, dtype=float)
             return fd(q, qd, u)
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
         M, f = self._mf(q, qd)
         if not self._fresh:
             f = f.copy()
@@ -226,6 +238,26 @@ class Dynamics:
         return np.linalg.solve(M + self._armature_diag, self.generalized_input(tau, voltage) - f
                                - self.passive_forces(q, qd, motors=voltage is not None)
                                + (0.0 if tau_ext is None else np.asarray(tau_ext, dtype=float)))
+
+    def torque_law_derivative(self, tau0, dtau_dtheta_dot, dtau_dtheta):
+        """``f(x) -> [qd; qdd]`` (x = [q; qd]) for the joint-side input tau = tau0 + dtau_dtheta_dot theta_dot
+        + dtau_dtheta theta (per-joint vectors, constant while f is used; motors not folded), or None when
+        the kernel has no lean path (numpy backends: use :meth:`state_derivative` with that tau).
+
+        On the Pinocchio backend the input, springs and dissipation are one affine map of the state, so a
+        call is a gather, a small matmul and ABA (:meth:`plant.fast.PinocchioKernel.affine_state_derivative`);
+        equal to ``state_derivative(x, tau=tau(x))`` up to round-off.
+        """
+        if self._fd_torque is None:
+            return None
+        nt, nq = self.nt, self.nq
+        A = self._A_torque_state.copy()
+        j = np.arange(nt)
+        A[j, j] += np.asarray(dtau_dtheta, dtype=float)
+        A[j, nq + j] += np.asarray(dtau_dtheta_dot, dtype=float)
+        b = np.zeros(nq)
+        b[:nt] = tau0
+        return self.kernel.affine_state_derivative(A, b)
 
     def inverse_dynamics(self, q, qd, qdd, motors: bool = False) -> np.ndarray:
         """Generalized force on every coordinate producing qdd (its beta part is 0 for feasible qdd)."""

@@ -238,6 +238,9 @@ class PinocchioKernel:
         Ap = np.ascontiguousarray(A if self.identity else A[self.perm])
         aba, cat = self._aba, np.concatenate
         m, d = self.pin_model_armature, self.pin_data_armature
+        split = self._split_map(A)
+        if split is not None:
+            return self._split_forward_dynamics(*split)
         if self.identity:
             def fd(q, qd, u):
                 return aba(m, d, q, qd, Ap @ cat((u, q, qd))).copy()
@@ -247,6 +250,95 @@ class PinocchioKernel:
             def fd(q, qd, u):
                 return aba(m, d, q[perm], qd[perm], Ap @ cat((u, q, qd)))[pos]
         return fd
+
+    def _split_map(self, A: np.ndarray):
+        """(gain, spring diagonal) when A = [[diag(gain), 0, 0, 0, 0], [0, 0, diag(-k), 0, 0]] in the blocks
+        [u | theta | beta | theta_dot | beta_dot] (a joint-side input with lumped springs and no damping:
+        what the facade's torque map is for the lumped presets), else None."""
+        nt, nq = self.model.n_theta, self.nq
+        if A.shape[1] != nt + 2 * nq:
+            return None
+        gain = np.diag(A[:nt, :nt]).copy()
+        k = np.diag(A[nt:, 2 * nt:nt + nq]).copy()
+        rest = A.copy()
+        rest[:nt, :nt] -= np.diag(gain)
+        rest[nt:, 2 * nt:nt + nq] -= np.diag(k)
+        if np.any(rest != 0.0):
+            return None
+        return gain, k
+
+    def _split_forward_dynamics(self, gain: np.ndarray, k: np.ndarray):
+        """``linear_forward_dynamics`` for a map of ``_split_map``'s form: the generalized force is
+        [gain u; k beta] (products with the map's zeros dropped: the same numbers as the matmul), so a call is
+        a product, a concatenation, the gathers and ABA."""
+        nt = self.model.n_theta
+        aba, cat = self._aba, np.concatenate
+        m, d = self.pin_model_armature, self.pin_data_armature
+        unit = bool(np.all(gain == 1.0))
+        perm, pos, identity = self.perm, self.pos, self.identity
+        if identity:
+            def fd(q, qd, u):
+                return aba(m, d, q, qd, cat((u if unit else gain * u, k * q[nt:]))).copy()
+        else:
+            def fd(q, qd, u):
+                return aba(m, d, q[perm], qd[perm], cat((u if unit else gain * u, k * q[nt:]))[perm])[pos]
+        return fd
+
+    def affine_state_derivative(self, A: np.ndarray, b: np.ndarray):
+        """A closure ``f(x) -> [qd; qdd]`` for x = [q; qd] (our order) under a generalized force A @ x + b.
+
+        ``A`` (nq x 2 nq) and ``b`` (nq) are in our coordinate order and constant over the closure's life
+        (an integrator step with a linear torque law: the input, springs and dissipation folded into one
+        affine map). A call is one gather of x into Pinocchio's order, one small matmul and ABA: the state
+        derivative without the facade's argument handling, for the plant's fixed-step integrator.
+        """
+        A = np.asarray(A, dtype=float)
+        b = np.asarray(b, dtype=float)
+        nq = self.nq
+        if A.shape != (nq, 2 * nq) or b.shape != (nq,):
+            raise ValueError(f"A must be {nq} x {2 * nq} and b of length {nq}, got {A.shape} and {b.shape}")
+        aba, cat = self._aba, np.concatenate
+        m, d = self.pin_model_armature, self.pin_data_armature
+        if self.identity:
+            Ap, bp = np.ascontiguousarray(A), b.copy()
+
+            def f(x):
+                q, qd = x[:nq], x[nq:]
+                return cat((qd, aba(m, d, q, qd, Ap @ x + bp)))
+        else:
+            perm, pos = self.perm, self.pos
+            Ap, bp = np.ascontiguousarray(A[perm]), b[perm]
+            perm2 = np.concatenate((perm, nq + perm))
+
+            def f(x):
+                xp = x[perm2]
+                return cat((x[nq:], aba(m, d, xp[:nq], xp[nq:], Ap @ x + bp)[pos]))
+        return f
+
+    def tool_kinematics(self, segment: int, point) -> "callable":
+        """A closure ``(q, qd) -> (p, v)``: world position and velocity of a point fixed in our frame of
+        ``segment`` (the tool point), by Pinocchio's forward kinematics on a copy of the model with that
+        point as an operational frame (what :func:`plant.kinematics.tip_position` / ``tip_velocity``
+        compute with the numpy paths, to round-off)."""
+        pin = _pin
+        km = pin.Model(self.pin_model)
+        jid = segment + 1  # joints are added in segment order (build_pinocchio_model)
+        local = self.offsets[segment].act(np.asarray(point, dtype=float))  # our frame -> the joint's frame
+        fid = km.addFrame(pin.Frame("flexarm_tool", jid, pin.SE3(np.eye(3), local), pin.FrameType.OP_FRAME))
+        kd = km.createData()
+        fk, place, vel, frame = pin.forwardKinematics, pin.updateFramePlacement, pin.getFrameVelocity, \
+            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        if self.identity:
+            def tool(q, qd):
+                fk(km, kd, q, qd)
+                return place(km, kd, fid).translation.copy(), vel(km, kd, fid, frame).linear.copy()
+        else:
+            perm = self.perm
+
+            def tool(q, qd):
+                fk(km, kd, q[perm], qd[perm])
+                return place(km, kd, fid).translation.copy(), vel(km, kd, fid, frame).linear.copy()
+        return tool
 
     def __repr__(self) -> str:
         return (f"PinocchioKernel({self.model.name!r}, joints={self.pin_model.njoints - 1}, "

@@ -196,6 +196,38 @@ class Stepper:
         return x_next
 
 
+def rk4_advance(f: Callable[[np.ndarray], np.ndarray], t: float, x: np.ndarray, interval: float,
+                h: float) -> np.ndarray:
+    """``Stepper(lambda t, x: f(x), "rk4", h).advance(t, x, interval)`` for an autonomous ``f(x)``: the
+    same substeps, the same arithmetic (rk4_step's) and the same errors, with less Python per substep
+    (what a plant FMU's doStep runs thousands of times a second)."""
+    if not (math.isfinite(h) and h > 0):
+        raise ValueError(f"step h must be finite and > 0, got {h}")
+    if not (math.isfinite(interval) and interval >= 0):
+        raise ValueError(f"interval must be finite and >= 0, got {interval}")
+    x = np.asarray(x, dtype=float)
+    if interval == 0:
+        return x.copy()
+    n = max(1, math.ceil(interval / h * (1.0 - 1e-12)))
+    hs = interval / n
+    half, sixth = 0.5 * hs, hs / 6.0
+    isfinite, total = math.isfinite, np.add.reduce
+    for k in range(n):
+        k1 = f(x)
+        k2 = f(x + half * k1)
+        k3 = f(x + half * k2)
+        k4 = f(x + hs * k3)
+        x_next = x + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        # one reduction: NaN or inf make the sum non-finite (an overflowing finite sum is checked in full)
+        if not isfinite(total(x_next)) and not np.all(np.isfinite(x_next)):
+            tk = t + k * hs
+            bad = np.flatnonzero(~np.isfinite(x_next)).tolist()
+            raise IntegrationError(f"rk4 step from t={tk:.12g} to t={tk + hs:.12g}: non-finite state "
+                                   f"(components {bad})")
+        x = x_next
+    return x
+
+
 # ---------------------------------------------------------------------------------------------- integrate
 def step_count(t0: float, t1: float, h: float) -> int:
     """The integer n with t0 + n h = t1 (to 1e-9 relative); ValueError if t1 - t0 is not a multiple of h."""

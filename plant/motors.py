@@ -185,6 +185,9 @@ class MotorBank:
         limit = np.array([np.inf if m.voltage_limit is None else m.voltage_limit for m in motors])
         limit.setflags(write=False)
         self.voltage_limit = limit
+        self._neg_limit = -limit
+        self._neg_limit.setflags(write=False)
+        self._limited = bool(np.isfinite(limit).any())  # False: clipping is the identity
 
         n2 = self.gear_ratio**2
         self.J = n2 * self.inertia
@@ -238,7 +241,10 @@ class MotorBank:
     # --- the standalone motor model ------------------------------------------------------------------------
     def clip_voltage(self, voltage) -> np.ndarray:
         """The voltage the motor actually receives: u' clipped to +-voltage_limit (no-op where unlimited)."""
-        return np.clip(np.asarray(voltage, dtype=float), -self.voltage_limit, self.voltage_limit)
+        voltage = np.asarray(voltage, dtype=float)
+        if not self._limited:  # clip to +-inf returns every value (NaN included) unchanged
+            return voltage.copy()
+        return np.clip(voltage, self._neg_limit, self.voltage_limit)
 
     def initial_state(self, voltage=None, theta_dot=None) -> np.ndarray:
         """Initial armature currents of the L > 0 motors.
@@ -275,6 +281,13 @@ class MotorBank:
         return (self._torque_gain * i
                 - self._mech_damping * np.asarray(theta_dot, dtype=float)
                 - self.Kc * np.asarray(theta, dtype=float))
+
+    def current_and_torque(self, voltage, theta, theta_dot, state=None) -> tuple[np.ndarray, np.ndarray]:
+        """(:meth:`current`, :meth:`torque`) from one evaluation of the current (what the motor FMU outputs)."""
+        i = self.current(voltage, theta_dot, state)
+        return i, (self._torque_gain * i
+                   - self._mech_damping * np.asarray(theta_dot, dtype=float)
+                   - self.Kc * np.asarray(theta, dtype=float))
 
     def state_derivative(self, voltage, theta_dot, state=None) -> np.ndarray:
         """di/dt = (u' - R i - K_v N theta_dot) / L for the L > 0 motors (eq 3.52); empty if none."""

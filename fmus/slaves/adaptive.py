@@ -16,6 +16,8 @@ from fmus.base import use_bundled_packages
 
 use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
 
+import numpy as np
+
 from controllers.adaptive import AdaptiveController, ch6_controller
 from controllers.estimation import TerminationRule
 from fmus.runtime import ControllerSlave
@@ -62,11 +64,13 @@ class AdaptiveSlave(ControllerSlave):
                         description="time estimation stopped (-1: not stopped)")
         self.add_output("trace_R_at_stop", unit="1", initial="calculated",
                         description="trace(R) when estimation stopped (-1: not stopped)")
+        self.add_constant("_diagnostics", [])  # [estimator state, estimate, trace R] of the last sample
 
     def make_controller(self):
         self.require_positive("rho", "alpha1", "R0")
         th = float(self.termination_threshold)
         known = preset(self._info.name, payload="none")
+        self._diagnostics = []
         return AdaptiveController(
             known, Kp=self.vector("Kp"), KI=self.vector("KI"), rho=float(self.rho), alpha1=float(self.alpha1),
             sigma=float(self.sigma), R0=float(self.R0), a0=self.vector("initial_estimate"),
@@ -76,11 +80,23 @@ class AdaptiveSlave(ControllerSlave):
             voltage_limit=self.limit())
 
     def set_diagnostics(self, ctrl, out):
+        # What ctrl.estimation_summary(xc) reports, from one unpacking of the estimator state (the same
+        # functions on the same numbers), and only when that state changed since the last sample: it is
+        # frozen once estimation stops, and between model updates of the parameter hold.
         xc = ctrl.xc
-        s = ctrl.estimation_summary(xc)
-        self.payload_estimate[:] = ctrl.estimate(xc)
-        self.trace_R = float(s["trace_R"])
+        est = xc[ctrl._sl["est"]]
+        memo = self._diagnostics
+        if memo and np.array_equal(memo[0], est):
+            a, trace = memo[1], memo[2]
+        else:
+            Lam, eta = ctrl.ls.unpack(est)
+            a, trace = ctrl.ls.estimate(Lam, eta), ctrl.ls.trace_R(Lam)
+            memo[:] = (est.copy(), a, trace)
+        term = xc[ctrl._sl["term"]]
+        stopped = TerminationRule.stopped(term)
+        self.payload_estimate[:] = a
+        self.trace_R = float(trace)
         self.estimating = 1.0 if ctrl.estimating(xc) else 0.0
-        self.estimation_stop_time = -1.0 if s["estimation_stop_time_s"] is None else s["estimation_stop_time_s"]
-        self.trace_R_at_stop = -1.0 if s["trace_R_at_stop"] is None else s["trace_R_at_stop"]
+        self.estimation_stop_time = float(term[5]) if stopped else -1.0
+        self.trace_R_at_stop = float(term[6]) if stopped else -1.0
 

@@ -78,6 +78,7 @@ class MotorBankSlave(FlexarmSlave):
         self.add_state("_current", np.zeros(nt))  # armature currents (used where L > 0)
         self.add_state("_h", STEP)  # the last communication step (for the L > 0 torque law)
         self.add_constant("_bank", None)  # MotorBank, rebuilt from the parameters at initialization
+        self.add_constant("_derivatives", {})  # step -> the torque law's derivatives (a function of it)
 
     def validate_parameters(self):
         self.require_positive("resistance", "torque_constant", "gear_ratio")
@@ -88,6 +89,7 @@ class MotorBankSlave(FlexarmSlave):
             for j, (d, r, kt, kv, n, ll, s, lim) in enumerate(zip(
                 self.damping, self.resistance, self.torque_constant, self.back_emf_constant, self.gear_ratio,
                 self.inductance, self.shaft_stiffness, self.voltage_limit)))
+        self._derivatives = {}
 
     def initialize(self):
         bank = self._bank
@@ -100,8 +102,13 @@ class MotorBankSlave(FlexarmSlave):
 
     def update_outputs(self):
         bank = self._bank
-        state = self._current[bank.inductive]
-        self.current[:] = bank.current(self.voltage, self.theta_dot, state)
-        self.torque[:] = bank.torque(self.voltage, self.theta, self.theta_dot, state)
-        self.torque_speed_derivative[:] = bank.torque_speed_derivative(interval=self._h)
-        self.torque_angle_derivative[:] = bank.torque_angle_derivative()
+        self.current[:], self.torque[:] = bank.current_and_torque(self.voltage, self.theta, self.theta_dot,
+                                                                  self._current[bank.inductive])
+        h = self._h
+        derivatives = self._derivatives.get(h)
+        if derivatives is None:  # constant for a constant step: computed once per step size
+            if len(self._derivatives) > 8:
+                self._derivatives.clear()
+            derivatives = self._derivatives[h] = (bank.torque_speed_derivative(interval=h),
+                                                  bank.torque_angle_derivative())
+        self.torque_speed_derivative[:], self.torque_angle_derivative[:] = derivatives
