@@ -284,3 +284,23 @@ def test_linear_forward_dynamics_equals_lagrange(chain):
         assert rel(fd_volt(q, qd, u), ref.forward_dynamics(q, qd, voltage=u)) < BACKEND_RTOL
     with pytest.raises(ValueError, match="A must be"):
         kern.linear_forward_dynamics(np.zeros((model.nq, 3)))
+
+
+@pytest.mark.parametrize("name", LUMPED_PRESETS)
+def test_tool_kinematics_equals_the_numpy_tip(name):
+    """The plant FMU's tool point on the Pinocchio backend (PinocchioKernel.tool_kinematics) against
+    plant.kinematics.tip_position / tip_velocity, at random states."""
+    from plant.kinematics import tip_position, tip_velocity
+    from plant.presets import preset
+
+    dyn = Dynamics(preset(name), backend="pinocchio")
+    model = dyn.model
+    tool = dyn.kernel.tool_kinematics(model.tool_segment, model.tool_point)
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q, qd = rng.uniform(-1.5, 1.5, dyn.nq), rng.uniform(-2.0, 2.0, dyn.nq)
+        p, v = tool(q, qd)
+        p_ref, v_ref = tip_position(model, q), tip_velocity(model, q, qd)
+        scale = 1.0 + np.max(np.abs(p_ref))
+        assert np.max(np.abs(p - p_ref)) < 1e-12 * scale
+        assert np.max(np.abs(v - v_ref)) < 1e-12 * (1.0 + np.max(np.abs(v_ref)))
