@@ -524,11 +524,23 @@ def _s12(runs):
                   "satisfactory: final errors below 0.5 deg", "final errors above 0.5 deg")
 
 
+def _improper_ratio(runs, suffix: str = "") -> float:
+    a, b = runs.series("t3776-case3" + suffix), runs.series("t3776-case3-improper-p" + suffix)
+    return float(np.sqrt(np.mean(_rms(_err(b, 6)) ** 2)) / max(np.sqrt(np.mean(_rms(_err(a, 6)) ** 2)), 1e-12))
+
+
 def _s13(runs):
-    a, b = runs.series("t3776-case3"), runs.series("t3776-case3-improper-p")
-    r = np.sqrt(np.mean(_rms(_err(b, 6)) ** 2)) / max(np.sqrt(np.mean(_rms(_err(a, 6)) ** 2)), 1e-12)
-    return _agree(r > 2.0, f"RMS tracking error ratio improper P / proper P: {_f(r)}",
-                  "stable and drastically worse (> 2x)", "not drastically worse (threshold 2x)")
+    r = _improper_ratio(runs)
+    measured, why_bad = f"RMS tracking error ratio improper P / proper P: {_f(r, 6)}", "not drastically worse (threshold 2x)"
+    try:  # the same pair under eq 5.60 (harness.reproduce runs it in the full form)
+        r0 = _improper_ratio(runs, "-eq5.60")
+        measured += f"; with eq 5.60 (delta = 0): {_f(r0)}"
+        why_bad += ("; P acts only through u3, and the damped u3 (delta = 1e5) is close to zero once eta has "
+                    "collapsed, so the two P give the same response" + ("" if r0 > 2.0 else
+                                                                          "; with eq 5.60 not either"))
+    except (CannotEvaluate, _Diverged):
+        pass
+    return _agree(r > 2.0, measured, "stable and drastically worse (> 2x)", why_bad)
 
 
 def _s14(runs):
