@@ -388,7 +388,7 @@ def reproduce(out_dir: str | os.PathLike = "reproduce", quick: bool = False, job
     ``out_dir/update-study``)."""
     from . import claims as claims_mod
     from .tables import render_all
-    from .update_study import run_many, run_study
+    from .update_study import run_many, run_study, status_text
 
     t0 = time.time()
     out = Path(out_dir)
@@ -404,7 +404,7 @@ def reproduce(out_dir: str | os.PathLike = "reproduce", quick: bool = False, job
 
     reused = sum(1 for t in tasks if reuse and _reusable(Path(t[2]), t[1]) is not None)
     summaries = run_many(tasks, jobs=jobs, reuse=reuse,
-                         progress=lambda t, s: say(f"  {Path(t[2]).name}: {s.get('status')}"))
+                         progress=lambda t, s: say(f"  {Path(t[2]).name}: {status_text(s)}"))
     run_wall = sum(float(s.get("wall_s") or 0.0) for s in summaries)
     if not quick:
         for name in CONTINUOUS_CHECKS:
@@ -412,7 +412,7 @@ def reproduce(out_dir: str | os.PathLike = "reproduce", quick: bool = False, job
             say(f"  {name} {CONTINUOUS_SUFFIX}: {s['status']} at {s['t_end']:.3g} s")
     say("reproduce: update-rate study")
     study = run_study(study_dir, quick=quick, jobs=jobs, reuse=reuse,
-                      progress=lambda t, s: say(f"  {Path(t[2]).name}: {s.get('status')}"))
+                      progress=lambda t, s: say(f"  {Path(t[2]).name}: {status_text(s)}"))
     runs = claims_mod.Runs(runs_dir)
     say("reproduce: claims")
     results = claims_mod.evaluate_all(runs, quick=quick)

@@ -149,6 +149,16 @@ def sweep_tasks(out_dir: str | os.PathLike, intervals_ms: Sequence[int] = INTERV
     return items
 
 
+def _not_applicable(s: dict) -> bool:
+    """A sweep point the controller cannot run (mode A without model terms: CTC)."""
+    return s.get("status") == "error" and "does not declare" in str(s.get("message"))
+
+
+def status_text(s: dict) -> str:
+    """A run's status as the progress lines and tables show it."""
+    return "not applicable" if _not_applicable(s) else str(s.get("status"))
+
+
 def _row(key: dict, s: dict) -> dict[str, Any]:
     def arr(k):
         v = s.get(k)
@@ -170,7 +180,7 @@ def _row(key: dict, s: dict) -> dict[str, Any]:
     })
     fin = arr("final_tracking_error_deg")
     row["final_err_deg"] = float(np.nanmax(np.abs(fin))) if fin is not None else None
-    row["applicable"] = not (row["status"] == "error" and "does not declare" in str(row["message"]))
+    row["applicable"] = not _not_applicable(s)
     if not row["applicable"]:
         row["status"] = "not applicable"
     row["stable"] = bool(row["status"] == "ok" and row["final_err_deg"] is not None
@@ -303,13 +313,13 @@ def study(out_dir: str | os.PathLike = "study", quick: bool = False, jobs: int =
     say(f"study: {len(names)} reproductions ({'quick' if quick else 'full'} form), {jobs} jobs")
     sets = [] if duration is None else [f"duration={duration!r}"]
     run_many([(n, sets, out / "runs" / n, True) for n in names], jobs=jobs, reuse=reuse,
-             progress=lambda t, s: say(f"  {Path(t[2]).name}: {s.get('status')}"))
+             progress=lambda t, s: say(f"  {Path(t[2]).name}: {status_text(s)}"))
     say("study: ablation and sweep")
     sweep = dict(STUDY_QUICK_SWEEP if quick else {})
     if duration is not None:
         sweep["duration"] = duration
     res = run_study(out, jobs=jobs, reuse=reuse, sweep=sweep, ablation_duration=duration,
-                    progress=lambda t, s: say(f"  {Path(t[2]).name}: {s.get('status')}"))
+                    progress=lambda t, s: say(f"  {Path(t[2]).name}: {status_text(s)}"))
     runs = Runs(out / "runs")
     key = _key_numbers(runs)
     lines = ["# flexarm update-rate study", "",
