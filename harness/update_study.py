@@ -296,8 +296,9 @@ REPRODUCTIONS = ("ch6-6link-adaptive-zero", "ch6-6link-adaptive-over", "ch6-6lin
 
 def study(out_dir: str | os.PathLike = "study", quick: bool = False, jobs: int = 2, reuse: bool = True,
           progress=print, duration: float | None = None) -> Path:
-    """The update-rate study on its own: the five reproductions (full length in both forms), the ablation and
-    the sweep (full: every interval and mode, 10 s runs; quick: :data:`STUDY_QUICK_SWEEP`). Writes
+    """The update-rate study on its own: the reproductions (full: all five of :data:`REPRODUCTIONS`; quick: the
+    two 100 Hz ones; full length in both forms), the ablation and the sweep (full: every interval and mode,
+    10 s runs; quick: :data:`STUDY_QUICK_SWEEP`). Writes
     ``out_dir/STUDY.md`` (key numbers against the report, the sweep table, stability limits, the ablation)
     and ``out_dir/update_rate_summary.png``; prints the key numbers and the limits; returns the .md path.
     ``duration`` shortens every run (tests)."""
