@@ -266,8 +266,10 @@ def test_workers_drop_fmu_resource_folders_from_the_path(tmp_path, monkeypatch):
     (res / "flexarm_bundled_probe" / "__init__.py").write_text("")
     plain = tmp_path / "elsewhere" / "resources"  # a folder named resources that is not an FMU's: kept
     plain.mkdir(parents=True)
-    monkeypatch.setattr(sys, "path", [str(res), str(plain), *sys.path])
+    # only these two entries: the FMU folders this test process itself has on its path (and the modules
+    # loaded from them) must stay
+    monkeypatch.setattr(sys, "path", [str(res), str(plain)])
     importlib.import_module("flexarm_bundled_probe")
     assert drop_fmu_resource_paths() == [str(res)]
-    assert str(res) not in sys.path and str(plain) in sys.path
+    assert sys.path == [str(plain)]
     assert "flexarm_bundled_probe" not in sys.modules
