@@ -308,8 +308,12 @@ def _sweep_speedup(out: Path, quick: bool, build_dir) -> dict:
     from .sweep import sweep
 
     name = "ch6-6link-100hz-zero"
-    values = ["0.001", "0.002", "0.005", "0.01"]
-    sets = ["duration=0.5"] if quick else ["duration=2"]
+    # The study's update intervals (plus 25 ms, for an even count: 2 workers), at the study's 10 s: a sweep
+    # whose points are short against a worker's start-up (spawn, imports, FMU loading, ~2 s) measures that
+    # start-up, not the sweep.
+    values = ["0.001", "0.002", "0.005", "0.01"] if quick else \
+        ["0.001", "0.002", "0.005", "0.01", "0.02", "0.025", "0.05", "0.1"]
+    sets = ["duration=0.5"] if quick else []
     walls, tables, statuses, messages = {}, {}, {}, {}
     load_before = _load_average()
     for jobs in (1, 2):
