@@ -1,16 +1,22 @@
 """Soak and long-cycle checks of issue 9 part 5 (NOT run in CI).
 
-    python benchmarks/soak.py cycles [--count 1000] [--build-dir DIR]   # every catalog FMU kind, in one process
-    python benchmarks/soak.py soak [--minutes 10] [--build-dir DIR]     # the 6-link study in a loop
+    python benchmarks/soak.py cycles [--count 1000] [--build-dir DIR] [--only GLOB]  # every catalog FMU kind
+    python benchmarks/soak.py soak [--minutes 10] [--build-dir DIR] [--csv FILE]      # the 6-link study in a loop
 
 ``cycles``: count x (load, instantiate, setupExperiment, initialize, 5 doSteps, terminate, free) of each FMU
-of the build folder, reporting RSS after the 50-cycle warm-up and at the end (KiB per cycle).
+of the build folder, one FMU after the other in this process (tests/reliability/test_long_runs.py
+``probe_cycles``); per FMU: time, RSS after the 50-cycle warm-up and at the end, KiB per cycle and Python
+memory blocks per cycle after the warm-up, sys.path growth and copies of the slave class left alive.
 ``soak``: runs ch6-6link-adaptive-zero (``--set duration=...``, default 0.5 s) into one folder again and again
-for the given wall time; every run must be ok and give the same results.csv bytes; prints RSS per run.
+for the given wall time; every run must be ok and give the same results.csv bytes; prints (and with
+``--csv`` writes) RSS per run, and at the end the slope of RSS over the last two thirds of the runs (least
+squares, KiB per run). ``--trim`` calls glibc ``malloc_trim(0)`` before each RSS sample (what of the growth
+is free memory the allocator keeps).
 """
 from __future__ import annotations
 
 import argparse
+import ctypes
 import sys
 import time
 from pathlib import Path
@@ -18,17 +24,38 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.reliability.common import cycle_fmu, rss_kib  # noqa: E402
+from tests.reliability.common import rss_kib  # noqa: E402
+
+
+def _trim() -> None:
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except OSError:  # not glibc
+        pass
+
+
+def slope(ys: list[float]) -> float:
+    """Least-squares slope of ys against 0, 1, 2, ... (per sample)."""
+    n = len(ys)
+    if n < 2:
+        return 0.0
+    mx, my = (n - 1) / 2, sum(ys) / n
+    return sum((i - mx) * (y - my) for i, y in enumerate(ys)) / sum((i - mx) ** 2 for i in range(n))
 
 
 def cycles(args) -> int:
+    from tests.reliability.test_long_runs import WARMUP, probe_cycles
+
     build = Path(args.build_dir)
-    for f in sorted(build.glob("*.fmu")):
-        t0 = time.perf_counter()
-        s = cycle_fmu(f, args.count, sample_every=50)
-        per = (s[-1] - s[1]) / max(1, args.count - 50)
-        print(f"{f.stem:<28} {args.count} cycles {time.perf_counter() - t0:7.1f} s  RSS {s[0] // 1024} -> "
-              f"{s[1] // 1024} (after 50) -> {s[-1] // 1024} MiB  {per:6.1f} KiB/cycle", flush=True)
+    files = sorted(build.glob(args.only if args.only.endswith(".fmu") else args.only + ".fmu"))
+    print(f"{'FMU':<28} {'cycles':>6} {'time':>8}  RSS start -> after warm-up -> end     KiB/cycle  blocks/cycle"
+          "  sys.path  classes", flush=True)
+    for f in files:
+        r = probe_cycles(f, args.count, warmup=WARMUP, sample_every=WARMUP)
+        s, w, e = r["samples"][0], r["warm"], r["end"]
+        print(f"{f.stem:<28} {args.count:>6} {r['seconds']:7.1f}s  {s['rss'] / 1024:6.1f} -> {w['rss'] / 1024:6.1f} -> "
+              f"{e['rss'] / 1024:6.1f} MiB  {r['kib_per_cycle']:9.2f}  {r['blocks_per_cycle']:12.1f}"
+              f"  {w['path']:>3}->{e['path']:<4}  {w['classes']}->{e['classes']}", flush=True)
     return 0
 
 
@@ -38,20 +65,37 @@ def soak(args) -> int:
     from harness.run import run_scenario
 
     out = Path(tempfile.mkdtemp(prefix="flexarm_soak_"))
-    end = time.monotonic() + 60 * args.minutes
-    ref, n, first = None, 0, None
-    while time.monotonic() < end:
-        s = run_scenario(args.scenario, out, quiet=True, build_dir=args.build_dir, sets=[f"duration={args.duration}"],
-                         plots=False, write_ssp=False)
-        data = (out / "results.csv").read_bytes()
-        ref = ref or data
-        n += 1
-        rss = rss_kib()
-        first = first or rss
-        print(f"run {n:4d}: {s['status']}  identical={data == ref}  RSS {rss // 1024} MiB", flush=True)
-        if s["status"] != "ok" or data != ref:
-            return 1
-    print(f"{n} runs in {args.minutes} min; RSS first {first // 1024} MiB, last {rss_kib() // 1024} MiB")
+    csv = open(args.csv, "w", encoding="utf-8") if args.csv else None
+    if csv:
+        csv.write("run,seconds,rss_kib\n")
+    t0 = time.monotonic()
+    end = t0 + 60 * args.minutes
+    ref, n, rss = None, 0, []
+    try:
+        while time.monotonic() < end:
+            s = run_scenario(args.scenario, out, quiet=True, build_dir=args.build_dir,
+                             sets=[f"duration={args.duration}"], plots=False, write_ssp=False)
+            data = (out / "results.csv").read_bytes()
+            ref = ref or data
+            n += 1
+            if args.trim:
+                _trim()
+            rss.append(rss_kib())
+            elapsed = time.monotonic() - t0
+            if csv:
+                csv.write(f"{n},{elapsed:.1f},{rss[-1]}\n")
+                csv.flush()
+            print(f"run {n:4d} {elapsed:7.1f} s: {s['status']}  identical={data == ref}  RSS {rss[-1] / 1024:.1f} MiB",
+                  flush=True)
+            if s["status"] != "ok" or data != ref:
+                return 1
+    finally:
+        if csv:
+            csv.close()
+    tail = rss[n // 3:]
+    print(f"{n} runs in {(time.monotonic() - t0) / 60:.1f} min ({args.scenario}, duration {args.duration} s); "
+          f"RSS run 1 {rss[0] / 1024:.1f} MiB, run {n // 3 + 1} {tail[0] / 1024:.1f} MiB, "
+          f"last {rss[-1] / 1024:.1f} MiB; slope over the last {len(tail)} runs {slope(tail):.2f} KiB/run")
     return 0
 
 
@@ -61,11 +105,14 @@ def main() -> int:
     c = sub.add_parser("cycles")
     c.add_argument("--count", type=int, default=1000)
     c.add_argument("--build-dir", default=str(ROOT / "fmus" / "build"))
+    c.add_argument("--only", default="*", help="file name pattern of the FMUs to cycle (default: all)")
     s = sub.add_parser("soak")
     s.add_argument("--minutes", type=float, default=10.0)
     s.add_argument("--scenario", default="ch6-6link-adaptive-zero")
     s.add_argument("--duration", type=float, default=0.5)
     s.add_argument("--build-dir", default=str(ROOT / "fmus" / "build"))
+    s.add_argument("--csv", default=None, help="write run, seconds, RSS (KiB) per run to this file")
+    s.add_argument("--trim", action="store_true", help="malloc_trim(0) before each RSS sample")
     args = p.parse_args()
     return cycles(args) if args.what == "cycles" else soak(args)
 

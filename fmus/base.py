@@ -84,8 +84,8 @@ wheel, not only the sources; tests/fmus/test_base.py exercises each workaround),
 10. The wrapper puts ``resources/`` at ``sys.path[0]`` on every instantiation (``sys.path`` grows by one
     entry per instance; ``__init__`` drops the repeats) and passes it as ``resources=``
     (``self.resources``); it strips ``file://`` and decodes only ``%20``, so a ``file:/x`` URI or other
-    %-escapes break the path (``self.resources`` is normalised here, the wrapper's own import is not). At build time ``resources`` is the builder's
-    temporary folder, laid out like the FMU's resources/.
+    %-escapes break the path (``self.resources`` is normalised here, the wrapper's own import is not).
+    At build time ``resources`` is the builder's temporary folder, laid out like the FMU's resources/.
 11. The wrapper finds the class by importing the module and then *executing its source a second
     time* in the module's namespace; it takes the class deepest below Fmi2Slave. -> slave scripts have
     no import-time side effects and define (or import) exactly one concrete slave class. That second run
@@ -105,9 +105,15 @@ wheel, not only the sources; tests/fmus/test_base.py exercises each workaround),
     declares ``needsExecutionTool="true"`` (it needs a Python with numpy). Cost on this machine: a
     trivial FlexarmSlave doStep is 5-7 us under FMPy (bare pythonfmu 1.5-3 us; the difference is the
     rollback snapshot and finiteness checks), set+doStep+get 13 us, instantiation 3-5 ms.
+15. At process exit the 0.7.0 library resets its static interpreter-state pointer after the C++ static
+    destructors freed it (a use-after-free in ``finalizePythonInterpreter``; now and then glibc aborts the
+    exit with "corrupted double-linked list", status 134, after all output). -> the first instantiation
+    from each loaded library registers that call with Python's atexit, where it is a plain reset
+    (``_release_wrapper_state_at_exit``).
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import functools
 import hashlib
@@ -346,6 +352,50 @@ def _drop_repeated_path(entry: str | None) -> None:
     first occurrence only (later duplicates are never reached first, so imports resolve the same)."""
     if entry and sys.path and sys.path[0] == entry:
         sys.path[1:] = [p for p in sys.path[1:] if p != entry]
+
+
+_EXIT_CALLS: dict[str, bool] = {}
+"""FMU shared library path -> whether its exit call is registered (quirk 15)."""
+
+
+def _release_wrapper_state_at_exit(resources: str | None) -> None:
+    """Quirk 15: call the wrapper's ``finalizePythonInterpreter`` of this FMU's library from Python's atexit,
+    once per loaded library, so the process exit does not run it on freed memory.
+
+    The 0.7.0 library keeps a static shared pointer to its interpreter state; at process exit the C++
+    static destructors free that state first, then the library's ELF destructor resets the (destroyed)
+    pointer again: a use-after-free (valgrind: "invalid read ... 8 bytes inside a block of size 128 freed",
+    a bare pythonfmu FMU too), which now and then corrupts the heap (glibc "corrupted double-linked list",
+    exit status 134 after all output). Called while Python runs, the reset is a legitimate one (in a Python
+    host the state owns no interpreter: it only joins its finished thread), and both exit-time calls then
+    find an empty pointer. Only for libraries of PythonFMU 0.7.0 (the generationTool of the FMU's
+    modelDescription.xml) on Linux; anything unexpected skips it (the exit then behaves as before).
+    """
+    if not resources or not sys.platform.startswith("linux"):
+        return
+    root = os.path.dirname(os.path.normpath(resources))
+    lib_dir = os.path.join(root, "binaries", "linux64")
+    try:
+        libs = [f for f in os.listdir(lib_dir) if f.endswith(".so")]
+    except OSError:
+        return
+    if len(libs) != 1:
+        return
+    path = os.path.join(lib_dir, libs[0])
+    if path in _EXIT_CALLS:
+        return
+    _EXIT_CALLS[path] = False
+    try:
+        import xml.etree.ElementTree as ET
+
+        if ET.parse(os.path.join(root, "modelDescription.xml")).getroot().get("generationTool") != "PythonFMU 0.7.0":
+            return
+        release = ctypes.CDLL(path).finalizePythonInterpreter  # the library already loaded by the host
+        release.argtypes, release.restype = [], None
+    except Exception:  # no such file or symbol: leave the exit as it is
+        return
+    atexit.register(release)
+    _EXIT_CALLS[path] = True
 
 
 def _fmi_callback(func: Callable) -> Callable:
@@ -670,6 +720,7 @@ class FlexarmSlave(Fmi2Slave, metaclass=_SlaveMeta):
         self._name_cache: dict[tuple, list[str]] = {}
         if self._in_fmu:
             _drop_repeated_path(kwargs.get("resources"))
+            _release_wrapper_state_at_exit(self.resources)
             self._check_origins()
         self._base_attrs = frozenset(self.__dict__) | {"_base_attrs"}
 

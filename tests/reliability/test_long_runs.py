@@ -1,30 +1,111 @@
 """Issue 9 part 5 (short form): instantiate/step/terminate/free cycles of FMUs in one process without a crash,
-a hang or memory growth above the bound. Default run: 200 cycles of the plant and the adaptive controller;
-``-m slow``: 1000 cycles of every kind of the 2-link and 6-link robots. The 10-minute soak is
-benchmarks/soak.py (not run in CI). Figures measured: docs/reliability.md."""
+a hang or memory growth above the bound. Default run: 200 cycles of three kinds (a plant, a controller, the
+adaptive controller); ``-m slow``: 1000 cycles of every kind of the 2-link and 6-link robots. The 10-minute
+soak and the 1000-cycle table of every catalog kind are benchmarks/soak.py (not run in CI). Figures:
+docs/reliability.md, section Memory.
+
+What grew before (the bound was 64 KiB per cycle, measured 8-39): pythonfmu 0.7.0's fmi2Instantiate runs
+the slave module's source a second time and never releases the MRO lists it builds, so every instantiation
+kept one copy of the slave class alive (functions, code objects), and added one sys.path entry. fmus/base.py
+now hands back the existing class for that second run and drops the repeated sys.path entry; what remains
+is the wrapper's lists and class reprs (37-49 blocks, ~3 KiB per cycle). The tests check the mechanism (no
+class copies, no sys.path growth, the module dict's reference count does not fall) and the growth itself:
+Python memory blocks (exact, ``sys.getallocatedblocks``) and RSS per cycle.
+"""
 from __future__ import annotations
+
+import gc
+import sys
+import time
+from pathlib import Path
 
 import pytest
 
 pytest.importorskip("fmpy")
 
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
-from tests.reliability.common import cycle_fmu  # noqa: E402
+from tests.reliability.common import rss_kib  # noqa: E402
 
 WARMUP = 50  # cycles: the first load imports numpy/scipy/plant into the process (~110 MiB, once)
-BOUND_KIB_PER_CYCLE = 64  # measured 15-30 KiB per cycle (docs/reliability.md)
+BOUND_KIB_PER_CYCLE = 12
+RSS_SLACK_KIB = 1024
+"""RSS growth after the warm-up may be at most BOUND_KIB_PER_CYCLE per cycle + RSS_SLACK_KIB (the allocator
+takes memory in steps: over the 150 cycles of the short form, +-1 MiB shows as +-7 KiB per cycle). Measured
+over 1000 cycles of each of the 39 catalog kinds in one process: 0.0-9.0 KiB per cycle, median 2.7 (the 9.0
+is T3776Case2Plant after 20 other FMUs, with the same blocks as every plant; 2.0-4.0 alone); 200 cycles of
+the CI kinds: 1.4-12.3 (0.2-1.8 MiB). Before the fix: 8-39 KiB per cycle."""
+BOUND_BLOCKS_PER_CYCLE = 75
+"""Python memory blocks (``sys.getallocatedblocks``) still allocated per cycle: the wrapper's leaked MRO lists
+and class reprs, set by the classes the slave script binds at module level. Measured 37-49 for every catalog
+kind; before the fix 99-290 (the class copy)."""
 
 
-def check(samples, cycles):
-    growth = samples[-1] - samples[1]  # after the warm-up sample
-    per_cycle = growth / (cycles - WARMUP)
-    assert per_cycle <= BOUND_KIB_PER_CYCLE, (samples, per_cycle)
-    return per_cycle
+def probe_cycles(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, sample_every: int = 50,
+                 warmup: int = WARMUP) -> dict:
+    """``cycles`` x (load, fmi2Instantiate, setupExperiment, initialization, ``steps`` doSteps, fmi2Terminate,
+    fmi2FreeInstance + unload) of one FMU in this process (as tests.reliability.common.cycle_fmu), sampling
+    every ``sample_every`` cycles the RSS (KiB) and the Python memory blocks (after a gc). Returns the
+    samples (the first before any cycle), the per-cycle growth after ``warmup`` cycles, and after the warm-up
+    and at the end: sys.path length, copies of the slave class alive, the slave module dict's refcount."""
+    import shutil
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(fmu_path))
+    unzipdir = extract(str(fmu_path))
+    module_name = (Path(unzipdir) / "resources" / "slavemodule.txt").read_text().strip()
+
+    def probe() -> dict:
+        gc.collect()
+        mod = sys.modules.get(module_name)
+        return {"rss": rss_kib(), "blocks": sys.getallocatedblocks(), "path": len(sys.path),
+                "classes": sum(1 for o in gc.get_objects() if isinstance(o, type) and o.__module__ == module_name),
+                "dict_refs": sys.getrefcount(vars(mod)) if mod is not None else 0}
+
+    samples = [probe()]
+    t0 = time.perf_counter()
+    try:
+        for i in range(cycles):
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                            instanceName=f"c{i}")
+            fmu.instantiate()
+            fmu.setupExperiment(startTime=0.0)
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+            t = 0.0
+            for _ in range(steps):
+                fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+                t += h
+            fmu.terminate()
+            fmu.freeInstance()
+            del fmu
+            if (i + 1) % sample_every == 0:
+                samples.append(probe())
+    finally:
+        shutil.rmtree(unzipdir, ignore_errors=True)
+    seconds = time.perf_counter() - t0
+    k = warmup // sample_every
+    first, last, n = samples[k], samples[-1], cycles - warmup
+    return {"samples": samples, "seconds": seconds, "cycles": cycles, "warm": first, "end": last,
+            "kib_per_cycle": (last["rss"] - first["rss"]) / n,
+            "blocks_per_cycle": (last["blocks"] - first["blocks"]) / n}
 
 
-@pytest.mark.parametrize("fmu", ["TwoLinkRigidPlant", "Ch66LinkAdaptive"])
+def check(r: dict) -> dict:
+    warm, end = r["warm"], r["end"]
+    assert end["path"] <= warm["path"], ("sys.path grows per instantiation", warm["path"], end["path"])
+    assert end["classes"] <= warm["classes"] + 1, ("copies of the slave class stay alive", warm, end)
+    assert end["dict_refs"] >= warm["dict_refs"], ("the slave module dict loses references", warm, end)
+    assert r["blocks_per_cycle"] <= BOUND_BLOCKS_PER_CYCLE, (r["blocks_per_cycle"], r["samples"])
+    n = r["cycles"] - WARMUP
+    assert end["rss"] - warm["rss"] <= BOUND_KIB_PER_CYCLE * n + RSS_SLACK_KIB, (r["kib_per_cycle"], r["samples"])
+    return r
+
+
+@pytest.mark.parametrize("fmu", ["TwoLinkRigidPlant", "TwoLinkRigidCTC", "Ch66LinkAdaptive"])
 def test_200_cycles(scenario_fmus, fmu):
-    check(cycle_fmu(scenario_fmus / f"{fmu}.fmu", 200, sample_every=WARMUP), 200)
+    check(probe_cycles(scenario_fmus / f"{fmu}.fmu", 200))
 
 
 @pytest.mark.slow
@@ -32,4 +113,4 @@ def test_200_cycles(scenario_fmus, fmu):
                                  "TwoLinkRigidCED", "Ch66LinkPlant", "Ch66LinkMotors", "Ch66LinkTrajectory",
                                  "Ch66LinkAdaptive", "Ch66LinkNonAdaptive"])
 def test_1000_cycles_of_every_kind(scenario_fmus, fmu):
-    check(cycle_fmu(scenario_fmus / f"{fmu}.fmu", 1000, sample_every=WARMUP), 1000)
+    check(probe_cycles(scenario_fmus / f"{fmu}.fmu", 1000))
