@@ -53,16 +53,20 @@ def rss_kib() -> int:
     return 0
 
 
-def cycle_fmu(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, sample_every: int = 50):
+def cycle_fmu(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, sample_every: int = 50,
+              probe=None):
     """``cycles`` x (load, fmi2Instantiate, setupExperiment, initialization, ``steps`` doSteps, fmi2Terminate,
-    fmi2FreeInstance + unload) of one FMU in this process. Returns the RSS samples (KiB) taken every
-    ``sample_every`` cycles, the first before any cycle."""
+    fmi2FreeInstance + unload) of one FMU in this process. Returns the samples of ``probe(unzipdir)`` (default:
+    the RSS in KiB) taken every ``sample_every`` cycles, the first before any cycle."""
+    import shutil
+
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(fmu_path))
     unzipdir = extract(str(fmu_path))
-    samples = [rss_kib()]
+    sample = (lambda: probe(unzipdir)) if probe is not None else rss_kib
+    samples = [sample()]
     try:
         for i in range(cycles):
             fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
@@ -77,10 +81,9 @@ def cycle_fmu(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, samp
                 t += h
             fmu.terminate()
             fmu.freeInstance()
+            del fmu
             if (i + 1) % sample_every == 0:
-                samples.append(rss_kib())
+                samples.append(sample())
     finally:
-        import shutil
-
         shutil.rmtree(unzipdir, ignore_errors=True)
     return samples

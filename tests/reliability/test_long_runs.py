@@ -24,7 +24,7 @@ import pytest
 pytest.importorskip("fmpy")
 
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
-from tests.reliability.common import rss_kib  # noqa: E402
+from tests.reliability.common import cycle_fmu, rss_kib  # noqa: E402
 
 WARMUP = 50  # cycles: the first load imports numpy/scipy/plant into the process (~110 MiB, once)
 BOUND_KIB_PER_CYCLE = 12
@@ -43,47 +43,20 @@ kind; before the fix 99-290 (the class copy)."""
 def probe_cycles(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, sample_every: int = 50,
                  warmup: int = WARMUP) -> dict:
     """``cycles`` x (load, fmi2Instantiate, setupExperiment, initialization, ``steps`` doSteps, fmi2Terminate,
-    fmi2FreeInstance + unload) of one FMU in this process (as tests.reliability.common.cycle_fmu), sampling
+    fmi2FreeInstance + unload) of one FMU in this process (tests.reliability.common.cycle_fmu), sampling
     every ``sample_every`` cycles the RSS (KiB) and the Python memory blocks (after a gc). Returns the
     samples (the first before any cycle), the per-cycle growth after ``warmup`` cycles, and after the warm-up
     and at the end: sys.path length, copies of the slave class alive, the slave module dict's refcount."""
-    import shutil
-
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    md = read_model_description(str(fmu_path))
-    unzipdir = extract(str(fmu_path))
-    module_name = (Path(unzipdir) / "resources" / "slavemodule.txt").read_text().strip()
-
-    def probe() -> dict:
+    def probe(unzipdir) -> dict:
         gc.collect()
+        module_name = (Path(unzipdir) / "resources" / "slavemodule.txt").read_text().strip()
         mod = sys.modules.get(module_name)
         return {"rss": rss_kib(), "blocks": sys.getallocatedblocks(), "path": len(sys.path),
                 "classes": sum(1 for o in gc.get_objects() if isinstance(o, type) and o.__module__ == module_name),
                 "dict_refs": sys.getrefcount(vars(mod)) if mod is not None else 0}
 
-    samples = [probe()]
     t0 = time.perf_counter()
-    try:
-        for i in range(cycles):
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                            instanceName=f"c{i}")
-            fmu.instantiate()
-            fmu.setupExperiment(startTime=0.0)
-            fmu.enterInitializationMode()
-            fmu.exitInitializationMode()
-            t = 0.0
-            for _ in range(steps):
-                fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-                t += h
-            fmu.terminate()
-            fmu.freeInstance()
-            del fmu
-            if (i + 1) % sample_every == 0:
-                samples.append(probe())
-    finally:
-        shutil.rmtree(unzipdir, ignore_errors=True)
+    samples = cycle_fmu(fmu_path, cycles, steps, h, sample_every, probe=probe)
     seconds = time.perf_counter() - t0
     k = warmup // sample_every
     first, last, n = samples[k], samples[-1], cycles - warmup
