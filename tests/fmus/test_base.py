@@ -15,7 +15,6 @@ import subprocess
 import sys
 import textwrap
 import time
-from ctypes import byref
 from pathlib import Path
 
 import numpy as np
@@ -24,11 +23,11 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,  # noqa: E402
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2LastSuccessfulTime)
+from fmpy.fmi2 import FMU2Slave, fmi2LastSuccessfulTime  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
 from fmus.base import decode_state, encode_state  # noqa: E402
+from tests.fmus.cosim import Slave  # noqa: E402
 from fmus.builder import BuildError, build_fmu, read_manifest, verify_fmu  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
@@ -104,32 +103,9 @@ def unzipped(built, tmp_path_factory):
     return {k: Path(extract(str(p), unzipdir=str(root / k))) for k, p in built.items() if k != "_timings"}
 
 
-class Instance:
-    """One FMU2Slave instance with logging on and every log message captured."""
-
-    def __init__(self, fmu: Path, unzipdir: Path, name: str = "inst"):
-        md = read_model_description(str(fmu))
-        self.md = md
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.messages: list[tuple[int, str]] = []
-
-        def logger(env, instance, status, category, message):
-            self.messages.append((status, message.decode("utf-8", "replace")))
-
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        from fmpy.logging import addLoggerProxy
-        addLoggerProxy(byref(self.callbacks))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        try:
-            self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
-        except Exception as exc:
-            raise RuntimeError(f"{exc}: {self.text()}") from exc
-        self.t = 0.0
-        self.freed = False
+class Instance(Slave):
+    """One FMU2Slave instance with logging on and every log message captured (tests.fmus.cosim.Slave), with
+    scalar set/get and start values set before initialization mode."""
 
     def init(self, **start):
         self.fmu.setupExperiment(startTime=0.0)
@@ -143,19 +119,10 @@ class Instance:
         self.fmu.setReal([self.vr[name]], [float(value)])
 
     def get(self, names=OUTPUTS) -> np.ndarray:
-        return np.array(self.fmu.getReal([self.vr[n] for n in names]))
+        return self.get_many(names)
 
     def step(self, h=H):
-        self.fmu.doStep(self.t, h)
-        self.t += h
-
-    def text(self) -> str:
-        return "\n".join(m for _, m in self.messages)
-
-    def free(self):
-        if not self.freed:
-            self.fmu.freeInstance()
-            self.freed = True
+        super().step(h)
 
 
 def analytic_position(t, force, k, m, c):
