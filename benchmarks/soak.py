@@ -11,7 +11,8 @@ memory blocks per cycle after the warm-up, sys.path growth and copies of the sla
 for the given wall time; every run must be ok and give the same results.csv bytes; prints (and with
 ``--csv`` writes) RSS per run, and at the end the slope of RSS over the last two thirds of the runs (least
 squares, KiB per run). ``--trim`` calls glibc ``malloc_trim(0)`` before each RSS sample (what of the growth
-is free memory the allocator keeps).
+is free memory the allocator keeps). The runs reuse FMU instances (harness/pool.py) as ``run_scenario`` does
+by default; ``--fresh`` instantiates and frees every FMU in every run instead.
 """
 from __future__ import annotations
 
@@ -74,7 +75,8 @@ def soak(args) -> int:
     try:
         while time.monotonic() < end:
             s = run_scenario(args.scenario, out, quiet=True, build_dir=args.build_dir,
-                             sets=[f"duration={args.duration}"], plots=False, write_ssp=False)
+                             sets=[f"duration={args.duration}"], plots=False, write_ssp=False,
+                             reuse_instances=not args.fresh)
             data = (out / "results.csv").read_bytes()
             ref = ref or data
             n += 1
@@ -93,7 +95,8 @@ def soak(args) -> int:
         if csv:
             csv.close()
     tail = rss[n // 3:]
-    print(f"{n} runs in {(time.monotonic() - t0) / 60:.1f} min ({args.scenario}, duration {args.duration} s); "
+    print(f"{n} runs in {(time.monotonic() - t0) / 60:.1f} min ({args.scenario}, duration {args.duration} s, "
+          f"{'fresh instances' if args.fresh else 'instances reused'}); "
           f"RSS run 1 {rss[0] / 1024:.1f} MiB, run {n // 3 + 1} {tail[0] / 1024:.1f} MiB, "
           f"last {rss[-1] / 1024:.1f} MiB; slope over the last {len(tail)} runs {slope(tail):.2f} KiB/run")
     return 0
@@ -113,6 +116,8 @@ def main() -> int:
     s.add_argument("--build-dir", default=str(ROOT / "fmus" / "build"))
     s.add_argument("--csv", default=None, help="write run, seconds, RSS (KiB) per run to this file")
     s.add_argument("--trim", action="store_true", help="malloc_trim(0) before each RSS sample")
+    s.add_argument("--fresh", action="store_true",
+                   help="instantiate and free every FMU in every run (no instance reuse, harness/pool.py)")
     args = p.parse_args()
     return cycles(args) if args.what == "cycles" else soak(args)
 

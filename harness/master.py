@@ -59,6 +59,10 @@ terminated and freed, the rows recorded are kept, and ``simulate`` returns statu
 :func:`stop_on_sigint` turns SIGINT into such a request for the length of a run, so Ctrl-C never raises
 inside an FMU's Python (where pythonfmu would turn it into fmi2Fatal).
 
+Instance reuse: an Execution given an :class:`InstancePool` (harness/pool.py) takes instances kept by
+earlier runs (``fmi2Reset`` instead of ``fmi2Instantiate``) and, at ``terminate``, gives back those that
+did not fail instead of freeing them (not after an interruption: then every one is freed).
+
 FMUs are extracted once per file content per process (several instances share one folder, and a
 pythonfmu module loaded from there stays valid), and the folders are removed at exit.
 """
@@ -68,6 +72,7 @@ import atexit
 import collections
 import contextlib
 import ctypes
+import itertools
 import math
 import os
 import shutil
@@ -75,6 +80,7 @@ import signal
 import tempfile
 import threading
 import time as _time
+import weakref
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -82,13 +88,14 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .pool import InstancePool, PooledInstance
 from .system import ALGORITHMS, ConfigError, Connection, FmuInfo, System, split_name, steps_of
 
 __all__ = [
     "Execution", "Simulator", "Algorithm", "FixedStepAlgorithm", "JacobiAlgorithm", "GaussSeidelAlgorithm",
     "Link", "Observer", "Recorder", "TimeSeries", "Manipulator", "Overrides", "TransferHook", "SetAt",
     "SimulationError", "Interrupted", "StopRequest", "stop_on_sigint", "RunResult", "simulate",
-    "apply_update_mode", "UPDATE_MODES",
+    "apply_update_mode", "UPDATE_MODES", "InstancePool",
 ]
 
 _STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal", 5: "fmi2Pending"}
@@ -206,40 +213,70 @@ def extract_fmu(info: FmuInfo) -> Path:
 # one FMU instance
 # ------------------------------------------------------------------------------------------------
 class _FmuLog:
-    """FMI logger callbacks for one execution; messages are kept per instance name."""
+    """FMU log messages of one execution, kept per instance name (filled by the instances' channels)."""
 
     def __init__(self) -> None:
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-
         self.messages: dict[str, collections.deque] = collections.defaultdict(
             lambda: collections.deque(maxlen=_LOG_KEEP))
         self.marks: dict[str, int] = collections.defaultdict(int)  # messages seen per instance
 
-        def logger(env, instance, status, category, message):
-            name = instance.decode("utf-8", "replace") if instance else "?"
-            text = message.decode("utf-8", "replace") if message else ""
-            label = _STATUS.get(status, str(status)).replace("fmi2", "").upper()
-            self.messages[name].append((status, f"[{label}] {text}"))
-            self.marks[name] += 1
+    def add(self, name: str, status: int, text: str) -> None:
+        label = _STATUS.get(status, str(status)).replace("fmi2", "").upper()
+        self.messages[name].append((status, f"[{label}] {text}"))
+        self.marks[name] += 1
 
-        self._logger = fmi2CallbackLoggerTYPE(logger)
+    def since(self, name: str, mark: int, min_status: int = 1) -> list[str]:
+        n_new = self.marks[name] - mark
+        msgs = list(self.messages[name])[-n_new:] if n_new > 0 else []
+        return [m for s, m in msgs if s >= min_status]
+
+
+_CHANNELS: "weakref.WeakValueDictionary[int, _LogChannel]" = weakref.WeakValueDictionary()
+_CHANNEL_IDS = itertools.count(1)
+
+
+def _dispatch_log(env, instance, status, category, message) -> None:
+    """The one FMI logger of the process. FMPy's native proxy (which formats printf-style messages) keeps
+    a single target per process, the logger of the last callbacks it was given; so every instance gets
+    this same function and the ``componentEnvironment`` the FMU passes back says whose message it is."""
+    channel = _CHANNELS.get(env or 0)
+    sink = channel.sink if channel is not None else None
+    if sink is not None:
+        name = instance.decode("utf-8", "replace") if instance else "?"
+        sink.add(name, status, message.decode("utf-8", "replace") if message else "")
+
+
+_DISPATCH = None  # the ctypes function of _dispatch_log, made once (it must outlive every instance)
+
+
+class _LogChannel:
+    """The FMI callbacks one FMU instance is instantiated with; its messages go to ``sink`` (the
+    :class:`_FmuLog` of the execution using the instance now; None: dropped). An instance kept for
+    another run (harness/pool.py) keeps its channel, since the FMU may hold the callbacks' pointer, and
+    the next execution points the sink at its own log."""
+
+    def __init__(self, sink: _FmuLog | None) -> None:
+        global _DISPATCH
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+        self.sink = sink
+        if _DISPATCH is None:
+            _DISPATCH = fmi2CallbackLoggerTYPE(_dispatch_log)
+        self.id = next(_CHANNEL_IDS)
+        _CHANNELS[self.id] = self
         cb = fmi2CallbackFunctions()
-        cb.logger = self._logger
+        cb.logger = _DISPATCH
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        cb.componentEnvironment = self.id
         try:  # FMPy's native proxy formats printf-style FMU messages
             from fmpy.logging import addLoggerProxy
             addLoggerProxy(ctypes.byref(cb))
         except Exception:  # pragma: no cover - only where FMPy ships no proxy for the platform
             pass
         self.callbacks = cb
-
-    def since(self, name: str, mark: int, min_status: int = 1) -> list[str]:
-        n_new = self.marks[name] - mark
-        msgs = list(self.messages[name])[-n_new:] if n_new > 0 else []
-        return [m for s, m in msgs if s >= min_status]
 
 
 class Simulator:
@@ -250,21 +287,24 @@ class Simulator:
     and observers read, and what stays held while the FMU is not stepped.
     """
 
-    def __init__(self, name: str, info: FmuInfo, step_multiplier: int, log: _FmuLog):
-        from fmpy.fmi2 import FMU2Slave
-
+    def __init__(self, name: str, info: FmuInfo, step_multiplier: int, log: _FmuLog,
+                 pool: InstancePool | None = None):
         self.name = name
         self.info = info
         self.step_multiplier = int(step_multiplier)
         self.step_size = math.nan  # set by the algorithm: m * h
         self._log = log
         self.unzipdir = extract_fmu(info)
-        try:
-            self.fmu = FMU2Slave(guid=info.guid, unzipDirectory=str(self.unzipdir),
-                                 modelIdentifier=info.model_identifier, instanceName=name)
-        except Exception as exc:  # fmpy raises a bare Exception when no binary fits this platform
-            raise ConfigError(f"{info.path}: cannot load the FMU binary of instance {name!r} on this platform "
-                              f"({' '.join(str(exc).split())})") from None
+        self.pool = pool
+        self.key = (info.sha256, info.model_identifier, name)
+        # An instance kept from an earlier run (reset in instantiate), or the library loaded for a new one.
+        self._pooled: PooledInstance | None = pool.take(self.key) if pool is not None else None
+        self.reused = False  # set when instantiate resets a kept instance instead of instantiating
+        if self._pooled is not None:
+            self.fmu, self.channel = self._pooled.fmu, self._pooled.channel
+            self.channel.sink = log
+        else:
+            self.fmu, self.channel = self._load(), None
         self.state = "loaded"  # loaded, instantiated, initializing, stepping, failed, terminated, freed
         self.last_status = 0
         self.time: float | None = None
@@ -276,11 +316,18 @@ class Simulator:
         self.input_values = (ctypes.c_double * 0)()
         self._in_vrs = (ctypes.c_uint * 0)()
         self.has_feedthrough = False
-        dll = self.fmu.dll
-        self._doStep = dll.fmi2DoStep
-        self._getReal = dll.fmi2GetReal
-        self._setReal = dll.fmi2SetReal
         self._c = None
+
+    def _load(self):
+        """FMPy's FMU2Slave for this instance (loads the FMU's shared library)."""
+        from fmpy.fmi2 import FMU2Slave
+
+        try:
+            return FMU2Slave(guid=self.info.guid, unzipDirectory=str(self.unzipdir),
+                             modelIdentifier=self.info.model_identifier, instanceName=self.name)
+        except Exception as exc:  # fmpy raises a bare Exception when no binary fits this platform
+            raise ConfigError(f"{self.info.path}: cannot load the FMU binary of instance {self.name!r} on this "
+                              f"platform ({' '.join(str(exc).split())})") from None
 
     # ------------------------------------------------------------------ exposure
     def expose(self, variable: str) -> int:
@@ -341,8 +388,28 @@ class Simulator:
 
     # ------------------------------------------------------------------ life cycle
     def instantiate(self) -> None:
-        self._call("fmi2Instantiate", self.fmu.instantiate, False, self._log.callbacks, True)
+        """fmi2Instantiate; or, for an instance kept from an earlier run, fmi2Reset (which puts it in the
+        state fmi2Instantiate leaves: FMI 2.0 §2.1.6). A kept instance whose reset fails is freed and a
+        new one instantiated."""
+        if self._pooled is not None:
+            kept, self._pooled = self._pooled, None
+            try:
+                status = self.fmu.reset()
+            except Exception:
+                status = 3
+            if status in (0, 1):
+                self.reused = True
+            else:
+                self.pool.discard(kept)
+                self.fmu, self.channel = self._load(), None
+        if not self.reused:
+            self.channel = _LogChannel(self._log)
+            self._call("fmi2Instantiate", self.fmu.instantiate, False, self.channel.callbacks, True)
         self._c = self.fmu.component
+        dll = self.fmu.dll  # the hot path calls these directly
+        self._doStep = dll.fmi2DoStep
+        self._getReal = dll.fmi2GetReal
+        self._setReal = dll.fmi2SetReal
         self.state = "instantiated"
 
     def setup_experiment(self, start: float, stop: float | None) -> None:
@@ -416,16 +483,31 @@ class Simulator:
     def free_state(self, state) -> None:
         self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state, t=self.time)
 
-    def close(self) -> list[str]:
-        """Terminate (unless it failed with Error/Fatal or never initialized) and free; returns problems."""
+    def close(self, keep: bool = False) -> list[str]:
+        """Terminate (unless it failed with Error/Fatal or never initialized), then free, or with ``keep``
+        and a pool give the instance to the pool if it did not fail; returns problems."""
         problems = []
+        keep = keep and self.state != "failed"  # a failed instance is never reused, even after a Discard
         if self.state in ("initializing", "stepping") or (self.state == "failed" and self.last_status == 2):
             try:
                 self.fmu.terminate()
                 self.state = "terminated"
             except Exception as exc:
                 problems.append(f"'{self.name}': fmi2Terminate failed: {exc}")
-        if self.state != "loaded" and self._c is not None:
+                keep = False
+        if self._pooled is not None:  # taken from the pool, never reset: it is as it was kept
+            kept, self._pooled = self._pooled, None
+            if keep:
+                kept.channel.sink = None
+                self.pool.give(self.key, kept)
+                self.state = "kept"
+            else:
+                self.pool.discard(kept)
+        elif keep and self.pool is not None and self.state in ("instantiated", "terminated"):
+            self.channel.sink = None
+            self.pool.give(self.key, PooledInstance(self.fmu, self.channel))
+            self.state = "kept"
+        elif self.state != "loaded" and self._c is not None:
             try:
                 self.fmu.freeInstance()
             except Exception as exc:
@@ -436,7 +518,8 @@ class Simulator:
             except Exception:
                 pass
         self._c = None
-        self.state = "freed"
+        if self.state != "kept":
+            self.state = "freed"
         return problems
 
 
@@ -864,7 +947,7 @@ class Execution:
 
     def __init__(self, system: System | None = None, *, base_step: float | None = None,
                  start_time: float | None = None, algorithm: str | Algorithm | None = None,
-                 stop: StopRequest | None = None):
+                 stop: StopRequest | None = None, pool: InstancePool | None = None):
         if system is None:
             system = System("execution", base_step=1e-3 if base_step is None else base_step,
                             start_time=0.0 if start_time is None else start_time)
@@ -890,6 +973,8 @@ class Execution:
         self._log = _FmuLog()
         self._step_actions: list[Manipulator] = []
         self.stop = stop if stop is not None else StopRequest()  # checked before every communication step
+        self.pool = pool  # instances kept across runs (harness/pool.py); None: instantiate and free each
+        self._keep = pool is not None  # cleared by an interruption: its instances are freed
 
     # ------------------------------------------------------------------ building
     def _require(self, *phases: str) -> None:
@@ -950,7 +1035,7 @@ class Execution:
         try:
             for name in sysm.instances:  # add simulators
                 inst = sysm.instances[name]
-                self.simulators[name] = Simulator(name, inst.info, inst.step_multiplier, self._log)
+                self.simulators[name] = Simulator(name, inst.info, inst.step_multiplier, self._log, self.pool)
             algo = self._algorithm_arg or _ALGORITHM_CLASSES[sysm.algorithm]()
             self.algorithm = algo
             for name in sysm.instances:
@@ -982,7 +1067,9 @@ class Execution:
             self.error = exc  # the phase stays "building": no observer was told the run started
             self.terminate()
             raise
-        except BaseException:
+        except BaseException as exc:
+            if isinstance(exc, KeyboardInterrupt):
+                self._keep = False
             self.terminate()
             raise
         self.phase = "setup"
@@ -1051,6 +1138,7 @@ class Execution:
             self._fail(err)
             raise err from None
         except Exception as exc:  # a manipulator or observer failed: stop the same way, keep the data
+            self._keep = False  # and which instance was involved is unknown: free them all
             err = SimulationError(f"run stopped at t={self.time_of(k):.12g} (step {k}): {type(exc).__name__}: "
                                   f"{exc}", time=self.time_of(k), step=k, call="master")
             self._fail(err)
@@ -1071,6 +1159,8 @@ class Execution:
     def _fail(self, exc: BaseException) -> None:
         self.error = exc
         self.phase = "failed"
+        if isinstance(exc, Interrupted):  # the user stops: free everything, as without a pool
+            self._keep = False
 
     def _interruption(self, step: int, exc: KeyboardInterrupt) -> Interrupted:
         """The :class:`Interrupted` for a KeyboardInterrupt caught at ``step`` (its text kept as the reason)."""
@@ -1091,7 +1181,7 @@ class Execution:
                 except Exception as exc:  # an observer must not keep FMUs alive
                     problems.append(f"observer {type(o).__name__}: {exc}")
         for sim in self.simulators.values():
-            problems.extend(sim.close())
+            problems.extend(sim.close(keep=self._keep))
         self.phase = "terminated"
         return problems
 
@@ -1155,16 +1245,18 @@ def simulate(system: System, stop_time: float | None = None, *, algorithm: str |
              record: Iterable[str] | None = None, interval: float | None = None,
              csv: str | os.PathLike | None = None, observers: Iterable[Observer] = (),
              manipulators: Iterable[Manipulator] = (), raise_on_error: bool = False,
-             stop: StopRequest | None = None) -> RunResult:
+             stop: StopRequest | None = None, pool: InstancePool | None = None) -> RunResult:
     """Run ``system`` to ``stop_time`` (default: ``system.stop_time``), recording ``record`` (default every
     output) every ``interval`` (default the base step). A ConfigError is raised before anything runs; an
     FMU failure gives status "error" with the data recorded until then (``raise_on_error``: raise it,
     with the partial result as ``exc.result``). A KeyboardInterrupt during initialization or stepping, or
     ``stop`` set (e.g. by :func:`stop_on_sigint`), gives status "interrupted" the same way (every FMU freed,
-    the rows kept; ``raise_on_error`` raises the :class:`Interrupted`)."""
+    the rows kept; ``raise_on_error`` raises the :class:`Interrupted`). ``pool``: take instances kept by
+    earlier runs from it (reset instead of instantiated) and give back those that did not fail
+    (harness/pool.py); default: instantiate and free every FMU."""
     if algorithm is not None and algorithm not in ALGORITHMS:
         raise ConfigError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
-    ex = Execution(system, algorithm=algorithm, stop=stop)
+    ex = Execution(system, algorithm=algorithm, stop=stop, pool=pool)
     recorder = ex.add_observer(Recorder(record, interval=interval, csv=csv))
     for o in observers:
         ex.add_observer(o)

@@ -55,6 +55,7 @@ import numpy as np
 
 from .master import (Interrupted, Manipulator, Observer, RunResult, SetAt, SimulationError, StopRequest, simulate,
                      stop_on_sigint)
+from .pool import InstancePool, reuse_enabled, shared_pool
 from .scenarios import Scenario, ScenarioError, load_scenario
 from .system import ConfigError, FmuInfo, System, range_problem
 
@@ -541,12 +542,13 @@ def classify(result: RunResult) -> tuple[str, str]:
 # ------------------------------------------------------------------------------------------------ running
 def run_one(prepared: Prepared, out_dir: str | os.PathLike, *, quiet: bool = True, write_csv: bool = True,
             write_ssp: bool = True, plots: bool = True, progress_label: str | None = None,
-            master: str = "fmpy") -> dict[str, Any]:
+            master: str = "fmpy", pool: InstancePool | None = None) -> dict[str, Any]:
     """Run one prepared system into ``out_dir``; returns the summary (also written as summary.json).
 
     With the fmpy master, Ctrl-C (SIGINT) during the run stops it at the next communication step with
     status "interrupted" (a second Ctrl-C interrupts at once); the files are written as for any status.
-    An FMU refusing its configuration before the first step raises a ConfigError and writes nothing."""
+    An FMU refusing its configuration before the first step raises a ConfigError and writes nothing.
+    ``pool``: reuse FMU instances kept by earlier runs and keep this run's (harness/pool.py; fmpy master)."""
     sc = prepared.scenario
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -561,7 +563,7 @@ def run_one(prepared: Prepared, out_dir: str | os.PathLike, *, quiet: bool = Tru
             export_ssp(prepared.system, out / "system.ssp")
             files.append("system.ssp")
         try:
-            result = _simulate(prepared, master, quiet, progress_label, stop)
+            result = _simulate(prepared, master, quiet, progress_label, stop, pool)
             _refused_before_the_first_step(result, sc.where)
         except ConfigError:
             if write_ssp:  # the system it describes cannot run: do not leave it looking like a run's output
@@ -571,14 +573,14 @@ def run_one(prepared: Prepared, out_dir: str | os.PathLike, *, quiet: bool = Tru
 
 
 def _simulate(prepared: Prepared, master: str, quiet: bool, progress_label: str | None,
-              stop: StopRequest) -> RunResult:
+              stop: StopRequest, pool: InstancePool | None) -> RunResult:
     sc = prepared.scenario
     observers: list[Observer] = [DivergenceMonitor(prepared)]
     if _want_progress(quiet):
         observers.append(ProgressBar(sc.n_steps, progress_label or sc.label))
     if master == "fmpy":
         return simulate(prepared.system, sc.duration, record=prepared.record, interval=sc.record_interval,
-                        observers=observers, manipulators=prepared.manipulators, stop=stop)
+                        observers=observers, manipulators=prepared.manipulators, stop=stop, pool=pool)
     from .thirdparty import UnsupportedByMaster, simulate_with
 
     if prepared.manipulators:
@@ -619,13 +621,16 @@ def _write_outputs(prepared: Prepared, result: RunResult, out: Path, files: list
 
 def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathLike, master: str = "fmpy", *,
                  quiet: bool = False, build_dir: str | os.PathLike | None = None, sets: Iterable[str] = (),
-                 write_csv: bool = True, write_ssp: bool = True, plots: bool = True, log=None) -> dict[str, Any]:
+                 write_csv: bool = True, write_ssp: bool = True, plots: bool = True, log=None,
+                 reuse_instances: bool | None = None) -> dict[str, Any]:
     """Run a scenario (with every variant) into ``out_dir``; returns the summary written to summary.json.
 
     ``master``: ``"fmpy"`` (ours), ``"libcosim"`` or ``"ecos"`` (harness/thirdparty.py: the exported system
     run by that tool; Jacobi only, and modes a tool cannot express raise a clear error). ``quiet``: no progress bar (there is none anyway when stderr is
     not a terminal). ``build_dir``: the FMU cache (default fmus/build). ``log``: a callable for one-line
-    messages (FMU builds), default: none.
+    messages (FMU builds), default: none. ``reuse_instances``: run on FMU instances kept from this
+    process's earlier runs, and keep this run's for the next (harness/pool.py: ``fmi2Reset`` instead of
+    free + instantiate; the results are the same bytes); default: yes unless ``FLEXARM_REUSE_INSTANCES=0``.
 
     An interrupted run (status "interrupted") raises :class:`RunInterrupted` once its files are written;
     with variants, the variants not yet run are skipped and the combined summary covers those that ran.
@@ -636,9 +641,10 @@ def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathL
     out = Path(out_dir)
     parts = sc.resolved_variants()
     prepared = [build_system(p, build_dir, log=log) for p in parts]  # every error before anything runs
+    pool = shared_pool() if (reuse_enabled() if reuse_instances is None else reuse_instances) else None
     if not sc.variants:
         summary = run_one(prepared[0], out, quiet=quiet, write_csv=write_csv, write_ssp=write_ssp, plots=plots,
-                          master=master)
+                          master=master, pool=pool)
         if summary["status"] == "interrupted":
             raise RunInterrupted(summary, out, summary.get("t_end"))
         return summary
@@ -648,7 +654,8 @@ def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathL
     for p in prepared:
         summaries[p.scenario.variant] = run_one(p, out / p.scenario.variant, quiet=quiet, write_csv=write_csv,
                                                write_ssp=write_ssp, plots=plots,
-                                               progress_label=f"{sc.name} {p.scenario.variant}", master=master)
+                                               progress_label=f"{sc.name} {p.scenario.variant}", master=master,
+                                               pool=pool)
         if summaries[p.scenario.variant]["status"] == "interrupted":
             break  # Ctrl-C stops the scenario, not only the variant running
     summary = results.combine(sc, summaries)

@@ -105,7 +105,7 @@ def test_a_late_step_load_is_applied_by_the_master(scenario_fmus, tmp_path):
 def test_forced_divergence_is_a_status_not_a_traceback(scenario_fmus, tmp_path):
     s = run_scenario("twolink-rigid-ctc", tmp_path / "a", quiet=True, build_dir=scenario_fmus,
                      sets=["duration=1", "controller.Kp=[1e9, 1e9]"])
-    assert s["status"] == "diverged" and "t = " in s["message"] and s["t_end"] < 0.1
+    assert s["status"] == "diverged" and "t = " in s["message"] and s["t_end"] < 0.1, s["message"]
     assert read_summary(tmp_path / "a" / "summary.json")["status"] == "diverged"
     assert (tmp_path / "a" / "results.csv").is_file()
     # a bound of the scenario, checked by the monitor
