@@ -1,16 +1,18 @@
 """Soak and long-cycle checks of issue 9 part 5 (NOT run in CI).
 
-    python benchmarks/soak.py cycles [--count 1000] [--build-dir DIR] [--only GLOB]  # every catalog FMU kind
+    python benchmarks/soak.py cycles [--count 1000] [--build-dir DIR] [--only GLOB] [--reset]  # every FMU kind
     python benchmarks/soak.py soak [--minutes 10] [--build-dir DIR] [--csv FILE]      # the 6-link study in a loop
 
 ``cycles``: count x (load, instantiate, setupExperiment, initialize, 5 doSteps, terminate, free) of each FMU
 of the build folder, one FMU after the other in this process (tests/reliability/test_long_runs.py
 ``probe_cycles``); per FMU: time, RSS after the 50-cycle warm-up and at the end, KiB per cycle and Python
 memory blocks per cycle after the warm-up, sys.path growth and copies of the slave class left alive.
+``--reset``: one instantiation, then count x (setupExperiment ... terminate, fmi2Reset), the cycle of a kept
+instance (harness/pool.py), growth counted after 100 cycles.
 ``soak``: runs ch6-6link-adaptive-zero (``--set duration=...``, default 0.5 s) into one folder again and again
 for the given wall time; every run must be ok and give the same results.csv bytes; prints (and with
-``--csv`` writes) RSS per run, and at the end the slope of RSS over the last two thirds of the runs (least
-squares, KiB per run). ``--trim`` calls glibc ``malloc_trim(0)`` before each RSS sample (what of the growth
+``--csv`` writes) RSS and Python memory blocks (after a gc) per run, and at the end the slopes of both over
+the last two thirds of the runs (least squares, per run). ``--trim`` calls glibc ``malloc_trim(0)`` before each RSS sample (what of the growth
 is free memory the allocator keeps). The runs reuse FMU instances (harness/pool.py) as ``run_scenario`` does
 by default; ``--fresh`` instantiates and frees every FMU in every run instead.
 """
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import gc
 import sys
 import time
 from pathlib import Path
@@ -52,7 +55,8 @@ def cycles(args) -> int:
     print(f"{'FMU':<28} {'cycles':>6} {'time':>8}  RSS start -> after warm-up -> end     KiB/cycle  blocks/cycle"
           "  sys.path  classes", flush=True)
     for f in files:
-        r = probe_cycles(f, args.count, warmup=WARMUP, sample_every=WARMUP)
+        warmup = 2 * WARMUP if args.reset else WARMUP  # a kept instance's caches fill over ~100 cycles
+        r = probe_cycles(f, args.count, warmup=warmup, sample_every=WARMUP, reset=args.reset)
         s, w, e = r["samples"][0], r["warm"], r["end"]
         print(f"{f.stem:<28} {args.count:>6} {r['seconds']:7.1f}s  {s['rss'] / 1024:6.1f} -> {w['rss'] / 1024:6.1f} -> "
               f"{e['rss'] / 1024:6.1f} MiB  {r['kib_per_cycle']:9.2f}  {r['blocks_per_cycle']:12.1f}"
@@ -68,12 +72,12 @@ def soak(args) -> int:
     out = Path(tempfile.mkdtemp(prefix="flexarm_soak_"))
     csv = open(args.csv, "w", encoding="utf-8") if args.csv else None
     if csv:
-        csv.write("run,seconds,rss_kib\n")
+        csv.write("run,seconds,rss_kib,blocks\n")
     t0 = time.monotonic()
     end = t0 + 60 * args.minutes
-    ref, n, rss = None, 0, []
+    ref, n, rss, blocks = None, 0, [], []
     try:
-        while time.monotonic() < end:
+        while time.monotonic() < end and (args.runs is None or n < args.runs):
             s = run_scenario(args.scenario, out, quiet=True, build_dir=args.build_dir,
                              sets=[f"duration={args.duration}"], plots=False, write_ssp=False,
                              reuse_instances=not args.fresh)
@@ -82,23 +86,26 @@ def soak(args) -> int:
             n += 1
             if args.trim:
                 _trim()
+            gc.collect()
+            blocks.append(sys.getallocatedblocks())
             rss.append(rss_kib())
             elapsed = time.monotonic() - t0
             if csv:
-                csv.write(f"{n},{elapsed:.1f},{rss[-1]}\n")
+                csv.write(f"{n},{elapsed:.1f},{rss[-1]},{blocks[-1]}\n")
                 csv.flush()
-            print(f"run {n:4d} {elapsed:7.1f} s: {s['status']}  identical={data == ref}  RSS {rss[-1] / 1024:.1f} MiB",
-                  flush=True)
+            print(f"run {n:4d} {elapsed:7.1f} s: {s['status']}  identical={data == ref}  RSS {rss[-1] / 1024:.1f} MiB"
+                  f"  blocks {blocks[-1]}", flush=True)
             if s["status"] != "ok" or data != ref:
                 return 1
     finally:
         if csv:
             csv.close()
-    tail = rss[n // 3:]
+    tail, tail_blocks = rss[n // 3:], blocks[n // 3:]
     print(f"{n} runs in {(time.monotonic() - t0) / 60:.1f} min ({args.scenario}, duration {args.duration} s, "
           f"{'fresh instances' if args.fresh else 'instances reused'}); "
           f"RSS run 1 {rss[0] / 1024:.1f} MiB, run {n // 3 + 1} {tail[0] / 1024:.1f} MiB, "
-          f"last {rss[-1] / 1024:.1f} MiB; slope over the last {len(tail)} runs {slope(tail):.2f} KiB/run")
+          f"last {rss[-1] / 1024:.1f} MiB; slope over the last {len(tail)} runs {slope(tail):.2f} KiB/run, "
+          f"{slope(tail_blocks):.2f} Python blocks/run (blocks {tail_blocks[0]} -> {tail_blocks[-1]})")
     return 0
 
 
@@ -109,8 +116,11 @@ def main() -> int:
     c.add_argument("--count", type=int, default=1000)
     c.add_argument("--build-dir", default=str(ROOT / "fmus" / "build"))
     c.add_argument("--only", default="*", help="file name pattern of the FMUs to cycle (default: all)")
+    c.add_argument("--reset", action="store_true",
+                   help="one instantiation, then cycles of a kept instance (fmi2Reset; harness/pool.py)")
     s = sub.add_parser("soak")
     s.add_argument("--minutes", type=float, default=10.0)
+    s.add_argument("--runs", type=int, default=None, help="stop after this many runs (default: run for --minutes)")
     s.add_argument("--scenario", default="ch6-6link-adaptive-zero")
     s.add_argument("--duration", type=float, default=0.5)
     s.add_argument("--build-dir", default=str(ROOT / "fmus" / "build"))

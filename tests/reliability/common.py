@@ -54,10 +54,12 @@ def rss_kib() -> int:
 
 
 def cycle_fmu(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, sample_every: int = 50,
-              probe=None):
+              probe=None, reset: bool = False):
     """``cycles`` x (load, fmi2Instantiate, setupExperiment, initialization, ``steps`` doSteps, fmi2Terminate,
-    fmi2FreeInstance + unload) of one FMU in this process. Returns the samples of ``probe(unzipdir)`` (default:
-    the RSS in KiB) taken every ``sample_every`` cycles, the first before any cycle."""
+    fmi2FreeInstance + unload) of one FMU in this process; with ``reset``, one load and instantiation, then
+    ``cycles`` x (setupExperiment ... fmi2Terminate, fmi2Reset), what a kept instance goes through
+    (harness/pool.py). Returns the samples of ``probe(unzipdir)`` (default: the RSS in KiB) taken every
+    ``sample_every`` cycles, the first before any cycle."""
     import shutil
 
     from fmpy import extract, read_model_description
@@ -66,24 +68,39 @@ def cycle_fmu(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, samp
     md = read_model_description(str(fmu_path))
     unzipdir = extract(str(fmu_path))
     sample = (lambda: probe(unzipdir)) if probe is not None else rss_kib
+
+    def load(name):
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName=name)
+        fmu.instantiate()
+        return fmu
+
+    def run(fmu):
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        t = 0.0
+        for _ in range(steps):
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            t += h
+        fmu.terminate()
+
     samples = [sample()]
+    kept = load("kept") if reset else None
     try:
         for i in range(cycles):
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir, modelIdentifier=md.coSimulation.modelIdentifier,
-                            instanceName=f"c{i}")
-            fmu.instantiate()
-            fmu.setupExperiment(startTime=0.0)
-            fmu.enterInitializationMode()
-            fmu.exitInitializationMode()
-            t = 0.0
-            for _ in range(steps):
-                fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-                t += h
-            fmu.terminate()
-            fmu.freeInstance()
-            del fmu
+            if reset:
+                run(kept)
+                kept.reset()
+            else:
+                fmu = load(f"c{i}")
+                run(fmu)
+                fmu.freeInstance()
+                del fmu
             if (i + 1) % sample_every == 0:
                 samples.append(sample())
     finally:
+        if kept is not None:
+            kept.freeInstance()
         shutil.rmtree(unzipdir, ignore_errors=True)
     return samples

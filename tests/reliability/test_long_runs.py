@@ -41,12 +41,13 @@ kind; before the fix 99-290 (the class copy)."""
 
 
 def probe_cycles(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, sample_every: int = 50,
-                 warmup: int = WARMUP) -> dict:
+                 warmup: int = WARMUP, reset: bool = False) -> dict:
     """``cycles`` x (load, fmi2Instantiate, setupExperiment, initialization, ``steps`` doSteps, fmi2Terminate,
     fmi2FreeInstance + unload) of one FMU in this process (tests.reliability.common.cycle_fmu), sampling
     every ``sample_every`` cycles the RSS (KiB) and the Python memory blocks (after a gc). Returns the
     samples (the first before any cycle), the per-cycle growth after ``warmup`` cycles, and after the warm-up
-    and at the end: sys.path length, copies of the slave class alive, the slave module dict's refcount."""
+    and at the end: sys.path length, copies of the slave class alive, the slave module dict's refcount.
+    ``reset``: the cycles of a kept instance (fmi2Reset instead of free + instantiate)."""
     def probe(unzipdir) -> dict:
         gc.collect()
         module_name = (Path(unzipdir) / "resources" / "slavemodule.txt").read_text().strip()
@@ -56,7 +57,7 @@ def probe_cycles(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, s
                 "dict_refs": sys.getrefcount(vars(mod)) if mod is not None else 0}
 
     t0 = time.perf_counter()
-    samples = cycle_fmu(fmu_path, cycles, steps, h, sample_every, probe=probe)
+    samples = cycle_fmu(fmu_path, cycles, steps, h, sample_every, probe=probe, reset=reset)
     seconds = time.perf_counter() - t0
     k = warmup // sample_every
     first, last, n = samples[k], samples[-1], cycles - warmup
@@ -87,3 +88,21 @@ def test_200_cycles(scenario_fmus, fmu):
                                  "Ch66LinkAdaptive", "Ch66LinkNonAdaptive"])
 def test_1000_cycles_of_every_kind(scenario_fmus, fmu):
     check(probe_cycles(scenario_fmus / f"{fmu}.fmu", 1000))
+
+
+BOUND_BLOCKS_PER_RESET_CYCLE = 1
+"""Python memory blocks a cycle of a kept instance (setup ... terminate, fmi2Reset) may leave: the reset only
+builds a new instance of the class the wrapper found at instantiation, and nothing of the wrapper's
+instantiation leftovers. Measured over cycles 100-1000: 0.3-0.5 for the CI kinds, falling (Ch66LinkPlant over
+3000 cycles: 0.15, level over the last 1000); RSS level after cycle 100 (+0.04 MiB over the next 900)."""
+
+
+@pytest.mark.parametrize("fmu", ["TwoLinkRigidPlant", "TwoLinkRigidCTC", "Ch66LinkAdaptive"])
+def test_400_reset_cycles_leave_nothing(scenario_fmus, fmu):
+    """The cycle harness/pool.py puts a kept instance through, 400 times: level after a 100-cycle warm-up
+    (the first instantiation's caches fill), where a fresh instantiation leaves 37-49 blocks per cycle."""
+    r = probe_cycles(scenario_fmus / f"{fmu}.fmu", 400, reset=True, warmup=100)
+    warm, end = r["warm"], r["end"]
+    assert end["path"] == warm["path"] and end["classes"] == warm["classes"], (warm, end)
+    assert r["blocks_per_cycle"] <= BOUND_BLOCKS_PER_RESET_CYCLE, (r["blocks_per_cycle"], r["samples"])
+    assert end["rss"] - warm["rss"] <= RSS_SLACK_KIB, (r["kib_per_cycle"], r["samples"])
