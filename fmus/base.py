@@ -110,6 +110,16 @@ wheel, not only the sources; tests/fmus/test_base.py exercises each workaround),
     exit with "corrupted double-linked list", status 134, after all output). -> the first instantiation
     from each loaded library registers that call with Python's atexit, where it is a plain reset
     (``_release_wrapper_state_at_exit``).
+16. Messages still queued when the host calls ``fmi2FreeInstance`` crash the process: the 0.7.0 wrapper's
+    slave destructor flushes the queue through a logger that is no longer valid (segfault: a virtual call
+    in ``PySlaveInstance::clearLogBuffer`` under fmi2FreeInstance; in the upstream source the component
+    declares its logger after the slave, so destroys it first). A bare pythonfmu slave that logs in
+    ``__init__`` and is freed right after fmi2Instantiate dies within 200 cycles (reproduced). Every
+    callback flushes the queue when it returns, so only what ``__init__`` logs can still be queued (at
+    fmi2Instantiate, and at fmi2Reset, which builds a new instance). -> ``log`` holds the messages of
+    the construction and the first callback (``setup_experiment``, or ``enter_initialization_mode``)
+    queues them; a host that frees the instance before any call loses them instead of crashing. The
+    harness also flushes a pythonfmu instance before freeing it (harness/pool.py ``free_instance``).
 """
 from __future__ import annotations
 
@@ -700,6 +710,7 @@ class FlexarmSlave(Fmi2Slave, metaclass=_SlaveMeta):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self._held_log: list[tuple] | None = []  # messages logged before the first callback (quirk 16)
         self._in_fmu = "logger" in kwargs  # only the C++ wrapper passes a logger
         self.resources = _resource_dir(self.resources)
         self._config = _read_config(self.resources)
@@ -1087,7 +1098,27 @@ class FlexarmSlave(Fmi2Slave, metaclass=_SlaveMeta):
 
     @_fmi_callback
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._release_held_log()
         self._current_time = float(start_time)
+
+    @_fmi_callback
+    def enter_initialization_mode(self):
+        self._release_held_log()  # a host that skipped fmi2SetupExperiment
+
+    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None, debug=None):
+        """pythonfmu's ``log``, except that messages logged while the instance is being built (``__init__``,
+        at fmi2Instantiate or fmi2Reset) are held until its first callback (quirk 16)."""
+        held = self.__dict__.get("_held_log")
+        if held is not None:
+            held.append((msg, status, category))
+        else:
+            super().log(msg, status, category)
+
+    def _release_held_log(self) -> None:
+        held = self.__dict__.get("_held_log")
+        self._held_log = None
+        for msg, status, category in held or ():
+            super().log(msg, status, category)
 
     def _trial_initialize(self):
         if not getattr(self, "_trial_stale", True):

@@ -88,7 +88,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .pool import InstancePool, PooledInstance
+from .pool import InstancePool, PooledInstance, free_instance
 from .system import ALGORITHMS, ConfigError, Connection, FmuInfo, System, split_name, steps_of
 
 __all__ = [
@@ -240,6 +240,8 @@ def _dispatch_log(env, instance, status, category, message) -> None:
     a single target per process, the logger of the last callbacks it was given; so every instance gets
     this same function and the ``componentEnvironment`` the FMU passes back says whose message it is."""
     channel = _CHANNELS.get(env or 0)
+    if channel is None and _LAST_CHANNEL is not None:  # an FMU that does not pass the environment back:
+        channel = _LAST_CHANNEL()  # the latest instance's, as the proxy alone would have done
     sink = channel.sink if channel is not None else None
     if sink is not None:
         name = instance.decode("utf-8", "replace") if instance else "?"
@@ -247,6 +249,7 @@ def _dispatch_log(env, instance, status, category, message) -> None:
 
 
 _DISPATCH = None  # the ctypes function of _dispatch_log, made once (it must outlive every instance)
+_LAST_CHANNEL: "weakref.ref[_LogChannel] | None" = None
 
 
 class _LogChannel:
@@ -256,7 +259,7 @@ class _LogChannel:
     the next execution points the sink at its own log."""
 
     def __init__(self, sink: _FmuLog | None) -> None:
-        global _DISPATCH
+        global _DISPATCH, _LAST_CHANNEL
         from fmpy import calloc, free
         from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
@@ -266,6 +269,7 @@ class _LogChannel:
             _DISPATCH = fmi2CallbackLoggerTYPE(_dispatch_log)
         self.id = next(_CHANNEL_IDS)
         _CHANNELS[self.id] = self
+        _LAST_CHANNEL = weakref.ref(self)
         cb = fmi2CallbackFunctions()
         cb.logger = _DISPATCH
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -305,7 +309,7 @@ class Simulator:
             self.channel.sink = log
         else:
             self.fmu, self.channel = self._load(), None
-        self.state = "loaded"  # loaded, instantiated, initializing, stepping, failed, terminated, freed
+        self.state = "loaded"  # loaded, instantiated, initializing, stepping, failed, terminated, freed, kept
         self.last_status = 0
         self.time: float | None = None
         self.index_of: dict[str, int] = {}
@@ -509,7 +513,7 @@ class Simulator:
             self.state = "kept"
         elif self.state != "loaded" and self._c is not None:
             try:
-                self.fmu.freeInstance()
+                free_instance(self.fmu, flush=self.last_status < 3)  # not after Error/Fatal (quirk 3)
             except Exception as exc:
                 problems.append(f"'{self.name}': fmi2FreeInstance failed: {exc}")
         else:
@@ -1170,7 +1174,8 @@ class Execution:
         return Interrupted(self.time_of(step), step, f"KeyboardInterrupt: {text}" if text else "KeyboardInterrupt")
 
     def terminate(self) -> list[str]:
-        """Tell observers the run ended, then terminate and free every FMU. Idempotent; returns problems."""
+        """Tell observers the run ended, then terminate and free every FMU (with a pool: give back those
+        that did not fail, unless the run was interrupted). Idempotent; returns problems."""
         if self.phase == "terminated":
             return []
         problems: list[str] = []

@@ -28,14 +28,35 @@ from __future__ import annotations
 
 import atexit
 import collections
+import ctypes
 import os
 import threading
 from dataclasses import dataclass
 from typing import Any, Hashable
 
-__all__ = ["InstancePool", "PooledInstance", "shared_pool", "reuse_enabled"]
+__all__ = ["InstancePool", "PooledInstance", "shared_pool", "reuse_enabled", "free_instance"]
 
 ENV = "FLEXARM_REUSE_INSTANCES"
+
+
+def free_instance(fmu: Any, flush: bool = True) -> None:
+    """fmi2FreeInstance of FMPy's FMU2Slave ``fmu`` (FMPy then releases the library). For an FMU built
+    with pythonfmu (its library exports ``finalizePythonInterpreter``), ``flush`` first makes a call that
+    empties the instance's log queue (fmi2GetReal of no variables): pythonfmu 0.7.0 crashes freeing an
+    instance with queued messages, e.g. what its ``__init__`` logged at fmi2Instantiate or fmi2Reset
+    (fmus/base.py quirk 16). Not for an instance that failed with Error or Fatal (the wrapper has let go
+    of it, quirk 3; its queue was flushed before the exception was reported)."""
+    if flush:
+        try:
+            fmu.dll.finalizePythonInterpreter  # noqa: B018  (a pythonfmu library: the symbol exists)
+        except AttributeError:
+            pass
+        else:
+            try:
+                fmu.fmi2GetReal(fmu.component, (ctypes.c_uint * 0)(), 0, (ctypes.c_double * 0)())
+            except Exception:  # the free below is still the right thing to do
+                pass
+    fmu.freeInstance()
 
 
 @dataclass
@@ -91,17 +112,18 @@ class InstancePool:
             atexit.unregister(self.close)
             atexit.register(self.close)
 
-    def _free(self, instance: PooledInstance) -> None:
+    def _free(self, instance: PooledInstance, flush: bool = True) -> None:
         self.freed += 1
         try:
-            instance.fmu.freeInstance()  # FMPy: fmi2FreeInstance, then the library is released
+            free_instance(instance.fmu, flush)
         except Exception:  # an instance that cannot be freed cannot be used either: forget it
             pass
         instance.channel.sink = None
 
     def discard(self, instance: PooledInstance) -> None:
-        """Free an instance taken from this pool that cannot be used (its reset failed)."""
-        self._free(instance)
+        """Free an instance taken from this pool that cannot be used (its reset failed: not flushed, the
+        wrapper may have let go of it)."""
+        self._free(instance, flush=False)
 
     def close(self) -> None:
         """Free every idle instance (the pool stays usable)."""

@@ -374,6 +374,38 @@ def test_differing_bundled_package_is_reported(built, unzipped):
     first.free(), second.free()
 
 
+FREE_AFTER_INSTANTIATE = textwrap.dedent("""
+    import sys
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    first, second = sys.argv[1:3]  # "a" loads _demo_pkg; every "pkgdiff" instance then warns in __init__
+    a = FMU2Slave(guid=read_model_description(first).guid, unzipDirectory=first,
+                  modelIdentifier="DemoOscillatorA", instanceName="a")
+    a.instantiate(loggingOn=True)
+    md = read_model_description(second)
+    for i in range(200):
+        f = FMU2Slave(guid=md.guid, unzipDirectory=second, modelIdentifier="PkgDiff", instanceName=f"p{i}")
+        f.instantiate(loggingOn=True)
+        f.freeInstance()  # no call in between: nothing may be left in the wrapper's log queue
+    print("survived")
+""")
+
+
+def test_messages_logged_while_building_wait_for_the_first_callback(built, unzipped):
+    """Quirk 16: an instance whose __init__ logs, freed right after fmi2Instantiate, must not crash the host
+    (pythonfmu 0.7.0 flushes a non-empty queue through a destroyed logger); the message still reaches a
+    host that goes on, at its first call."""
+    proc = subprocess.run([sys.executable, "-c", FREE_AFTER_INSTANTIATE, str(unzipped["a"]), str(unzipped["pkgdiff"])],
+                          capture_output=True, text=True, timeout=300, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert proc.returncode == 0 and "survived" in proc.stdout, (proc.returncode, proc.stderr[-2000:])
+    first = Instance(built["a"], unzipped["a"]).init()
+    second = Instance(built["pkgdiff"], unzipped["pkgdiff"])
+    assert "package '_demo_pkg'" not in second.text()  # held while the instance is built
+    second.fmu.setupExperiment(startTime=0.0)
+    assert second.text().count("package '_demo_pkg'") == 1
+    first.free(), second.free()
+
+
 # --------------------------------------------------------------------------------------------- state
 def _trajectory(inst, n):
     rows = []
