@@ -19,6 +19,7 @@ by default; ``--fresh`` instantiates and frees every FMU in every run instead.
 from __future__ import annotations
 
 import argparse
+import array
 import ctypes
 import gc
 import sys
@@ -75,7 +76,8 @@ def soak(args) -> int:
         csv.write("run,seconds,rss_kib,blocks\n")
     t0 = time.monotonic()
     end = t0 + 60 * args.minutes
-    ref, n, rss, blocks = None, 0, [], []
+    # machine-integer arrays: a list of ints would itself add two Python blocks per run to what is measured
+    ref, n, rss, blocks = None, 0, array.array("q"), array.array("q")
     try:
         while time.monotonic() < end and (args.runs is None or n < args.runs):
             s = run_scenario(args.scenario, out, quiet=True, build_dir=args.build_dir,
