@@ -3,8 +3,9 @@
 Why: a pythonfmu 0.7.0 FMU leaks ~3 KiB in every ``fmi2Instantiate`` (its wrapper re-runs the slave module's
 source and never releases the MRO lists and reprs it builds; docs/reliability.md, Memory), so a process
 running the 6-link study again and again grew 12.6 KiB per run. Its ``fmi2Reset`` only builds a new instance
-of the class already found (no module run), and leaves nothing behind: over 3000 reset cycles of
-Ch66LinkPlant the live Python blocks stay level (tests/reliability/test_long_runs.py). A run that reuses an
+of the class already found (no module run), and leaves next to nothing behind: 0.1-0.3 Python blocks per
+reset cycle over 1000 cycles of each of the 39 catalog FMUs, against 37-49 per instantiation
+(tests/reliability/test_long_runs.py checks 400 cycles of three kinds; docs/reliability.md, Memory). A run that reuses an
 instance starts from the same state as a fresh one (FMI 2.0 §2.1.6: after ``fmi2Reset`` the FMU is as
 after ``fmi2Instantiate``); tests/reliability/test_instance_reuse.py checks results.csv byte for byte.
 
