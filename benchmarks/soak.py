@@ -1,7 +1,7 @@
 """Soak and long-cycle checks of issue 9 part 5 (NOT run in CI).
 
     python benchmarks/soak.py cycles [--count 1000] [--build-dir DIR] [--only GLOB] [--reset]  # every FMU kind
-    python benchmarks/soak.py soak [--minutes 10] [--build-dir DIR] [--csv FILE]      # the 6-link study in a loop
+    python benchmarks/soak.py soak [--minutes 10 | --runs N] [--fresh] [--build-dir DIR] [--csv FILE]  # 6-link study
 
 ``cycles``: count x (load, instantiate, setupExperiment, initialize, 5 doSteps, terminate, free) of each FMU
 of the build folder, one FMU after the other in this process (tests/reliability/test_long_runs.py
@@ -10,11 +10,12 @@ memory blocks per cycle after the warm-up, sys.path growth and copies of the sla
 ``--reset``: one instantiation, then count x (setupExperiment ... terminate, fmi2Reset), the cycle of a kept
 instance (harness/pool.py), growth counted after 100 cycles.
 ``soak``: runs ch6-6link-adaptive-zero (``--set duration=...``, default 0.5 s) into one folder again and again
-for the given wall time; every run must be ok and give the same results.csv bytes; prints (and with
-``--csv`` writes) RSS and Python memory blocks (after a gc) per run, and at the end the slopes of both over
-the last two thirds of the runs (least squares, per run). ``--trim`` calls glibc ``malloc_trim(0)`` before each RSS sample (what of the growth
-is free memory the allocator keeps). The runs reuse FMU instances (harness/pool.py) as ``run_scenario`` does
-by default; ``--fresh`` instantiates and frees every FMU in every run instead.
+for the given wall time (or ``--runs`` runs); every run must be ok and give the same results.csv bytes;
+prints (and with ``--csv`` writes) RSS and Python memory blocks (after a gc) per run, and at the end the
+slopes of both over the last two thirds of the runs (least squares, per run). ``--trim`` calls glibc
+``malloc_trim(0)`` before each RSS sample (what of the growth is free memory the allocator keeps). The runs
+reuse FMU instances (harness/pool.py) as ``run_scenario`` does by default; ``--fresh`` instantiates and
+frees every FMU in every run instead.
 """
 from __future__ import annotations
 

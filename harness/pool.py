@@ -5,13 +5,15 @@ source and never releases the MRO lists and reprs it builds; docs/reliability.md
 running the 6-link study again and again grew 12.6 KiB per run. Its ``fmi2Reset`` only builds a new instance
 of the class already found (no module run), and leaves next to nothing behind: 0.1-0.3 Python blocks per
 reset cycle over 1000 cycles of each of the 39 catalog FMUs, against 37-49 per instantiation
-(tests/reliability/test_long_runs.py checks 400 cycles of three kinds; docs/reliability.md, Memory). A run that reuses an
-instance starts from the same state as a fresh one (FMI 2.0 §2.1.6: after ``fmi2Reset`` the FMU is as
-after ``fmi2Instantiate``); tests/reliability/test_instance_reuse.py checks results.csv byte for byte.
+(tests/reliability/test_long_runs.py checks 400 cycles of three kinds; docs/reliability.md, Memory). A
+run that reuses an instance starts from the same state as a fresh one (FMI 2.0 §2.1.6: after
+``fmi2Reset`` the FMU is as after ``fmi2Instantiate``); tests/reliability/test_instance_reuse.py checks
+results.csv byte for byte.
 
 What is kept: an instance whose run ended with it terminated, or never initialized (another instance failed
-during setup). An instance that failed (Discard, Error, Fatal, an exception), or any instance of an
-interrupted run, is freed as before. Kept instances wait in the state they ended in; ``take`` resets them
+during setup). An instance that failed (Discard, Error, Fatal, an exception), any instance of an
+interrupted run, and every instance of a run stopped by an exception in the master's loop (the culprit is
+unknown) are freed as before. Kept instances wait in the state they ended in; ``take`` resets them
 (the FMU's own reset, so any FMU, ours or not, gets the call the standard defines) and a reset that fails
 frees the instance and lets the caller instantiate a fresh one.
 
