@@ -8,15 +8,30 @@ of docs/motor-arm-coupling.md.
 """
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 import time
+import weakref
 from ctypes import byref
 from pathlib import Path
 
 import numpy as np
 
 FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL = range(5)
+
+# FMPy's printf proxy keeps one logger target per process (the last callbacks it saw), so every Slave gets
+# the same logger and the componentEnvironment the FMU passes back says whose message it is (as the harness
+# master does: harness/master.py _dispatch_log).
+_SLAVES: "weakref.WeakValueDictionary[int, Slave]" = weakref.WeakValueDictionary()
+_IDS = itertools.count(1)
+_LOGGER = None
+
+
+def _log_to_slave(env, instance, status, category, message):
+    slave = _SLAVES.get(env or 0)
+    if slave is not None:
+        slave.messages.append((status, message.decode("utf-8", "replace")))
 
 
 class Slave:
@@ -34,11 +49,14 @@ class Slave:
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.messages: list[tuple[int, str]] = []
 
-        def logger(env, instance, status, category, message):
-            self.messages.append((status, message.decode("utf-8", "replace")))
-
+        global _LOGGER
+        if _LOGGER is None:
+            _LOGGER = fmi2CallbackLoggerTYPE(_log_to_slave)
+        self._id = next(_IDS)
+        _SLAVES[self._id] = self
         self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self.callbacks.logger = _LOGGER
+        self.callbacks.componentEnvironment = self._id
         self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
         addLoggerProxy(byref(self.callbacks))

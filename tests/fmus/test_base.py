@@ -222,6 +222,13 @@ def test_two_fmus_and_two_instances_in_one_process(built, unzipped):
     assert origin_b.is_relative_to(unzipped["b"]) and origin_a.parent != origin_b.parent
     for inst in (a1, a2, b):
         assert not inst.messages, inst.text()
+    # a message of the first instance lands in its own log, not in the last one set up (FMPy's printf
+    # proxy has one target per process; tests.fmus.cosim dispatches by componentEnvironment)
+    a1.set("force[2]", math.nan)
+    with pytest.raises(FMICallException):
+        a1.fmu.doStep(a1.t, H)
+    assert "force[2]" in a1.text() and not a2.messages and not b.messages, (a1.text(), b.text())
+    for inst in (a1, a2, b):
         inst.fmu.terminate()
         inst.free()
 
