@@ -231,7 +231,7 @@ class _FmuLog:
         return [m for s, m in msgs if s >= min_status]
 
 
-_CHANNELS: "weakref.WeakValueDictionary[int, _LogChannel]" = weakref.WeakValueDictionary()
+_CHANNELS: "weakref.WeakValueDictionary[int, LogChannel]" = weakref.WeakValueDictionary()
 _CHANNEL_IDS = itertools.count(1)
 
 
@@ -249,12 +249,13 @@ def _dispatch_log(env, instance, status, category, message) -> None:
 
 
 _DISPATCH = None  # the ctypes function of _dispatch_log, made once (it must outlive every instance)
-_LAST_CHANNEL: "weakref.ref[_LogChannel] | None" = None
+_LAST_CHANNEL: "weakref.ref[LogChannel] | None" = None
 
 
-class _LogChannel:
-    """The FMI callbacks one FMU instance is instantiated with; its messages go to ``sink`` (the
-    :class:`_FmuLog` of the execution using the instance now; None: dropped). An instance kept for
+class LogChannel:
+    """The FMI callbacks one FMU instance is instantiated with; its messages go to ``sink`` (anything with
+    ``add(instance_name, status, text)``: here the :class:`_FmuLog` of the execution using the instance
+    now; None: dropped). An instance kept for
     another run (harness/pool.py) keeps its channel, since the FMU may hold the callbacks' pointer, and
     the next execution points the sink at its own log."""
 
@@ -407,7 +408,7 @@ class Simulator:
                 self.pool.discard(kept)
                 self.fmu, self.channel = self._load(), None
         if not self.reused:
-            self.channel = _LogChannel(self._log)
+            self.channel = LogChannel(self._log)
             self._call("fmi2Instantiate", self.fmu.instantiate, False, self.channel.callbacks, True)
         self._c = self.fmu.component
         dll = self.fmu.dll  # the hot path calls these directly
@@ -499,18 +500,14 @@ class Simulator:
             except Exception as exc:
                 problems.append(f"'{self.name}': fmi2Terminate failed: {exc}")
                 keep = False
-        if self._pooled is not None:  # taken from the pool, never reset: it is as it was kept
+        # taken from the pool and never reset (it is as it was kept), or instantiated and not failed
+        keepable = self._pooled is not None or self.state in ("instantiated", "terminated")
+        if keep and self.pool is not None and keepable:
+            self.pool.give(self.key, self._pooled or PooledInstance(self.fmu, self.channel))
+            self._pooled, self.state = None, "kept"
+        elif self._pooled is not None:
             kept, self._pooled = self._pooled, None
-            if keep:
-                kept.channel.sink = None
-                self.pool.give(self.key, kept)
-                self.state = "kept"
-            else:
-                self.pool.discard(kept)
-        elif keep and self.pool is not None and self.state in ("instantiated", "terminated"):
-            self.channel.sink = None
-            self.pool.give(self.key, PooledInstance(self.fmu, self.channel))
-            self.state = "kept"
+            self.pool.discard(kept)
         elif self.state != "loaded" and self._c is not None:
             try:
                 free_instance(self.fmu, flush=self.last_status < 3)  # not after Error/Fatal (quirk 3)

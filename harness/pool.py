@@ -102,6 +102,7 @@ class InstancePool:
     def give(self, key: Hashable, instance: PooledInstance) -> None:
         """Keep ``instance`` under ``key`` (an instance may be kept once); frees the least recently used
         beyond ``max_idle``."""
+        instance.channel.sink = None  # silent until the next run points it at its log
         evicted = []
         with self._lock:
             self._serial += 1

@@ -8,58 +8,31 @@ of docs/motor-arm-coupling.md.
 """
 from __future__ import annotations
 
-import itertools
 import math
 import sys
 import time
-import weakref
-from ctypes import byref
 from pathlib import Path
 
 import numpy as np
 
 FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL = range(5)
 
-# FMPy's printf proxy keeps one logger target per process (the last callbacks it saw), so every Slave gets
-# the same logger and the componentEnvironment the FMU passes back says whose message it is (as the harness
-# master does: harness/master.py _dispatch_log).
-_SLAVES: "weakref.WeakValueDictionary[int, Slave]" = weakref.WeakValueDictionary()
-_IDS = itertools.count(1)
-_LOGGER = None
-
-
-def _log_to_slave(env, instance, status, category, message):
-    slave = _SLAVES.get(env or 0)
-    if slave is not None:
-        slave.messages.append((status, message.decode("utf-8", "replace")))
-
 
 class Slave:
     """One FMU2Slave instance with logging on and every log message captured (fmus/base.py quirk 4)."""
 
     def __init__(self, fmu: Path, unzipdir: Path, name: str = "inst"):
-        import fmpy
         from fmpy import read_model_description
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy.logging import addLoggerProxy
+        from fmpy.fmi2 import FMU2Slave
+
+        from harness.master import LogChannel  # one process-wide logger: FMPy's printf proxy keeps one target
 
         md = read_model_description(str(fmu))
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.messages: list[tuple[int, str]] = []
-
-        global _LOGGER
-        if _LOGGER is None:
-            _LOGGER = fmi2CallbackLoggerTYPE(_log_to_slave)
-        self._id = next(_IDS)
-        _SLAVES[self._id] = self
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = _LOGGER
-        self.callbacks.componentEnvironment = self._id
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(fmpy.free)
-        addLoggerProxy(byref(self.callbacks))
+        self.channel = LogChannel(self)  # messages come back through add()
+        self.callbacks = self.channel.callbacks
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         try:
@@ -68,6 +41,10 @@ class Slave:
             raise RuntimeError(f"{exc}: {self.text()}") from exc
         self.t = 0.0
         self.freed = False
+
+    def add(self, instance: str, status: int, text: str) -> None:
+        """A message of this instance (LogChannel sink)."""
+        self.messages.append((status, text))
 
     def names(self, prefix: str) -> list[str]:
         """``theta`` -> [theta[1], theta[2], ...] as declared; a full element name -> [it]."""
