@@ -14,9 +14,9 @@ and prints each figure with its ratio to raw ABA measured in the same run (speed
 asserted in tests). Timing: the median over ``--blocks`` blocks of the mean per call within a block, each
 block long enough (``--block-ms``) to swamp ``time.perf_counter`` resolution, garbage collection off.
 
-The robots come from :mod:`plant.presets` when it exists; otherwise from stand-ins below with the same
-coordinates (joint and link springs where the reference notes put them, geometry and masses after Tables
-5.1-5.3 / 6.7-6.9 under simple frame readings). The stand-ins are benchmark chains, not the presets' readings.
+The robots, the timing and the per-robot table are those of ``flexarm bench`` (harness/reference/kernels.py:
+presets, or stand-in chains with the same coordinates where a preset is missing); this script adds the
+table printout, the JSON file and the profiles.
 
     python benchmarks/bench_dynamics.py [--json PATH] [--profile] [--robots NAME,...]
 
@@ -31,160 +31,15 @@ import json
 import platform
 import pstats
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from plant.description import Body, Link, RobotDescription, Spring, rot_x  # noqa: E402
+from harness.reference.kernels import ROBOTS, bench_robot, per_call_us, robot, state  # noqa: E402
 from plant.dynamics import Dynamics, available_backends  # noqa: E402
 from plant.model import Model  # noqa: E402
-from plant.motors import DCMotor  # noqa: E402
-from benchmarks.timing import per_call_us  # noqa: E402,F401  (harness/bench.py uses it from here)
-
-ROBOTS = ("t3776-case2", "ch6-6link")
-
-# ------------------------------------------------------------------------------------------ stand-ins
-# Table 6.7 / 6.8 (= Table 5.1 / 5.2): link length vector, CoM, offset angle (deg), mass, principal inertia.
-_LENGTH = [(0, 0, 0.8128), (1.1776, 0, 0), (0, 0, 0), (0, 0, 1.397), (0, 0, 0), (0, 0, 0.1524)]
-_COM = [(0, 0, -0.4318), (0.508, -0.0254, 0), (0.1016, -0.1778, 0), (0, 0, -0.508), (0, 0, 0), (0, 0, -0.1016)]
-_OFFSET = [0, 90, 0, 90, -60, 60]
-_MASS = [317.5, 680.4, 453.6, 68, 36.3, 27.2]
-_INERTIA = [(0, 0, 29.3), (5.9, 52.7, 43.9), (49.7, 7.61, 49.7), (0.59, 0.59, 0.35), (0.23, 0.23, 0.06),
-            (0.12, 0.12, 0.06)]
-# Table 5.3 / 6.9, reading A of the swapped unit labels (K_t in N m/A, K_v in V s/rad)
-_MOTORS = dict(inertia=[4.2e-3, 2.1e-3, 2.1e-3, 1.3e-3, 1.3e-3, 0.8e-3], damping=[0.4, 0.4, 0.3, 0.4, 0.3, 0.3],
-               resistance=[0.8] * 6, torque_constant=[20, 20, 14, 11, 8, 8],
-               back_emf_constant=[0.5, 0.5, 0.4, 0.3, 0.3, 0.2], gear_ratio=[100, 100, 100, 80, 30, 10])
-
-
-def _stand_in(name: str, joint_springs: dict, link_springs: dict, payload: Body) -> RobotDescription:
-    """T3-776-like 6R chain: frame j rotates about its z; link j+1 is placed at link j's length vector and
-    twisted about x by its offset angle; bodies principal and centroidal in the link frame."""
-    links = []
-    for j in range(6):
-        motor = DCMotor(**{k: float(v[j]) for k, v in _MOTORS.items()}, name=f"motor {j + 1}")
-        links.append(Link(
-            name=f"link {j + 1}", axis=(0, 0, 1),
-            placement_translation=_LENGTH[j - 1] if j else (0.0, 0.0, 0.0),
-            placement_rotation=rot_x(np.radians(_OFFSET[j])),
-            body=Body(_MASS[j], _COM[j], _INERTIA[j]), tip=_LENGTH[j], actuator=motor,
-            joint_spring=joint_springs.get(j), springs=link_springs.get(j, ()),
-        ))
-    return RobotDescription(name, tuple(links), payload=payload, gravity=(0, 0, -9.81),
-                            notes="benchmark stand-in (bench_dynamics.py), not the preset's readings")
-
-
-def stand_in(name: str) -> RobotDescription:
-    if name == "t3776-case2":  # controllers-ch5.md §11.2: joints 1-3 torsional, 2 + 2 lateral link springs
-        k = 3.5e6
-        return _stand_in(
-            "t3776-case2 (stand-in)",
-            {0: 452000.0, 1: 339000.0, 2: 226000.0},
-            {1: (Spring("translation", (0, 1, 0), k, (1.1776, 0, 0)), Spring("translation", (0, 0, 1), k, (1.1776, 0, 0))),
-             2: (Spring("translation", (1, 0, 0), k, (0, 0, 1.397)), Spring("translation", (0, 0, 1), k, (0, 0, 1.397)))},
-            Body(91.0, (0, 0, 0.0254), (0.06, 0.06, 0.06)))
-    if name == "ch6-6link":  # adaptive-ch6.md §4.3, §9 C1: one spring at the link-2 tip, two at the elbow
-        k = 4e6
-        return _stand_in(
-            "ch6-6link (stand-in)", {},
-            {1: (Spring("translation", (0, 1, 0), k, (1.1776, 0, 0)),),
-             2: (Spring("translation", (1, 0, 0), k), Spring("translation", (0, 0, 1), k))},
-            Body(90.0, (0, 0, 0.0254), (0.06, 0.06, 0.06)))
-    raise KeyError(name)
-
-
-def robot(name: str) -> tuple[RobotDescription, str]:
-    try:
-        from plant import presets
-    except ImportError:
-        return stand_in(name), "stand-in (plant.presets absent)"
-    try:
-        return presets.preset(name), "plant.presets"
-    except (KeyError, ValueError) as exc:
-        return stand_in(name), f"stand-in (preset missing: {exc})"
-
-
-# ------------------------------------------------------------------------------------------- states
-def state(model: Model, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    q = np.zeros(model.nq)
-    q[: model.n_theta] = rng.uniform(-1.0, 1.0, model.n_theta)
-    q[model.n_theta:] = rng.normal(size=model.n_beta) * 1e-4
-    qd = rng.normal(size=model.nq)
-    tau = rng.normal(size=model.n_theta) * 100.0
-    return q, qd, tau
-
-
-def bench_robot(name: str, blocks: int, block_ms: float) -> dict:
-    desc, source = robot(name)
-    model = Model(desc)
-    q, qd, tau = state(model)
-    rows: list[tuple[str, float]] = []
-    backends = available_backends()
-    dyns = {}
-    for backend in ("lagrange", "rnea", "pinocchio"):
-        if backend not in backends:
-            continue
-        try:
-            dyn = Dynamics(model, backend=backend)
-            dyn.forward_dynamics(q, qd, tau=tau)
-        except (ImportError, ValueError, NotImplementedError) as exc:
-            rows.append((f"Dynamics[{backend}] (unavailable: {exc})", float("nan")))
-            continue
-        dyns[backend] = dyn
-        rows.append((f"Dynamics[{backend}].forward_dynamics",
-                     per_call_us(lambda d=dyn: d.forward_dynamics(q, qd, tau=tau), blocks, block_ms)))
-    agreement = {}
-    ref = dyns["lagrange"].forward_dynamics(q, qd, tau=tau)
-    for backend, dyn in dyns.items():
-        agreement[backend] = float(np.linalg.norm(dyn.forward_dynamics(q, qd, tau=tau) - ref) / np.linalg.norm(ref))
-
-    raw_aba = None
-    try:
-        from plant import fast
-    except ImportError:
-        fast = None
-    if fast is not None and fast.available() and fast.supports(model):
-        import pinocchio as pin
-
-        kern = fast.PinocchioKernel(model)
-        lag = dyns["lagrange"]
-        tau_full = lag.generalized_input(tau=tau) - lag.passive_forces(q, qd)
-        agreement["fast.PinocchioKernel.forward_dynamics"] = float(
-            np.linalg.norm(kern.forward_dynamics(q, qd, tau_full) - ref) / np.linalg.norm(ref))
-        rows.append(("fast.PinocchioKernel.forward_dynamics (ABA)",
-                     per_call_us(lambda: kern.forward_dynamics(q, qd, tau_full), blocks, block_ms)))
-        # the lean path proposed for Dynamics[pinocchio]: generalized force as one linear map, then ABA
-        nt, nq = model.n_theta, model.nq
-        A = np.zeros((nq, nt + 2 * nq))
-        A[:nt, :nt] = np.eye(nt)
-        A[nt:, 2 * nt:nt + nq] = -model.K
-        A[nt:, nt + nq + nt:] = -model.structural_damping
-        fd = kern.linear_forward_dynamics(A)
-        agreement["fast.PinocchioKernel.linear_forward_dynamics"] = float(
-            np.linalg.norm(fd(q, qd, tau) - ref) / np.linalg.norm(ref))
-        rows.append(("fast.PinocchioKernel.linear_forward_dynamics",
-                     per_call_us(lambda: fd(q, qd, tau), blocks, block_ms)))
-        pm, pd = kern.pin_model_armature, kern.pin_data_armature
-        qp, vp, tp = (np.ascontiguousarray(x[kern.perm]) for x in (q, qd, tau_full))
-        aba = pin.aba
-        raw_aba = per_call_us(lambda: aba(pm, pd, qp, vp, tp), blocks, block_ms)
-        rows.append(("raw pinocchio.aba from Python", raw_aba))
-        pm0, pd0 = kern.pin_model, kern.pin_data
-        crba, nle = pin.crba, pin.nonLinearEffects
-        rows.append(("raw pinocchio.crba + nonLinearEffects",
-                     per_call_us(lambda: (crba(pm0, pd0, qp), nle(pm0, pd0, qp, vp)), blocks, block_ms)))
-        permuted = not kern.identity
-    else:
-        permuted = None
-    return dict(robot=name, source=source, nq=model.nq, n_theta=model.n_theta, n_beta=model.n_beta,
-                bodies=len(model.bodies), permuted=permuted,
-                rows=[dict(path=p, us=us, x_raw_aba=(us / raw_aba if raw_aba else None)) for p, us in rows],
-                raw_aba_us=raw_aba, agreement_vs_lagrange=agreement)
-
 
 def print_table(results: list[dict]) -> None:
     for r in results:

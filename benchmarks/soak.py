@@ -69,7 +69,7 @@ def cycles(args) -> int:
 def soak(args) -> int:
     import tempfile
 
-    from harness.run import run_scenario
+    from harness.runs.run import run_scenario
 
     out = Path(tempfile.mkdtemp(prefix="flexarm_soak_"))
     csv = open(args.csv, "w", encoding="utf-8") if args.csv else None

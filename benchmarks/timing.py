@@ -1,55 +1,14 @@
 """Timing helpers shared by the benchmark scripts: block-median microseconds per call, optionally with the
-functions' blocks interleaved (fair under a varying machine load), and loading a baseline copy of a package
-to time old against new in one run."""
+functions' blocks interleaved (fair under a varying machine load; harness/reference/kernels.py, the timing
+``flexarm bench`` uses), and loading a baseline copy of a package to time old against new in one run."""
 from __future__ import annotations
 
-import gc
 import importlib
 import importlib.util
-import statistics
 import sys
-import time
 from pathlib import Path
 
-
-def calls_per_block(fn, block_ms: float) -> int:
-    """Calls per block so that one block lasts about ``block_ms`` (after one warm-up call)."""
-    fn()
-    n = 1
-    while True:
-        t0 = time.perf_counter()
-        for _ in range(n):
-            fn()
-        dt = time.perf_counter() - t0
-        if dt > block_ms * 1e-3 / 4 or n > 1 << 22:
-            break
-        n *= 2
-    return max(1, int(n * (block_ms * 1e-3) / max(dt, 1e-9)))
-
-
-def per_call_us_interleaved(fns: dict, blocks: int = 15, block_ms: float = 40.0) -> dict:
-    """Median over blocks of the mean microseconds per call of each function, their blocks alternating."""
-    ns = {k: calls_per_block(f, block_ms) for k, f in fns.items()}
-    samples: dict = {k: [] for k in fns}
-    gc_was = gc.isenabled()
-    gc.disable()  # a collection inside a block would be charged to whichever function ran then
-    try:
-        for _ in range(blocks):
-            for k, fn in fns.items():
-                n = ns[k]
-                t0 = time.perf_counter()
-                for _ in range(n):
-                    fn()
-                samples[k].append((time.perf_counter() - t0) / n * 1e6)
-    finally:
-        if gc_was:
-            gc.enable()
-    return {k: statistics.median(v) for k, v in samples.items()}
-
-
-def per_call_us(fn, blocks: int = 15, block_ms: float = 40.0) -> float:
-    """Median over blocks of the mean microseconds per call."""
-    return per_call_us_interleaved({"f": fn}, blocks, block_ms)["f"]
+from harness.reference.kernels import calls_per_block, per_call_us, per_call_us_interleaved  # noqa: F401
 
 
 def load_baseline(path: Path, submodule: str):

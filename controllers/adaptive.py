@@ -54,10 +54,11 @@ import numpy as np
 
 from plant.description import RobotDescription
 from plant.dynamics import Dynamics
-from plant.presets import CH6_PAYLOAD_TRUE, preset
+from plant.presets import preset
 
 from .base import ControlOutput, Controller, Measurement, Parameter, Reference
 from .design import diag_gains
+from .parameters import diag_vector
 from .estimation import InformationLS, TerminationRule, _inv_f64, _solve1_f64
 from .regressor import _B_MAP, N_PARAMS, ArmTerms, IntegratedRegressor, spatial_inertia  # noqa: F401
 
@@ -124,19 +125,6 @@ class _Prepared:
                  "Z1", "h0", "E", "KTs", "W", "dx0", "dx0_frozen")
 
 
-def _vector(value, n: int, field_name: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 2:
-        if arr.shape != (n, n) or np.any(arr - np.diag(np.diag(arr))):
-            raise ValueError(f"{field_name}: expected a diagonal {n}x{n} matrix or {n} values")
-        arr = np.diag(arr).copy()
-    elif arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{field_name}: expected {n} finite values, got shape {arr.shape}")
-    return arr
-
-
 def _positive(value, field_name: str) -> float:
     x = float(value)
     if not math.isfinite(x) or x <= 0:
@@ -173,14 +161,14 @@ class AdaptiveController(Controller):
         model = self.ireg.model
         nt, nb, n = model.n_theta, model.n_beta, model.nq
         self.nq = n
-        self.kp = _vector(Kp, n, "Kp")
-        self.ki = _vector(KI, n, "KI")
+        self.kp = diag_vector(Kp, "Kp", n)
+        self.ki = diag_vector(KI, "KI", n)
         self.rho = _positive(rho, "rho")
         self.alpha1 = self.rho if alpha1 is None else _positive(alpha1, "alpha1")
         self.ls = InformationLS(N_PARAMS, sigma)
         self.sigma = self.ls.sigma
         self.R0 = R0
-        self.a0 = np.zeros(N_PARAMS) if a0 is None else _vector(a0, N_PARAMS, "a0")
+        self.a0 = np.zeros(N_PARAMS) if a0 is None else diag_vector(a0, "a0", N_PARAMS)
         self._est0 = self.ls.initial(self.a0, R0)  # validates R0
         self.adaptive = bool(adaptive)
         T = float(model_update_interval)
@@ -640,5 +628,3 @@ def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool 
                               voltage_limit=voltage_limit, backend=backend)
 
 
-#: The true payload of Table 6.11 (re-exported for scenarios: the plant's payload, eq 6.14 order).
-CH6_TRUE = CH6_PAYLOAD_TRUE

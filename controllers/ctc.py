@@ -45,32 +45,12 @@ from plant.description import Body, RobotDescription
 from plant.dynamics import Dynamics
 
 from .base import Controller, ControlOutput, Measurement, Parameter, Reference
+from .parameters import diag_vector
 
-__all__ = ["CTCController", "rigid_part", "diag_vector", "motor_mode", "model_gravity", "make_dynamics"]
+__all__ = ["CTCController", "rigid_part", "motor_mode", "model_gravity", "make_dynamics"]
 
 
 # ------------------------------------------------------------------------------------- shared helpers
-def diag_vector(value, field: str, n: int, *, positive: bool = False, allow_zero: bool = True) -> np.ndarray:
-    """A diagonal gain as a length-n vector (scalar, vector or diagonal matrix accepted)."""
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    elif arr.ndim == 2:
-        if arr.shape != (n, n):
-            raise ValueError(f"{field}: expected a {n}x{n} matrix, got shape {arr.shape}")
-        d = np.diag(arr).copy()
-        if np.any(arr - np.diag(d)):
-            raise ValueError(f"{field}: expected a diagonal matrix (independent joints)")
-        arr = d
-    if arr.shape != (n,):
-        raise ValueError(f"{field}: expected {n} values, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{field}: values must be finite")
-    if positive and (np.any(arr < 0) or (not allow_zero and np.any(arr == 0))):
-        raise ValueError(f"{field}: entries must be {'>' if not allow_zero else '>='} 0, got {arr.tolist()}")
-    return arr
-
-
 def motor_mode(desc: RobotDescription, motors: str | None) -> str:
     """Resolve ``motors`` (None: "folded" when the robot has motors, else "none")."""
     if motors is None:

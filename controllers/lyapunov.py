@@ -56,6 +56,7 @@ from plant.description import RobotDescription
 
 from .base import Controller, ControlOutput, Measurement, Parameter, Reference
 from .ctc import make_dynamics
+from .parameters import diag_vector as _vector
 from .design import diag_gains, lyapunov_p
 from .estimation import _inv_f64
 
@@ -80,20 +81,6 @@ class ProjectionLawError(LyapunovError):
 
 
 # ------------------------------------------------------------------------------------------- helpers
-def _vector(value, field: str, n: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    elif arr.ndim == 2:
-        d = np.diag(arr).copy()
-        if arr.shape != (n, n) or np.any(arr - np.diag(d)):
-            raise ValueError(f"{field}: expected a diagonal {n}x{n} matrix, got shape {arr.shape}")
-        arr = d
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{field}: expected {n} finite values, got shape {arr.shape}")
-    return arr
-
-
 def _q_matrix(Q, n: int) -> np.ndarray:
     """Q as the full 3n x 3n matrix, from (Q1, Q2, Q3) (vectors/diagonals) or the matrix itself."""
     if isinstance(Q, (tuple, list)) and len(Q) == 3:

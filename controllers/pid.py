@@ -23,7 +23,8 @@ import numpy as np
 from plant.description import RobotDescription
 
 from .base import Controller, ControlOutput, Measurement, Parameter, Reference
-from .ctc import diag_vector, make_dynamics, model_gravity, motor_mode, rigid_part
+from .ctc import make_dynamics, model_gravity, motor_mode, rigid_part
+from .parameters import diag_vector
 
 __all__ = ["PIDController", "PDController"]
 

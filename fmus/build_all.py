@@ -6,16 +6,19 @@ scipy (pythonfmu's wrapper puts resources/ first on sys.path). Builds run in chi
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable
 
-from .builder import build_fmu
+from .builder import FMUS_DIR, RUNTIME_FILES, build_fmu, read_manifest
 from .catalog import RUNTIME_FMUS_FILES, Entry, entries
+from .fmi.bundle import package_manifest
 
-__all__ = ["build", "build_entry", "DEFAULT_OUT", "bundled_packages"]
+__all__ = ["build", "build_entry", "DEFAULT_OUT", "bundled_packages", "stale_reason"]
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "build"
 """Default output folder (fmus/build/, not committed)."""
@@ -54,3 +57,29 @@ def build(robot: str = "all", out: str | os.PathLike = DEFAULT_OUT, jobs: int | 
 
     with ThreadPoolExecutor(max_workers=jobs) as pool:
         return list(pool.map(one, todo))
+
+
+def _live_sources() -> dict[str, dict[str, str]]:
+    """The sha256 of every source a catalog FMU bundles, as the build manifest records them."""
+    out = {p.name: package_manifest(p) for p in bundled_packages()}
+    out["fmus"] = {f: hashlib.sha256((FMUS_DIR / f).read_bytes()).hexdigest()
+                   for f in list(RUNTIME_FILES) + [f for f in RUNTIME_FMUS_FILES if f not in RUNTIME_FILES]}
+    return out
+
+
+def stale_reason(path: str | os.PathLike, e: Entry) -> str | None:
+    """Why the FMU at ``path`` does not match the current sources of catalog entry ``e`` (None: up to date):
+    its manifest cannot be read, or its slave script, its build settings or a bundled package changed."""
+    try:
+        manifest = read_manifest(path)
+    except Exception as exc:  # unreadable or not ours: rebuild
+        return f"cannot read its manifest ({exc})"
+    if manifest.get("module_sha256") != hashlib.sha256(e.script.read_bytes()).hexdigest():
+        return f"slave script {e.script.name} changed"
+    if manifest.get("settings") != json.loads(json.dumps(e.settings)):
+        return "build settings changed"
+    packages = manifest.get("packages", {})
+    for name, files in _live_sources().items():
+        if packages.get(name) != dict(files):
+            return f"package {name}/ changed"
+    return None

@@ -3,16 +3,16 @@
 ``build_fmu`` stages everything in a temporary folder and runs ``pythonfmu.builder.FmuBuilder`` in a
 child Python, because pythonfmu's builder imports the slave in the calling process and leaves its
 temporary folder on ``sys.path`` and the slave's modules in ``sys.modules`` (which would then shadow
-the copies inside every FMU loaded later in that process; see quirk 9 in fmus/base.py).
+the copies inside every FMU loaded later in that process; see pythonfmu quirk Q9 in fmus/fmi/).
 
 What an FMU built here contains (checked by ``verify_fmu`` after every build)::
 
-    modelDescription.xml                 units, dependencies, InitialUnknowns (fmus/base.py to_xml)
+    modelDescription.xml                 units, dependencies, InitialUnknowns (fmus/fmi/ to_xml)
     binaries/linux64/<Model>.so          pythonfmu's generic wrapper (also win64/<Model>.dll)
     resources/slavemodule.txt            the module name the wrapper imports
     resources/<module_name>.py           the slave script, renamed (pythonfmu issue #228)
     resources/flexarm_fmu.json           manifest: model/module name, start values, settings, sha256s
-    resources/fmus/{__init__,base}.py    the FMI mechanics (plus any ``fmus_files``, e.g. runtime.py)
+    resources/fmus/__init__.py, fmi/*.py the FMI mechanics (plus any ``fmus_files``, e.g. runtime.py)
     resources/<package>/...              each package given in ``resources`` (plant/, controllers/...)
     resources/pythonfmu/...              pythonfmu's own Python sources (added by pythonfmu)
 
@@ -34,13 +34,14 @@ import zipfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-from .base import CONFIG_FILE, package_manifest
+from .fmi.bundle import CONFIG_FILE, package_manifest
 
 __all__ = ["build_fmu", "verify_fmu", "read_manifest", "BuildError", "RUNTIME_FILES"]
 
 FMUS_DIR = Path(__file__).resolve().parent
-RUNTIME_FILES = ("__init__.py", "base.py")
-"""Files of fmus/ that every FMU carries as its package ``fmus`` (keep fmus/__init__.py import-free)."""
+RUNTIME_FILES = ("__init__.py",) + tuple(sorted(f"fmi/{p.name}" for p in (FMUS_DIR / "fmi").glob("*.py")))
+"""Files of fmus/ that every FMU carries as its package ``fmus``: the FMI mechanics of fmus/fmi/ (keep
+fmus/__init__.py import-free)."""
 
 _RESERVED = {"pythonfmu", "fmus", "slavemodule.txt", CONFIG_FILE}
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo", "*.fmu", ".pytest_cache", "*.egg-info",
@@ -94,7 +95,7 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
               fmus_files: Iterable[str] = (), timeout: float = 600.0) -> Path:
     """Build ``<model_name>.fmu`` in ``out_dir`` from a slave script; returns its path.
 
-    slave_script  a file defining one FlexarmSlave subclass (it may import fmus.base and ``resources``)
+    slave_script  a file defining one FlexarmSlave subclass (it may import fmus.fmi and ``resources``)
     module_name   the Python module name inside the FMU; must be unique among FMUs loaded in one process,
                   and is refused if importable here (including modules this process already loaded).
                   Default: script stem + a hash of everything bundled, so different builds never share one.
@@ -124,7 +125,7 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
     settings = json.loads(json.dumps(dict(settings or {})))  # fails early if not JSON-serialisable
     runtime = list(RUNTIME_FILES) + [f for f in fmus_files if f not in RUNTIME_FILES]
     for f in runtime:
-        if Path(f).name != f or not (FMUS_DIR / f).is_file():
+        if ".." in Path(f).parts or Path(f).is_absolute() or not (FMUS_DIR / f).is_file():
             raise ValueError(f"fmus_files: {f!r} is not a file of {FMUS_DIR}")
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -133,6 +134,7 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
         staging = Path(tmp) / "src"
         (staging / "fmus").mkdir(parents=True)
         for f in runtime:
+            (staging / "fmus" / f).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(FMUS_DIR / f, staging / "fmus" / f)
         for p in sources:
             if p.is_dir():

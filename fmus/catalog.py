@@ -14,16 +14,45 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .runtime import ROBOT_PREFIX
+import numpy as np
 
-__all__ = ["Entry", "KINDS", "CONTROLLERS", "ROBOTS", "entries", "entry", "SLAVES_DIR", "RUNTIME_FMUS_FILES"]
+from plant.coupling import INTEGRATORS as _INTEGRATORS
+from plant.errors import DescriptionError
+
+__all__ = ["Entry", "KINDS", "CONTROLLERS", "ROBOTS", "ROBOT_PREFIX", "TRAJECTORY_TABLE", "BACKENDS",
+           "INTEGRATORS", "entries", "entry", "kinds_of", "SLAVES_DIR", "RUNTIME_FMUS_FILES", "RobotFacts",
+           "robot_facts", "presets", "preset_notes", "preset_options", "check_preset_options", "DescriptionError",
+           "payload_parameters", "task_line"]
 
 SLAVES_DIR = Path(__file__).resolve().parent / "slaves"
-RUNTIME_FMUS_FILES = ("runtime.py",)
-"""Files of fmus/ every catalog FMU carries besides fmus/base.py."""
+RUNTIME_FMUS_FILES = ("runtime.py", "catalog.py")
+"""Files of fmus/ every catalog FMU carries besides the FMI mechanics of fmus/fmi/."""
+
+ROBOT_PREFIX = {
+    "t3776-case1": "T3776Case1",
+    "t3776-case2": "T3776Case2",
+    "t3776-case3": "T3776Case3",
+    "ch6-3link": "Ch63Link",
+    "ch6-6link": "Ch66Link",
+    "twolink-rigid": "TwoLinkRigid",
+    "twolink-flexible": "TwoLinkFlexible",
+}
+"""Preset name -> the prefix of its FMU model names (``T3776Case2Plant``)."""
 
 ROBOTS = tuple(ROBOT_PREFIX)
 """Preset names, in the order of plant.presets."""
+
+TRAJECTORY_TABLE = {
+    "t3776-case1": "t3776", "t3776-case2": "t3776", "t3776-case3": "t3776",
+    "ch6-3link": "ch6-3link", "ch6-6link": "ch6-6link",
+    "twolink-rigid": "twolink", "twolink-flexible": "twolink",
+}
+"""Preset name -> the printed trajectory table of :func:`controllers.trajectory.table_trajectory`."""
+
+INTEGRATORS = _INTEGRATORS
+"""Codes of the plant FMU's ``integrator`` parameter (plant.coupling's methods, in this order)."""
+BACKENDS = ("auto", "lagrange", "rnea", "pinocchio")
+"""Codes of the plant FMU's ``backend`` parameter (plant.dynamics kernels)."""
 
 KINDS: dict[str, tuple[str, dict[str, Any], str]] = {
     "Plant": ("plant.py", {}, "compliant arm with rotor inertia; torque law input (design 3.4)"),
@@ -97,3 +126,77 @@ def entries(robot: str = "all") -> list[Entry]:
         raise KeyError(f"unknown robot {robot!r}; valid: all, {', '.join(ROBOTS)}")
     robots = ROBOTS if robot == "all" else (robot,)
     return [entry(r, k) for r in robots for k in kinds_of(r)]
+
+
+# ------------------------------------------------------------------------------------------------ robot facts
+# What a master needs to know about a robot's FMUs without loading them (harness/runs reads these, never
+# plant/ or controllers/ themselves: the contracts in pyproject.toml).
+@dataclass(frozen=True)
+class RobotFacts:
+    """Sizes, units and labels of a preset's FMU variables (``theta[1..n_theta]``, ``beta[1..n_beta]``)."""
+
+    name: str
+    n_theta: int
+    n_beta: int
+    theta_units: tuple[str, ...]
+    beta_units: tuple[str, ...]
+    beta_labels: tuple[str, ...]
+    has_motors: bool
+
+
+def robot_facts(robot: str) -> RobotFacts:
+    from plant.parameters import robot_info
+
+    info = robot_info(robot)
+    return RobotFacts(robot, info.n_theta, info.n_beta, tuple(info.theta_units), tuple(info.beta_units),
+                      tuple(info.beta_labels), bool(info.has_motors))
+
+
+def presets() -> list[tuple[str, str]]:
+    """(preset name, one-line summary) of every robot preset."""
+    from plant.presets import list_presets
+
+    return list_presets()
+
+
+def preset_notes(robot: str) -> str:
+    """The readings a preset chose where its source is ambiguous."""
+    from plant.presets import preset_notes as notes
+
+    return notes(robot)
+
+
+def preset_options(robot: str) -> dict[str, tuple[Any, str]]:
+    """Option -> (default, what it means) of a preset."""
+    from plant.presets import preset_options as options
+
+    return options(robot)
+
+
+def check_preset_options(robot: str, options: dict[str, Any]) -> None:
+    """DescriptionError (naming the field) when the preset with these options is no valid robot."""
+    from plant.presets import preset
+
+    preset(robot, **options)
+
+
+def payload_parameters(mass: float, com, inertia6) -> np.ndarray:
+    """The 10 parameters a = [m, m r, I_p] (report eq 6.14, about the gripper point) of a payload given as a
+    plant FMU's ``payload_mass``, ``payload_com`` and ``payload_inertia`` parameters: what the adaptive
+    controller FMUs' ``payload_estimate`` outputs estimate."""
+    from controllers.regressor import body_to_params
+    from plant.description import Body
+    from plant.parameters import inertia_matrix
+
+    body = Body(mass=float(mass), com=tuple(float(c) for c in com), inertia=tuple(map(tuple, inertia_matrix(inertia6))))
+    return np.asarray(body_to_params(body), dtype=float)
+
+
+def task_line(robot: str):
+    """The paper's task line y = 0.268 x + 0.5 of the two-link arms (``slope``, ``intercept``, end points ``P``
+    and ``Q``, ``distance(x, y)``; controllers.trajectory.straight_line_task), None for other robots."""
+    if not robot.startswith("twolink"):
+        return None
+    from controllers.trajectory import straight_line_task
+
+    return straight_line_task()

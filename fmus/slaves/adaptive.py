@@ -12,16 +12,15 @@ baseline (rho = 1e-3, R0 = 1e3 I, continuous update, no termination; §6.6 uses 
 rho = 1e-6, R0 = 1e4, threshold 0.5). Outputs besides the command: the estimate, trace(R), whether it is
 still estimating and when it stopped. Sampled use and hold modes: fmus.runtime.ControllerSlave.
 """
-from fmus.base import use_bundled_packages
+from fmus.fmi import use_bundled_packages
 
-use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonfmu-quirks.md Q9)
 
 import numpy as np
 
-from controllers.adaptive import AdaptiveController, ch6_controller
+from controllers.adaptive import ch6_controller
 from controllers.estimation import TerminationRule
 from fmus.runtime import ControllerSlave
-from plant.presets import preset
 
 A_UNITS = ["kg"] + ["kg.m"] * 3 + ["kg.m2"] * 6
 A_NAMES = ["m", "m r_x", "m r_y", "m r_z", "I_pxx", "I_pxy", "I_pxz", "I_pyy", "I_pyz", "I_pzz"]
@@ -66,18 +65,9 @@ class AdaptiveSlave(ControllerSlave):
                         description="trace(R) when estimation stopped (-1: not stopped)")
         self.add_constant("_diagnostics", [])  # [estimator state, estimate, trace R] of the last sample
 
-    def make_controller(self):
+    def check_parameters(self):
         self.require_positive("rho", "alpha1", "R0")
-        th = float(self.termination_threshold)
-        known = preset(self._info.name, payload="none")
         self._diagnostics = []
-        return AdaptiveController(
-            known, Kp=self.vector("Kp"), KI=self.vector("KI"), rho=float(self.rho), alpha1=float(self.alpha1),
-            sigma=float(self.sigma), R0=float(self.R0), a0=self.vector("initial_estimate"),
-            adaptive=bool(self.settings.get("adaptive", True)),
-            model_update_interval=float(self.model_update_interval),
-            termination=TerminationRule(threshold=th) if th > 0 else None, u3_guard=float(self.u3_guard),
-            voltage_limit=self.limit())
 
     def set_diagnostics(self, ctrl, out):
         # What ctrl.estimation_summary(xc) reports, from one unpacking of the estimator state (the same

@@ -8,19 +8,17 @@ preset with the assumed payload. The designed matrices are outputs (``gain_Kp``,
 row-major) so that Table 3/4 can be read off the FMU. Sampled use and hold modes:
 fmus.runtime.ControllerSlave.
 """
-from fmus.base import use_bundled_packages
+from fmus.fmi import use_bundled_packages
 
-use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonfmu-quirks.md Q9)
 
 import numpy as np
 
-from controllers.ced_controller import CEDController
+from controllers.constructors import CED_CONVENTIONS, CED_FEEDFORWARD
 from controllers.trajectory import table_trajectory
 from fmus import runtime as rt
+from fmus.catalog import TRAJECTORY_TABLE
 from fmus.runtime import ControllerSlave
-
-CONVENTIONS = ("paper", "physical")
-FEEDFORWARD = ("none", "inverse_dynamics", "gravity")
 
 
 class CEDSlave(ControllerSlave):
@@ -28,7 +26,7 @@ class CEDSlave(ControllerSlave):
 
     def declare_parameters(self):
         info = self._info
-        quintic, _ = table_trajectory(rt.TRAJECTORY_TABLE[info.name])
+        quintic, _ = table_trajectory(TRAJECTORY_TABLE[info.name])
         th, thd, _ = quintic.evaluate(0.5 * quintic.t_final)
         j = [info.joint(k) for k in range(info.n_theta)]
         self.add_parameter("Kp_diag", size=2, unit="N.m/rad", start=[289.0, 121.0],
@@ -36,9 +34,9 @@ class CEDSlave(ControllerSlave):
         self.add_parameter("theta_2e", unit="rad", start=0.0, description="error bound of the design (Table 3: 0 or 0.1)")
         self.add_parameter("pid", unit="1", start=0.0, min=0.0, max=1.0, description="1: add K_I of eq 31 (PID)")
         self.add_parameter("convention", unit="1", start=0.0, min=0.0, max=1.0,
-                           description="frozen coefficients: " + rt.codes_text(CONVENTIONS))
+                           description="frozen coefficients: " + rt.codes_text(CED_CONVENTIONS))
         self.add_parameter("feedforward", unit="1", start=0.0, min=0.0, max=2.0,
-                           description="feed-forward: " + rt.codes_text(FEEDFORWARD))
+                           description="feed-forward: " + rt.codes_text(CED_FEEDFORWARD))
         self.add_parameter("design_theta", size=2, unit="rad", start=th,
                            description=[f"design-point angle of {x}" for x in j])
         self.add_parameter("design_theta_dot", size=2, unit="rad/s", start=thd,
@@ -51,18 +49,10 @@ class CEDSlave(ControllerSlave):
             self.add_output(name, size=4, unit=unit, initial="calculated",
                             description=[f"designed {what} entry ({r}, {c})" for r in (1, 2) for c in (1, 2)])
 
-    def make_controller(self):
+    def check_parameters(self):
         self.require_positive("Kp_diag")
         self.require_nonnegative("theta_2e", "assumed_payload_mass")
         rt.require_psd(self, "assumed_payload_inertia")
-        desc = rt.assumed_description(self._info, self.assumed_payload_mass, self.assumed_payload_com,
-                                      self.assumed_payload_inertia)
-        return CEDController(
-            desc, Kp_diag=self.vector("Kp_diag"), theta_2e=float(self.theta_2e),
-            convention=rt.code(self.convention, "convention", CONVENTIONS),
-            design_point=(self.vector("design_theta"), self.vector("design_theta_dot")),
-            pid=bool(rt.code(self.pid, "pid", ("off", "on")) == "on"),
-            feedforward=rt.code(self.feedforward, "feedforward", FEEDFORWARD), voltage_limit=self.limit())
 
     def set_diagnostics(self, ctrl, out):
         self.gain_Kp[:] = np.ravel(ctrl.Kp)

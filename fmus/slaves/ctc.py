@@ -11,28 +11,14 @@ Ch. 5 controller's 68 kg payload; Ch. 6 presets the poles (-3, -4) of the Ch. 6 
 Table 6.11 true payload (CTC there is the known-payload baseline). Sampled use and hold modes:
 fmus.runtime.ControllerSlave.
 """
-from fmus.base import use_bundled_packages
+from fmus.fmi import use_bundled_packages
 
-use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonfmu-quirks.md Q9)
 
-import numpy as np
-
-from controllers.ctc import CTCController
+from controllers.constructors import ctc_default_gains
 from fmus import runtime as rt
 from fmus.runtime import ControllerSlave
 from plant.presets import CH6_PAYLOAD_TRUE, payload_from_table
-
-
-def default_gains(name: str, nt: int):
-    if name.startswith("twolink"):
-        kp = np.array([289.0, 121.0])
-        return kp, 2.0 * np.sqrt(kp), np.zeros(nt)
-    poles = (-3.0, -6.0, -7.0) if name == "t3776-case1" else (-3.0, -4.0, -5.0) if name.startswith("t3776") \
-        else (-3.0, -4.0)
-    c = np.poly(poles).real
-    if len(poles) == 3:  # s^3 + Kv s^2 + Kp s + KI
-        return np.full(nt, c[2]), np.full(nt, c[1]), np.full(nt, c[3])
-    return np.full(nt, c[2]), np.full(nt, c[1]), np.zeros(nt)  # s^2 + Kv s + Kp
 
 
 class CTCSlave(ControllerSlave):
@@ -41,7 +27,7 @@ class CTCSlave(ControllerSlave):
     def declare_parameters(self):
         info = self._info
         nt = info.n_theta
-        kp, kv, ki = default_gains(info.name, nt)
+        kp, kv, ki = ctc_default_gains(info.name, nt)
         j = [info.joint(k) for k in range(nt)]
         self.add_parameter("Kp", size=nt, unit="1/s2", start=kp, description=[f"proportional gain of {x}" for x in j])
         self.add_parameter("Kv", size=nt, unit="1/s", start=kv, description=[f"derivative gain of {x}" for x in j])
@@ -55,12 +41,7 @@ class CTCSlave(ControllerSlave):
         rt.declare_payload(self, info, "assumed_payload", "payload the controller's model assumes", mass=mass,
                            body=body)
 
-    def make_controller(self):
+    def check_parameters(self):
         self.require_positive("Kp")
         self.require_nonnegative("Kv", "KI", "assumed_payload_mass")
         rt.require_psd(self, "assumed_payload_inertia")
-        desc = rt.assumed_description(self._info, self.assumed_payload_mass, self.assumed_payload_com,
-                                      self.assumed_payload_inertia)
-        ki = self.vector("KI")
-        return CTCController(desc, self.vector("Kp"), self.vector("Kv"), KI=ki if np.any(ki) else None,
-                             voltage_limit=self.limit())

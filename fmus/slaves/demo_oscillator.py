@@ -9,7 +9,7 @@ import numpy as np
 from pythonfmu import DefaultExperiment
 
 from _demo_pkg import acceleration, rk4_oscillator
-from fmus.base import FlexarmSlave
+from fmus.fmi import FlexarmSlave
 
 N = 2
 

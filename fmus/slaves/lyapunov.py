@@ -8,15 +8,14 @@ the report's Case 1/2/3 designs (controllers.lyapunov.T3776_CASE_DESIGNS: poles,
 0 otherwise). The controller's state is e3 = -int e1 dt; ``guard_count`` counts the evaluations where
 eta' eta fell below ``eta_threshold`` (u3 = 0). Sampled use and hold modes: fmus.runtime.ControllerSlave.
 """
-from fmus.base import use_bundled_packages
+from fmus.fmi import use_bundled_packages
 
-use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonfmu-quirks.md Q9)
 
-from controllers.lyapunov import LyapunovModifiedController, t3776_case_controller
+from controllers.constructors import C_STAR
+from controllers.lyapunov import t3776_case_controller
 from fmus import runtime as rt
 from fmus.runtime import ControllerSlave
-
-C_STAR = ("zero", "right_inverse")
 
 
 class LyapunovSlave(ControllerSlave):
@@ -48,16 +47,9 @@ class LyapunovSlave(ControllerSlave):
         self.add_output("guard_count", unit="1", initial="calculated",
                         description="evaluations with eta' eta at or below eta_threshold (u3 = 0)")
 
-    def make_controller(self):
+    def check_parameters(self):
         self.require_nonnegative("assumed_payload_mass", "eta_threshold", "eta_damping")
         rt.require_psd(self, "assumed_payload_inertia")
-        desc = rt.assumed_description(self._info, self.assumed_payload_mass, self.assumed_payload_com,
-                                      self.assumed_payload_inertia)
-        return LyapunovModifiedController(
-            desc, self.vector("Kp"), self.vector("Kv"), self.vector("KI"),
-            (self.vector("Q1"), self.vector("Q2"), self.vector("Q3")),
-            c_star=rt.code(self.c_star, "c_star", C_STAR), eta_threshold=float(self.eta_threshold),
-            voltage_limit=self.limit(), eta_damping=float(self.eta_damping))
 
     def set_diagnostics(self, ctrl, out):
         self.guard_count = float(ctrl.guard_count)

@@ -15,18 +15,21 @@ the plant integrates over the step (design §3.4, explained in fmus/slaves/plant
 step (MotorBank.torque_speed_derivative(interval=h); before the first step, the default step).
 
 With L > 0 the currents are states, advanced over each step with the inputs held by the exact solution of
-eq 3.52 (fmus.runtime.advance_currents), and start on their steady value at the initial inputs.
+eq 3.52 (plant.coupling.advance_currents), and start on their steady value at the initial inputs.
 """
-from fmus.base import use_bundled_packages
+from fmus.fmi import use_bundled_packages
 
-use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonfmu-quirks.md Q9)
 
 import numpy as np
 from pythonfmu import DefaultExperiment
 
 from fmus import runtime as rt
-from fmus.base import FlexarmSlave
+from fmus.fmi import FlexarmSlave
+from fmus.catalog import ROBOT_PREFIX
+from plant.coupling import advance_currents
 from plant.motors import DCMotor, MotorBank
+from plant.parameters import robot_info
 
 STEP = 1e-3
 
@@ -34,13 +37,13 @@ STEP = 1e-3
 class MotorBankSlave(FlexarmSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        info = rt.robot_info(rt.robot_of(self))
+        info = robot_info(rt.robot_of(self))
         if not info.has_motors:
             raise ValueError(f"preset {info.name} has no motors")
         self.add_constant("_info", info)
         nt = info.n_theta
         motors = info.desc.motors
-        self.description = f"{info.prefix}Motors: the {nt} DC motors of preset {info.name}"
+        self.description = f"{ROBOT_PREFIX[info.name]}Motors: the {nt} DC motors of preset {info.name}"
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=STEP)
         tu = list(info.theta_units)
         m = [f"motor {j + 1}" for j in range(nt)]
@@ -97,7 +100,7 @@ class MotorBankSlave(FlexarmSlave):
         self._h = STEP
 
     def step(self, t, h):
-        self._current[:] = rt.advance_currents(self._bank, self._current, self.voltage, self.theta_dot, h)
+        self._current[:] = advance_currents(self._bank, self._current, self.voltage, self.theta_dot, h)
         self._h = h
 
     def update_outputs(self):

@@ -5,17 +5,15 @@ u = Kp e + Kv e' + KI int(e) [+ gravity feed-forward], e = theta_r - theta, per 
 joint gives the PD law. ``gravity_feedforward`` adds g(theta) of the rigid model with the assumed payload.
 Sampled use and hold modes: fmus.runtime.ControllerSlave.
 """
-from fmus.base import use_bundled_packages
+from fmus.fmi import use_bundled_packages
 
-use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonfmu-quirks.md Q9)
 
 import numpy as np
 
-from controllers.pid import PIDController
+from controllers.constructors import PID_FEEDFORWARD
 from fmus import runtime as rt
 from fmus.runtime import ControllerSlave
-
-FEEDFORWARD = ("off", "measured", "desired")
 
 
 class PIDSlave(ControllerSlave):
@@ -31,15 +29,9 @@ class PIDSlave(ControllerSlave):
         self.add_parameter("KI", size=nt, unit="N.m/(rad.s)", start=kp * kv,
                            description=[f"integral gain of {x} (eq 31: Kp Kv; 0 on every joint: PD)" for x in j])
         self.add_parameter("gravity_feedforward", unit="1", start=0.0, min=0.0, max=2.0,
-                           description="static load feed-forward: " + rt.codes_text(FEEDFORWARD))
+                           description="static load feed-forward: " + rt.codes_text(PID_FEEDFORWARD))
         rt.declare_payload(self, info, "assumed_payload", "payload the feed-forward model assumes")
 
-    def make_controller(self):
+    def check_parameters(self):
         self.require_nonnegative("Kp", "Kv", "KI", "assumed_payload_mass")
         rt.require_psd(self, "assumed_payload_inertia")
-        ff = rt.code(self.gravity_feedforward, "gravity_feedforward", FEEDFORWARD)
-        desc = rt.assumed_description(self._info, self.assumed_payload_mass, self.assumed_payload_com,
-                                      self.assumed_payload_inertia)
-        ki = self.vector("KI")
-        return PIDController(desc, self.vector("Kp"), self.vector("Kv"), KI=ki if np.any(ki) else None,
-                             gravity_feedforward=ff, voltage_limit=self.limit())

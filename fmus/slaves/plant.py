@@ -46,28 +46,31 @@ spring stiffnesses in beta order (``stiffness``) or the links' ``EI`` (assumed m
 on every spring, the ``armature`` N^2 J_m per joint, the integrator and its step and the dynamics kernel.
 Invalid values fail initialization with a message naming the parameter; so does an inertia matrix I*(q0)
 that is not positive definite. A step whose integration fails (non-finite state, Newton failure) is rolled
-back and reported as fmi2Discard (fmus/base.py quirk 1).
+back and reported as fmi2Discard (docs/pythonfmu-quirks.md Q1).
 """
-from fmus.base import use_bundled_packages
+from fmus.fmi import use_bundled_packages
 
-use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonfmu-quirks.md Q9)
 
 import numpy as np
 from pythonfmu import DefaultExperiment
 
 from fmus import runtime as rt
-from fmus.base import FlexarmSlave
+from fmus.fmi import FlexarmSlave
+from fmus.catalog import BACKENDS, INTEGRATORS, ROBOT_PREFIX
+from plant.coupling import CoupledArm
 from plant.dynamics import Dynamics
 from plant.errors import DescriptionError
+from plant.parameters import default_EI, default_stiffness, plant_description, robot_info
 
 
 class ArmPlant(FlexarmSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        info = rt.robot_info(rt.robot_of(self))
+        info = robot_info(rt.robot_of(self))
         self.add_constant("_info", info)
         nt, nb = info.n_theta, info.n_beta
-        self.description = f"{info.prefix}Plant: arm of preset {info.name} ({nt} joints, {nb} vibratory coordinates)"
+        self.description = f"{ROBOT_PREFIX[info.name]}Plant: arm of preset {info.name} ({nt} joints, {nb} vibratory coordinates)"
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=1e-3)
         tu, bu, fu = list(info.theta_units), list(info.beta_units), info.force_units
         joints = [info.joint(j) for j in range(nt)]
@@ -94,10 +97,10 @@ class ArmPlant(FlexarmSlave):
                            description="gravitational acceleration along the preset's vertical")
         if info.slots:
             self.add_parameter("stiffness", size=len(info.slots), unit=[s.stiffness_unit for s in info.slots],
-                               start=rt.default_stiffness(info),
+                               start=default_stiffness(info),
                                description=[f"stiffness of the {s.label} (beta[{k + 1}])" for k, s in enumerate(info.slots)])
         if info.flexible:
-            self.add_parameter("EI", unit="N.m2", start=rt.default_EI(info),
+            self.add_parameter("EI", unit="N.m2", start=default_EI(info),
                                description="flexural rigidity EI of the assumed-mode links")
         if nb:
             self.add_parameter("stiffness_scale", unit="1", start=1.0,
@@ -105,12 +108,12 @@ class ArmPlant(FlexarmSlave):
         self.add_parameter("armature", size=nt, unit="kg.m2",
                            start=[float(m.reflected_inertia) for m in info.desc.motors] if info.has_motors else 0.0,
                            description=[f"reflected rotor inertia N^2 J_m on {j}" for j in joints])
-        self.add_parameter("integrator", unit="1", start=0.0, min=0.0, max=len(rt.INTEGRATORS) - 1,
-                           description="internal integrator: " + rt.codes_text(rt.INTEGRATORS))
+        self.add_parameter("integrator", unit="1", start=0.0, min=0.0, max=len(INTEGRATORS) - 1,
+                           description="internal integrator: " + rt.codes_text(INTEGRATORS))
         self.add_parameter("internal_step", unit="s", start=rt.DEFAULT_INTERNAL_STEP[info.name],
                            description="largest internal integration step (each doStep uses equal substeps)")
-        self.add_parameter("backend", unit="1", start=0.0, min=0.0, max=len(rt.BACKENDS) - 1,
-                           description="dynamics kernel: " + rt.codes_text(rt.BACKENDS)
+        self.add_parameter("backend", unit="1", start=0.0, min=0.0, max=len(BACKENDS) - 1,
+                           description="dynamics kernel: " + rt.codes_text(BACKENDS)
                                        + " (auto: Pinocchio when installed, else lagrange)")
 
         self.add_output("theta", size=nt, unit=tu, initial="calculated", description=[f"angle of {j}" for j in joints])
@@ -127,7 +130,7 @@ class ArmPlant(FlexarmSlave):
                         description=[f"tool point velocity {ax} in the base frame" for ax in "xyz"])
 
         self.add_state("_x", np.zeros(2 * info.nq))  # [theta; beta; theta_dot; beta_dot]
-        self.add_constant("_arm", None)  # rt.CoupledArm, rebuilt from the parameters at initialization
+        self.add_constant("_arm", None)  # plant.coupling.CoupledArm, rebuilt from the parameters at initialization
 
     def validate_parameters(self):
         info = self._info
@@ -140,10 +143,10 @@ class ArmPlant(FlexarmSlave):
         if info.n_beta:
             self.require_positive("stiffness_scale")
         self.require_positive("internal_step")
-        method = rt.code(self.integrator, "integrator", rt.INTEGRATORS)
-        backend = rt.code(self.backend, "backend", rt.BACKENDS)
+        method = rt.code(self.integrator, "integrator", INTEGRATORS)
+        backend = rt.code(self.backend, "backend", BACKENDS)
         try:
-            desc = rt.plant_description(
+            desc = plant_description(
                 info, gravity=self.gravity, payload_mass=self.payload_mass, payload_com=self.payload_com,
                 payload_inertia=self.payload_inertia, stiffness=getattr(self, "stiffness", ()),
                 stiffness_scale=getattr(self, "stiffness_scale", 1.0), EI=getattr(self, "EI", None),
@@ -156,7 +159,7 @@ class ArmPlant(FlexarmSlave):
         if not eig[0] > 1e-12 * eig[-1]:
             raise ValueError(f"the inertia matrix I*(q0) is not positive definite (smallest eigenvalue "
                              f"{eig[0]:.3g}): check armature, payload_* and the initial pose")
-        self._arm = rt.CoupledArm(dyn, method, self.internal_step)
+        self._arm = CoupledArm(dyn, method, self.internal_step)
 
     def _initial_state(self) -> np.ndarray:
         nb = self._info.n_beta

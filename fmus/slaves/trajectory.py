@@ -4,25 +4,27 @@ theta_r(t) = theta_r0 + delta f(t / t_f), f = 6 tau^5 - 15 tau^4 + 10 tau^3, hel
 [0, t_f] (controllers.trajectory.Quintic); start values from the preset's printed table (Table 5.4, 6.6,
 6.10 or the paper's Table 2). The outputs after ``do_step(t, h)`` are the reference at t + h.
 """
-from fmus.base import use_bundled_packages
+from fmus.fmi import use_bundled_packages
 
-use_bundled_packages(__file__)  # before plant/controllers imports (fmus/base.py quirk 9)
+use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonfmu-quirks.md Q9)
 
 from pythonfmu import DefaultExperiment
 
 from controllers.trajectory import Quintic, table_trajectory
 from fmus import runtime as rt
-from fmus.base import FlexarmSlave
+from fmus.fmi import FlexarmSlave
+from fmus.catalog import ROBOT_PREFIX, TRAJECTORY_TABLE
+from plant.parameters import robot_info
 
 
 class QuinticTrajectory(FlexarmSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        info = rt.robot_info(rt.robot_of(self))
+        info = robot_info(rt.robot_of(self))
         nt = info.n_theta
-        table = rt.TRAJECTORY_TABLE[info.name]
+        table = TRAJECTORY_TABLE[info.name]
         quintic, _ = table_trajectory(table)
-        self.description = f"{info.prefix}Trajectory: quintic reference of table '{table}' for preset {info.name}"
+        self.description = f"{ROBOT_PREFIX[info.name]}Trajectory: quintic reference of table '{table}' for preset {info.name}"
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=quintic.t_final, step_size=0.01)
         tu = list(info.theta_units)
         j = [f"joint {k + 1}" for k in range(nt)]

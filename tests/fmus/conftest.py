@@ -16,7 +16,7 @@ def _import_all(package: str) -> None:
             importlib.import_module(f"{package}.{info.name}")
 
 
-# The FMUs bundle plant/ and controllers/, but a process imports each package once (fmus/base.py quirk 9):
+# The FMUs bundle plant/ and controllers/, but a process imports each package once (docs/pythonfmu-quirks.md Q9):
 # import the repository's copies first, so that no package is served from an FMU extraction that
 # fmpy.simulate_fmu deletes after its run (a lazy import from such a package would then fail).
 for _package in ("plant", "controllers"):

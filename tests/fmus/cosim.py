@@ -19,13 +19,13 @@ FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL = range(5)
 
 
 class Slave:
-    """One FMU2Slave instance with logging on and every log message captured (fmus/base.py quirk 4)."""
+    """One FMU2Slave instance with logging on and every log message captured (docs/pythonfmu-quirks.md Q4)."""
 
     def __init__(self, fmu: Path, unzipdir: Path, name: str = "inst"):
         from fmpy import read_model_description
         from fmpy.fmi2 import FMU2Slave
 
-        from harness.master import LogChannel  # one process-wide logger: FMPy's printf proxy keeps one target
+        from harness.engine.slave import LogChannel  # one process-wide logger: FMPy's printf proxy keeps one target
 
         md = read_model_description(str(fmu))
         self.md = md

@@ -1,8 +1,8 @@
-"""The shared FMI mechanics (fmus/base.py, fmus/builder.py), proven on the demo oscillator FMU.
+"""The shared FMI mechanics (fmus/fmi/, fmus/builder.py), proven on the demo oscillator FMU.
 
 Every FMU here is built once per module into a temporary folder; the slow part is pythonfmu's build
 (well under a second each). Instances are driven through FMPy's FMU2Slave with loggingOn=True and
-a capturing logger, because pythonfmu drops every message when logging is off (fmus/base.py quirk 4).
+a capturing logger, because pythonfmu drops every message when logging is off (docs/pythonfmu-quirks.md Q4).
 """
 from __future__ import annotations
 
@@ -26,9 +26,9 @@ from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import FMU2Slave, fmi2LastSuccessfulTime  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from fmus.base import decode_state, encode_state  # noqa: E402
+from fmus.fmi import decode_state, encode_state  # noqa: E402
 from tests.fmus.cosim import Slave  # noqa: E402
-from fmus.builder import BuildError, build_fmu, read_manifest, verify_fmu  # noqa: E402
+from fmus.builder import RUNTIME_FILES, BuildError, build_fmu, read_manifest, verify_fmu  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
 SLAVE = REPO / "fmus" / "slaves" / "demo_oscillator.py"
@@ -74,7 +74,7 @@ def built(tmp_path_factory):
 
 RAISER = textwrap.dedent("""
     from pythonfmu.enums import Fmi2Status
-    from fmus.base import FlexarmSlave
+    from fmus.fmi import FlexarmSlave
 
     class Raiser(FlexarmSlave):
         description = "y = gain * u; its step raises when u > 1"
@@ -139,11 +139,11 @@ def test_build_contents_and_manifest(built):
     assert manifest["module_name"] == "demo_osc_a"
     assert manifest["model_name"] == "DemoOscillatorA"
     assert set(manifest["packages"]) == {"_demo_pkg", "fmus"}
-    assert set(manifest["packages"]["fmus"]) == {"__init__.py", "base.py"}
+    assert set(manifest["packages"]["fmus"]) == set(RUNTIME_FILES) and "fmi/slave.py" in RUNTIME_FILES
     import zipfile
     names = set(zipfile.ZipFile(built["a"]).namelist())
     for required in ["binaries/linux64/DemoOscillatorA.so", "resources/demo_osc_a.py",
-                     "resources/_demo_pkg/oscillator.py", "resources/fmus/base.py",
+                     "resources/_demo_pkg/oscillator.py", "resources/fmus/fmi/slave.py",
                      "resources/slavemodule.txt", "resources/flexarm_fmu.json"]:
         assert required in names
     assert not any("__pycache__" in n or n.endswith(".pyc") for n in names)
@@ -295,7 +295,7 @@ def test_invalid_parameter_fails_initialization_naming_it(built, unzipped, name,
 
     alive = live()  # collects first: dead instances from earlier tests still hold the class
     refs = sys.getrefcount(cls)
-    for _ in range(3):  # repeatedly: the fatal path must leave the process healthy (quirk 3)
+    for _ in range(3):  # repeatedly: the fatal path must leave the process healthy (pythonfmu quirk Q3)
         inst = Instance(built["a"], unzipped["a"])
         inst.fmu.setupExperiment(startTime=0.0)
         inst.set(name, value)
@@ -495,7 +495,7 @@ CLEAN_HOST = textwrap.dedent("""
     import fmpy
     unzipdir = sys.argv[1]
     result = fmpy.simulate_fmu(unzipdir, debug_logging=True)
-    mods = {m: sys.modules[m].__file__ for m in ("demo_osc_a", "_demo_pkg", "fmus.base", "pythonfmu")}
+    mods = {m: sys.modules[m].__file__ for m in ("demo_osc_a", "_demo_pkg", "fmus.fmi.slave", "pythonfmu")}
     print(json.dumps({"modules": mods, "last": [float(v) for v in result[-1]]}))
 """)
 

@@ -3,7 +3,7 @@ validated, simulated alone, loaded together, coupled against the monolithic refe
 bad inputs and parameters, saved and restored, and run from a clean Python.
 
 Instances are driven through FMPy's FMU2Slave with loggingOn=True (tests/fmus/cosim.py), because pythonfmu
-drops every message when logging is off (fmus/base.py quirk 4).
+drops every message when logging is off (docs/pythonfmu-quirks.md Q4).
 """
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ def test_catalog_names_and_build(catalog_build):
         assert manifest["module_name"] == e.module_name and manifest["model_name"] == e.model_name
         assert manifest["settings"]["robot"] == e.robot
         assert {"plant", "controllers", "fmus"} <= set(manifest["packages"])
-        assert {"base.py", "runtime.py"} <= set(manifest["packages"]["fmus"])
+        assert {"fmi/slave.py", "runtime.py", "catalog.py"} <= set(manifest["packages"]["fmus"])
     print(f"\nbuilt {len(fmus)} FMUs in {seconds:.1f} s")
 
 
@@ -73,7 +73,7 @@ def test_simulates_alone_at_its_default_experiment(catalog_fmus, e):
     path = str(catalog_fmus[e.file_name])
     md = read_model_description(path)
     result = fmpy.simulate_fmu(path, debug_logging=True, logger=logger)
-    # fmpy ends a run early after a Discard without raising (fmus/base.py quirk 5): check the length
+    # fmpy ends a run early after a Discard without raising (docs/pythonfmu-quirks.md Q5): check the length
     assert result["time"][-1] == pytest.approx(float(md.defaultExperiment.stopTime))
     assert not messages, messages
     for name in result.dtype.names:
@@ -105,7 +105,7 @@ def test_model_descriptions(catalog_fmus):
     md = read_model_description(str(catalog_fmus["Ch66LinkAdaptive.fmu"]))
     v = {x.name: x for x in md.modelVariables}
     assert {"voltage[6]", "torque[6]", "beta_dot[3]", "theta_ref_ddot[6]", "payload_estimate[10]", "trace_R",
-            "model_update_interval", "update_interval", "hold_mode", "rho", "Kp[9]"} <= set(v)
+            "model_update_interval", "sample_interval", "output_delay", "rho", "Kp[9]"} <= set(v)
     assert v["payload_estimate[1]"].unit == "kg" and v["payload_estimate[10]"].unit == "kg.m2"
     deps = {u.variable.name: [d.name for d in u.dependencies] for u in md.outputs}
     assert deps["voltage[1]"] == []  # sampled: the command depends on the inputs of the previous step
@@ -202,7 +202,7 @@ def test_nonfinite_input_discards_the_step_naming_it(catalog_fmus, catalog_dirs,
     s.set(var, bad)
     with pytest.raises(FMICallException) as err:
         s.fmu.doStep(s.t, 1e-3)
-    assert err.value.status == FMI_DISCARD  # pythonfmu's error status (fmus/base.py quirk 1)
+    assert err.value.status == FMI_DISCARD  # pythonfmu's error status (docs/pythonfmu-quirks.md Q1)
     assert var in s.text() and repr(bad) in s.text()
     s.set(var, good)
     assert s.get_many(outputs).tobytes() == before.tobytes()  # state untouched
@@ -260,7 +260,7 @@ def test_state_save_restore_is_bitwise(catalog_fmus, catalog_dirs, e):
     if e.kind in ("Adaptive", "NonAdaptive"):
         start["model_update_interval"] = 3e-3  # the parameter hold is part of the state
     if e.kind not in ("Plant", "Motors", "Trajectory") and e.robot == "twolink-rigid":
-        start.update(update_interval=2e-3, hold_mode=1.0)  # sample/hold/latency bookkeeping too
+        start.update(sample_interval=2e-3, output_delay=1.0)  # sample/hold/latency bookkeeping too
     s.init(**start)
     variables = s.md.modelVariables
     inputs = [v.name for v in variables if v.causality == "input"]
@@ -289,13 +289,13 @@ def test_state_save_restore_is_bitwise(catalog_fmus, catalog_dirs, e):
 
 
 # --------------------------------------------------------------------------------- controller hold modes
-def test_update_interval_and_latency_reproduce_a_slower_controller(catalog_fmus, catalog_dirs):
-    """PID stepped at 10 ms == the same FMU stepped at 1 ms with update_interval = 10 ms (mode B inside the
-    FMU); hold_mode = 1 outputs the previous sample's command (mode C)."""
+def test_sample_interval_and_output_delay_reproduce_a_slower_controller(catalog_fmus, catalog_dirs):
+    """PID stepped at 10 ms == the same FMU stepped at 1 ms with sample_interval = 10 ms (mode B inside the
+    FMU); output_delay = 1 outputs the previous sample's command (mode C)."""
     T, h = 1e-2, 1e-3
     coarse = slave(catalog_fmus, catalog_dirs, "TwoLinkRigidPID", "coarse").init()
-    fine = slave(catalog_fmus, catalog_dirs, "TwoLinkRigidPID", "fine").init(update_interval=T)
-    late = slave(catalog_fmus, catalog_dirs, "TwoLinkRigidPID", "late").init(update_interval=T, hold_mode=1.0)
+    fine = slave(catalog_fmus, catalog_dirs, "TwoLinkRigidPID", "fine").init(sample_interval=T)
+    late = slave(catalog_fmus, catalog_dirs, "TwoLinkRigidPID", "late").init(sample_interval=T, output_delay=1.0)
     cmds = []
     for k in range(5):
         theta = [0.5 + 0.01 * k, 0.5 - 0.02 * k]

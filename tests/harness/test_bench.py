@@ -81,7 +81,7 @@ def _table(path: Path) -> list[dict]:
 
 def test_sweep_on_a_dask_cluster_matches_a_local_sweep(scenario_fmus, tmp_path):
     distributed = pytest.importorskip("distributed", reason='the optional extra "dask[distributed]" is not installed')
-    from harness.sweep import sweep
+    from harness.runs.sweep import sweep
 
     args = dict(build_dir=scenario_fmus, sets=["duration=0.2"])
     local = sweep("twolink-rigid-ctc", "controller.Kp", ["[100,100]", "[289,121]", "[400,200]"], 2,
@@ -97,8 +97,8 @@ def test_sweep_on_a_dask_cluster_matches_a_local_sweep(scenario_fmus, tmp_path):
 
 
 def test_sweep_executor_arguments_are_checked(tmp_path):
-    from harness.scenarios import ScenarioError
-    from harness.sweep import sweep
+    from harness.runs.scenarios import ScenarioError
+    from harness.runs.sweep import sweep
 
     with pytest.raises(ScenarioError, match="--scheduler"):
         sweep("twolink-rigid-ctc", "controller.Kp", ["[1,1]"], 1, tmp_path, executor="dask")

@@ -28,7 +28,7 @@ import pytest
 
 pytest.importorskip("fmpy")
 
-from harness.scenarios import load_scenario  # noqa: E402
+from harness.runs.scenarios import load_scenario  # noqa: E402
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -39,14 +39,15 @@ STEPS_MS = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
 
 
 # ----------------------------------------------------------------------------------------- the two runs
-from harness.monolithic import reference_controller, reference_run  # noqa: E402,F401  (moved there)
+from harness.reference.monolithic import reference_controller, reference_run  # noqa: E402,F401  (moved there)
 
 
 def cosim_run(scenario, build_dir):
     """(prepared, RunResult) of the scenario on the FMPy master, recording what the comparison needs."""
-    from harness.master import simulate
-    from harness.run import DivergenceMonitor, build_system, classify
+    from harness.engine import simulate
+    from harness.runs.monitor import DivergenceMonitor, classify
 
+    from harness.runs.assembly import build_system
     prepared = build_system(scenario, build_dir)
     rec = [f"plant.theta[{j + 1}]" for j in range(prepared.n_theta)]
     rec += [f"plant.beta[{i + 1}]" for i in range(prepared.n_beta)]
@@ -147,7 +148,7 @@ def deviation_table(build_dir, names=CASES, steps_ms=STEPS_MS, durations=None, l
         base = load_scenario(name)
         dur = (durations or {}).get(name, base.duration)
         default = load_scenario(name, [f"duration={dur}"])
-        from harness.run import build_system
+        from harness.runs.assembly import build_system
 
         ref0 = reference_run(build_system(default, build_dir))
         for H_ms in steps_ms:
@@ -177,7 +178,7 @@ def _fmt(x: float) -> str:
 
 
 def write_docs(rows, md: Path, png: Path) -> None:
-    from harness.plots import figure, save
+    from harness.runs.plots import figure, save
 
     lines = []
     for r in rows:
@@ -231,7 +232,7 @@ def test_deviation_table(build_dir, tmp_path):
 def main(argv=None) -> int:  # pragma: no cover - documentation generator
     import argparse
 
-    from harness.run import ensure_fmus
+    from harness.runs.fmu_cache import ensure_fmus
 
     ap = argparse.ArgumentParser(description="co-simulation vs reference table for docs/cosim-vs-reference.md")
     ap.add_argument("--docs", action="store_true", help="write docs/cosim-vs-reference.md and .png")

@@ -6,7 +6,7 @@
   ``-m slow``);
 - what a tool cannot express is refused with UnsupportedByMaster (Gauss-Seidel, connection delays,
   multi-rate without the FMU's own hold where decimation is refused), mode C runs through the controller's
-  hold_mode;
+  output_delay;
 - our exported .ssp is read by libcosim's and Ecos's own SSP loaders (names, parameter values);
 - libcosim gets time in integer nanoseconds: a 0.01 s base step is 10_000_000 ns, not 0;
 - libcosim's decimation factors and Ecos's step-size hints do what harness/thirdparty.py says (a probe FMU
@@ -17,7 +17,7 @@ installs them). A test is skipped only when its tool cannot be loaded on this ma
 
 The comparisons with the fmpy master need FMUs that compute their InitialUnknowns in initialization mode:
 libcosim and Ecos read the outputs of FMUs still in initialization mode to initialize the others (the
-controller's first command, the motors' first torque). fmus/base.py does (a trial initialization on the
+controller's first command, the motors' first torque). fmus/fmi/ does (a trial initialization on the
 first read); the comparisons assert it first, so a regression names the cause.
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.system import System
+from harness.engine.system import System
 from tests.harness.test_scenarios import scenario_fmus  # noqa: F401  (shared session fixture)
 
 TOL = 1e-9  # rad
@@ -38,7 +38,7 @@ SHORT = 0.5  # s, default runs
 
 
 def _need(tool: str) -> None:
-    from harness.thirdparty import available
+    from harness.interop.thirdparty import available
 
     why = available(tool)
     if why is not None:
@@ -56,8 +56,8 @@ def _fmu_dir(scenario_fmus):
 
 
 def _prepared(name: str, sets: list[str]):
-    from harness.run import build_system
-    from harness.scenarios import load_scenario
+    from harness.runs.assembly import build_system
+    from harness.runs.scenarios import load_scenario
 
     return build_system(load_scenario(name, sets), _BUILD_DIR[0])
 
@@ -77,7 +77,7 @@ def _theta(prep) -> list[str]:
 
 
 def _fmpy(prep, stop=None):
-    from harness.master import simulate
+    from harness.engine import simulate
 
     sc = prep.scenario
     r = simulate(prep.system, stop or sc.duration, record=prep.record, interval=sc.record_interval)
@@ -104,7 +104,7 @@ def _initial_unknowns(prep) -> str | None:
     """None if the plant FMU returns its initial state from theta0 in initialization mode, else why not."""
     from fmpy.fmi2 import FMU2Slave
 
-    from harness.master import extract_fmu
+    from harness.engine.fmu import extract_fmu
 
     info = prep.system.instances["plant"].info
     fmu = FMU2Slave(guid=info.guid, unzipDirectory=str(extract_fmu(info)), modelIdentifier=info.model_identifier,
@@ -122,7 +122,7 @@ def _initial_unknowns(prep) -> str | None:
         fmu.freeInstance()
     if got != 0.123:
         return (f"{info.model_name} returns theta[1] = {got!r} in initialization mode for theta0[1] = 0.123 "
-                "(InitialUnknowns not computed before exitInitializationMode, fmus/base.py); libcosim and Ecos "
+                "(InitialUnknowns not computed before exitInitializationMode, fmus/fmi/); libcosim and Ecos "
                 "initialize the controller and motors from such values")
     return None
 
@@ -133,13 +133,13 @@ def init_ok(twolink):
 
 
 def _require_initial_unknowns(init_ok):
-    # The FMUs compute their InitialUnknowns in initialization mode (fmus/base.py); a regression fails here.
+    # The FMUs compute their InitialUnknowns in initialization mode (fmus/fmi/); a regression fails here.
     assert init_ok is None, init_ok
 
 
 # ------------------------------------------------------------------------------------------- time
 def test_nanoseconds_are_exact_integers():
-    from harness.thirdparty import UnsupportedByMaster, nanoseconds
+    from harness.interop.thirdparty import UnsupportedByMaster, nanoseconds
 
     assert nanoseconds(0.01) == 10_000_000
     assert nanoseconds(1e-3) == 1_000_000
@@ -198,7 +198,7 @@ def _probe_system(probe_fmu, base_step=1e-3, m_a=1, algorithm="jacobi") -> Syste
 
 def test_libcosim_gets_a_10ms_step_as_10_000_000_ns(probe_fmu):
     _need("libcosim")
-    from harness.thirdparty import simulate_with
+    from harness.interop.thirdparty import simulate_with
 
     r = simulate_with(_probe_system(probe_fmu, base_step=0.01), "libcosim", 0.05,
                       record=["a.steps", "a.last_h", "a.last_t"])
@@ -215,8 +215,8 @@ def test_decimation_by_the_tools_own_mechanism(probe_fmu, master):
     """a every 10 base steps (libcosim decimation factor from osp:StepSizeHint, Ecos step-size hint): it steps
     with h = 10 ms; b sees a's output from step 1 under Ecos and fmpy, from step 10 under libcosim."""
     _need(master)
-    from harness.master import simulate
-    from harness.thirdparty import simulate_with
+    from harness.engine import simulate
+    from harness.interop.thirdparty import simulate_with
 
     s = _probe_system(probe_fmu, m_a=10)
     rec = ["a.steps", "a.last_h", "b.y", "b.steps"]
@@ -234,9 +234,9 @@ def test_decimation_by_the_tools_own_mechanism(probe_fmu, master):
 
 
 def test_fmu_hold_needs_the_fmus_own_parameter(probe_fmu):
-    from harness.thirdparty import UnsupportedByMaster, plan
+    from harness.interop.thirdparty import UnsupportedByMaster, plan
 
-    with pytest.raises(UnsupportedByMaster, match="update_interval"):
+    with pytest.raises(UnsupportedByMaster, match="sample_interval"):
         plan(_probe_system(probe_fmu, m_a=10), "libcosim", multirate="fmu-hold")
     with pytest.raises(UnsupportedByMaster, match="container steps every embedded FMU"):
         plan(_probe_system(probe_fmu, m_a=10), "container")
@@ -245,7 +245,7 @@ def test_fmu_hold_needs_the_fmus_own_parameter(probe_fmu):
 # ------------------------------------------------------------------------------------------- refusals
 @pytest.mark.parametrize("master", ["libcosim", "ecos"])
 def test_gauss_seidel_is_refused_with_a_clear_error(twolink, master):
-    from harness.thirdparty import UnsupportedByMaster, plan
+    from harness.interop.thirdparty import UnsupportedByMaster, plan
 
     s = twolink.system.copy()
     s.algorithm = "gauss-seidel"
@@ -258,7 +258,7 @@ def test_gauss_seidel_is_refused_with_a_clear_error(twolink, master):
 
 @pytest.mark.parametrize("master", ["libcosim", "ecos", "container"])
 def test_connection_delay_is_refused(probe_fmu, master):
-    from harness.thirdparty import UnsupportedByMaster, plan
+    from harness.interop.thirdparty import UnsupportedByMaster, plan
 
     s = _probe_system(probe_fmu)
     s.set_delay(s.connections[0], 2)
@@ -266,15 +266,15 @@ def test_connection_delay_is_refused(probe_fmu, master):
         plan(s, master)
 
 
-def test_mode_c_is_the_controllers_hold_mode(twolink):
-    from harness.master import apply_update_mode
-    from harness.thirdparty import plan
+def test_mode_c_is_the_controllers_output_delay(twolink):
+    from harness.runs.update_modes import apply_update_mode
+    from harness.interop.thirdparty import plan
 
     s = twolink.system.copy()
     apply_update_mode(s, "controller", "C", 0.01)
     p = plan(s, "libcosim")
     c = p.system.instances["controller"]
-    assert c.parameters["hold_mode"] == 1.0 and c.parameters["update_interval"] == pytest.approx(0.01)
+    assert c.parameters["output_delay"] == 1.0 and c.parameters["sample_interval"] == pytest.approx(0.01)
     assert c.step_multiplier == 1 and not any(x.delay for x in p.system.connections)
     assert not p.decimated
 
@@ -282,7 +282,7 @@ def test_mode_c_is_the_controllers_hold_mode(twolink):
 # ------------------------------------------------------------------------------------------- SSP loaders
 @pytest.fixture(scope="module")
 def twolink_ssp(twolink, tmp_path_factory) -> Path:
-    from harness.ssp import export_ssp
+    from harness.interop.ssp import export_ssp
 
     return export_ssp(twolink.system, tmp_path_factory.mktemp("interop_ssp") / "system.ssp")
 
@@ -314,7 +314,7 @@ def test_ecos_ssp_loader_loads_our_ssp(twolink, twolink_ssp):
     _need("ecos")
     from ecospy import EcosSimulation
 
-    from harness.ssp import PARAMETER_SET_NAME
+    from harness.interop.ssp import PARAMETER_SET_NAME
 
     sim = EcosSimulation(step_size=1e-3, ssp_path=str(twolink_ssp))
     try:
@@ -331,7 +331,7 @@ def test_ecos_ssp_loader_loads_our_ssp(twolink, twolink_ssp):
 
 def test_simulate_with_takes_an_ssp_file(twolink_ssp, twolink):
     _need("libcosim")
-    from harness.thirdparty import simulate_with
+    from harness.interop.thirdparty import simulate_with
 
     r = simulate_with(twolink_ssp, "libcosim", 0.01, record=_theta(twolink))
     assert r.status == "ok" and r.steps == 10 and len(r.series) == 11
@@ -341,7 +341,7 @@ def test_simulate_with_takes_an_ssp_file(twolink_ssp, twolink):
 def test_twolink_libcosim_and_ecos_agree(twolink):
     _need("libcosim")
     _need("ecos")
-    from harness.thirdparty import simulate_with
+    from harness.interop.thirdparty import simulate_with
 
     sc = twolink.scenario
     a = simulate_with(twolink.system, "libcosim", sc.duration, record=twolink.record, interval=sc.record_interval)
@@ -353,7 +353,7 @@ def test_twolink_libcosim_and_ecos_agree(twolink):
 @pytest.mark.parametrize("master", ["libcosim", "ecos"])
 def test_twolink_rigid_ctc_matches_fmpy(master, twolink, twolink_fmpy, init_ok):
     _need(master)
-    from harness.thirdparty import simulate_with
+    from harness.interop.thirdparty import simulate_with
 
     sc = twolink.scenario
     r = simulate_with(twolink.system, master, sc.duration, record=twolink.record, interval=sc.record_interval)
@@ -366,20 +366,20 @@ def test_twolink_rigid_ctc_matches_fmpy(master, twolink, twolink_fmpy, init_ok):
 @pytest.mark.parametrize("master", ["libcosim", "ecos"])
 def test_ch6_100hz_mode_b_matches_fmpy(master, ch6_b, ch6_b_fmpy, init_ok):
     _need(master)
-    from harness.thirdparty import simulate_with
+    from harness.interop.thirdparty import simulate_with
 
     assert ch6_b.system.instances["controller"].step_multiplier == 10  # mode B: the controller at 100 Hz
     sc = ch6_b.scenario
     r = simulate_with(ch6_b.system, master, sc.duration, record=ch6_b.record, interval=sc.record_interval)
     assert r.status == "ok", r.message
-    assert any("update_interval = 0.01" in w for w in r.warnings)
+    assert any("sample_interval = 0.01" in w for w in r.warnings)
     _require_initial_unknowns(init_ok)
     assert _max_theta_diff(r.series, ch6_b_fmpy.series, _theta(ch6_b)) <= TOL
 
 
 def test_ch6_100hz_decimation_in_ecos_matches_fmpy(ch6_b, ch6_b_fmpy, init_ok):
     _need("ecos")
-    from harness.thirdparty import simulate_with
+    from harness.interop.thirdparty import simulate_with
 
     sc = ch6_b.scenario
     r = simulate_with(ch6_b.system, "ecos", sc.duration, record=_theta(ch6_b), interval=sc.record_interval,
@@ -391,8 +391,9 @@ def test_ch6_100hz_decimation_in_ecos_matches_fmpy(ch6_b, ch6_b_fmpy, init_ok):
 
 def test_mode_c_matches_fmpy(twolink, init_ok):
     _need("libcosim")
-    from harness.master import apply_update_mode, simulate
-    from harness.thirdparty import simulate_with
+    from harness.runs.update_modes import apply_update_mode
+    from harness.engine import simulate
+    from harness.interop.thirdparty import simulate_with
 
     s = twolink.system.copy()
     apply_update_mode(s, "controller", "C", 0.005)
@@ -400,7 +401,7 @@ def test_mode_c_matches_fmpy(twolink, init_ok):
     ref = simulate(s, 0.2, record=th, interval=0.01)
     r = simulate_with(s, "libcosim", 0.2, record=th, interval=0.01)
     assert ref.status == r.status == "ok", (ref.message, r.message)
-    assert any("hold_mode = 1" in w for w in r.warnings)
+    assert any("output_delay = 1" in w for w in r.warnings)
     _require_initial_unknowns(init_ok)
     assert _max_theta_diff(r.series, ref.series, th) <= TOL
 
@@ -408,15 +409,15 @@ def test_mode_c_matches_fmpy(twolink, init_ok):
 def test_results_files_from_a_libcosim_run(twolink, tmp_path):
     """results.csv and summary.json written by harness/results.py from a third-party RunResult."""
     _need("libcosim")
-    from harness import results
-    from harness.run import classify
-    from harness.thirdparty import simulate_with
+    from harness.runs import summary as results
+    from harness.runs.monitor import classify
+    from harness.interop.thirdparty import simulate_with
 
     sc = twolink.scenario
     r = simulate_with(twolink.system, "libcosim", 0.1, record=twolink.record, interval=sc.record_interval)
     status, message = classify(r)
     summary = results.summarize(twolink, r.series, r, status, message)
-    results.write_results_csv(r.series, tmp_path / "results.csv")
+    r.series.to_csv(tmp_path / "results.csv")
     results.write_summary(summary, tmp_path / "summary.json")
     back = results.read_summary(tmp_path / "summary.json")
     assert back["status"] == "ok" and back["steps"] == 100 and len(back["rms_tracking_error_deg"]) == 2
@@ -426,7 +427,7 @@ def test_results_files_from_a_libcosim_run(twolink, tmp_path):
 def test_libcosim_reports_an_fmu_failure_with_the_data_until_then(tmp_path):
     _need("libcosim")
     from fmus.builder import build_fmu
-    from harness.thirdparty import simulate_with
+    from harness.interop.thirdparty import simulate_with
 
     faulty = build_fmu(Path(__file__).parent / "fmu_sources" / "faulty.py", tmp_path,
                        module_name="flexarm_interop_test_faulty")
@@ -439,14 +440,14 @@ def test_libcosim_reports_an_fmu_failure_with_the_data_until_then(tmp_path):
 
 # ------------------------------------------------------------------------------------------- container
 def _run_container(fmu: Path, stop: float, interval: float, out: Path):
-    from harness.container import read_fmpy_csv
+    from harness.engine.timeseries import TimeSeries
 
     # `fmpy simulate`, FMPy's own command line, with this interpreter (the console script may be elsewhere)
     proc = subprocess.run([sys.executable, "-m", "fmpy.cli", "simulate", str(fmu), "--stop-time", str(stop),
                            "--output-interval", str(interval), "--output-file", str(out)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    return read_fmpy_csv(out)
+    return TimeSeries.from_csv(out)
 
 
 def _fmpy_cli_available() -> bool:
@@ -461,8 +462,8 @@ def _fmpy_cli_available() -> bool:
 def test_container_fmu_under_fmpy_simulate_matches_fmpy(case, twolink, twolink_fmpy, ch6_b, ch6_b_fmpy, tmp_path):
     _need("container")
     assert _fmpy_cli_available()
-    from harness.container import build_container
-    from harness.master import simulate
+    from harness.interop.container import build_container
+    from harness.engine import simulate
 
     prep, ref = (ch6_b, ch6_b_fmpy) if case.startswith("ch6") else (twolink, twolink_fmpy)
     s = prep.system
@@ -480,7 +481,7 @@ def test_container_exposes_unconnected_inputs_and_passes_fmpy_validate(twolink, 
     _need("container")
     from fmpy import read_model_description
 
-    from harness.container import build_container
+    from harness.interop.container import build_container
 
     fmu = build_container(twolink.system, tmp_path / "twolink.fmu", record=_theta(twolink))
     md = read_model_description(str(fmu))
@@ -502,8 +503,8 @@ def test_container_exposes_unconnected_inputs_and_passes_fmpy_validate(twolink, 
 def test_full_length_runs_match(name, sets, tmp_path):
     for tool in ("libcosim", "ecos", "container"):
         _need(tool)
-    from harness.container import build_container
-    from harness.thirdparty import simulate_with
+    from harness.interop.container import build_container
+    from harness.interop.thirdparty import simulate_with
 
     prep = _prepared(name, ["algorithm=jacobi"] + sets)
     problem = _initial_unknowns(prep)

@@ -10,9 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from harness.master import (Execution, Manipulator, Overrides, Recorder, SetAt, SimulationError, TimeSeries,
-                            TransferHook, apply_update_mode, simulate)
-from harness.system import ConfigError, System
+from harness.engine import (Execution, Manipulator, Overrides, Recorder, SetAt, SimulationError, TimeSeries, TransferHook, simulate)
+
+from harness.runs.update_modes import apply_update_mode
+from harness.engine.system import ConfigError, System
 
 H = 1e-3
 
@@ -420,7 +421,7 @@ def test_validation_runs_before_any_fmu_is_loaded(fmus):
 
 
 def test_master_overhead_benchmark_runs(fmus):
-    from harness.bench_master import master_overhead
+    from harness.studies.bench_master import master_overhead
 
     res = master_overhead(fmus["first_order"], n_steps=200, n_fmus=2, repeat=1)
     assert res["hand_us_per_step"] > 0 and res["master_us_per_step"] > 0

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from harness import claims
+from harness.studies import claims
 
 # shared/ sits beside the project root (on developer machines and in CI alike)
 REF = Path(__file__).resolve().parents[2].parent / "shared" / "docs" / "reference"
@@ -63,7 +63,7 @@ def test_design_claims_agree():
 
 
 def test_table3_within_half_a_percent():
-    from harness.tables import ced_tables
+    from harness.reference.tables import ced_tables
 
     t = ced_tables()
     for th in (0.0, 0.1):
@@ -80,7 +80,7 @@ def test_simulation_claims_without_runs_say_why():
 
 
 def test_quick_reproduce_writes_report(tmp_path):
-    from harness.reproduce import reproduce
+    from harness.studies.reproduce import reproduce
 
     report = reproduce(tmp_path, quick=True, jobs=2, progress=None)
     text = report.read_text()
@@ -109,7 +109,7 @@ def test_study_command_writes_key_numbers_limits_and_figure(tmp_path):
     import sys
 
     # a fresh process, as `flexarm study` is: this one may hold FMU modules of other build folders
-    code = "from harness.update_study import study; study(%r, quick=True, jobs=2, duration=2.0)" % str(tmp_path)
+    code = "from harness.studies.update_study import study; study(%r, quick=True, jobs=2, duration=2.0)" % str(tmp_path)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900,
                           cwd=Path(__file__).resolve().parents[2])
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -16,8 +16,10 @@ import pytest
 
 pytest.importorskip("fmpy")
 
-from harness.results import ADAPTIVE_KEYS, SUMMARY_KEYS, read_results, read_summary  # noqa: E402
-from harness.run import ProgressBar, _want_progress, run_scenario  # noqa: E402
+from harness.engine.timeseries import TimeSeries  # noqa: E402
+from harness.runs.summary import ADAPTIVE_KEYS, SUMMARY_KEYS, read_summary  # noqa: E402
+from harness.engine.observers import ProgressBar, want_progress  # noqa: E402
+from harness.runs.run import run_scenario
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -51,13 +53,13 @@ def test_run_writes_every_file_and_summary_key(scenario_fmus, tmp_path):
     assert len(summary["rms_tracking_error_deg"]) == 2 and len(summary["max_voltage_V"]) == 2
     assert summary["max_deflection"] == [] and summary["rtf"] > 0 and summary["wall_s"] > 0
     assert summary["max_tracking_error_deg"][0] < 0.01  # computed torque on its own model tracks
-    series = read_results(tmp_path / "results.csv")
+    series = TimeSeries.from_csv(tmp_path / "results.csv")
     assert len(series) == 101 and series.times[-1] == 1.0
     assert series.unit("plant.theta[1]") == "rad" and series.unit("controller.voltage[2]") == "V"
     assert series.unit("plant.tip_position[1]") == "m" and "motors.torque[1]" in series
     header = (tmp_path / "results.csv").read_text().splitlines()[0]
     assert header.startswith("time [s],plant.theta[1] [rad],")
-    from harness.ssp import load_ssp
+    from harness.interop.ssp import load_ssp
 
     assert set(load_ssp(tmp_path / "system.ssp").instances) == {"plant", "trajectory", "controller", "motors"}
 
@@ -84,7 +86,7 @@ def test_variants_run_one_after_the_other_and_are_compared(scenario_fmus, tmp_pa
         assert sub["variant"] == v and sub["status"] == "ok" and set(SUMMARY_KEYS) <= set(sub)
         for f in ("results.csv", "system.ssp", "tracking.png", "tip_path.png"):
             assert (tmp_path / v / f).is_file()
-        series = read_results(tmp_path / v / "results.csv")
+        series = TimeSeries.from_csv(tmp_path / v / "results.csv")
         assert np.all(series["plant.disturbance[1]"] == 1.0)  # the step load, from t = 0
     assert sub["controller"] == "CTC"
     assert (tmp_path / "comparison.png").is_file() and (tmp_path / "tip_path.png").is_file()
@@ -96,7 +98,7 @@ def test_a_late_step_load_is_applied_by_the_master(scenario_fmus, tmp_path):
     s = run_scenario("twolink-rigid-step-pd", tmp_path, quiet=True, build_dir=scenario_fmus,
                      sets=["duration=0.3", "disturbance.time=0.1", "variants=ctc"])
     assert s["variants"] == ["ctc"] and s["status"] == "ok"
-    series = read_results(tmp_path / "ctc" / "results.csv")
+    series = TimeSeries.from_csv(tmp_path / "ctc" / "results.csv")
     t, d = series.times, series["plant.disturbance[2]"]
     assert np.all(d[t < 0.1 - 1e-9] == 0.0) and np.all(d[t > 0.1 + 1e-9] == 1.0)
     assert any("SetAt" in n for n in s["notes"]["ctc"])
@@ -124,8 +126,8 @@ def test_progress_bar_only_on_a_terminal():
         def isatty(self):
             return True
 
-    assert not _want_progress(False, io.StringIO()) and not _want_progress(True, Tty())
-    assert _want_progress(False, Tty())
+    assert not want_progress(False, io.StringIO()) and not want_progress(True, Tty())
+    assert want_progress(False, Tty())
     stream = Tty()
     bar = ProgressBar(1000, "x", stream=stream, after=0.0, every=0.0)
 
@@ -149,7 +151,7 @@ def test_cli_run_and_export_ssp(scenario_fmus, tmp_path):
     assert (tmp_path / "r" / "summary.json").is_file()
     proc = cli("export-ssp", "t3776-case2", "--out", tmp_path / "x" / "case2.ssp", "--build-dir", scenario_fmus)
     assert proc.returncode == 0, proc.stderr
-    from harness.ssp import load_ssp
+    from harness.interop.ssp import load_ssp
 
     system = load_ssp(tmp_path / "x" / "case2.ssp")
     assert system.base_step == 1e-4 and system.stop_time == 10.0 and len(system.instances) == 4
@@ -158,7 +160,7 @@ def test_cli_run_and_export_ssp(scenario_fmus, tmp_path):
 
 
 def test_cli_list_shows_the_scenarios():
-    from harness.commands import list_scenarios_lines
+    from harness.runs.scenarios import list_scenarios_lines
 
     lines = "\n".join(list_scenarios_lines())
     for name in ("twolink-rigid-ctc", "t3776-case2", "ch6-6link-100hz-over"):
@@ -170,7 +172,7 @@ def test_cli_list_shows_the_scenarios():
 
 # ----------------------------------------------------------------------------------------- sweep
 def test_sweep_runs_in_parallel_and_writes_one_table_and_plot(scenario_fmus, tmp_path):
-    from harness.sweep import sweep
+    from harness.runs.sweep import sweep
 
     rows = sweep("twolink-rigid-ctc", "controller.Kp", "[100, 50],[289, 121],[1e9, 1e9]", 2, tmp_path / "p",
                  build_dir=scenario_fmus, sets=["duration=0.2"])
@@ -258,7 +260,7 @@ def test_workers_drop_fmu_resource_folders_from_the_path(tmp_path, monkeypatch):
     import importlib
     import sys
 
-    from harness.workers import drop_fmu_resource_paths
+    from harness.runs.workers import drop_fmu_resource_paths
 
     (tmp_path / "modelDescription.xml").write_text("<fmiModelDescription/>")
     res = tmp_path / "resources"

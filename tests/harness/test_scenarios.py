@@ -17,15 +17,14 @@ from pathlib import Path
 
 import pytest
 
-from harness.scenarios import (INSTANCES, SEED_SCENARIOS, Scenario, ScenarioError, dumps_toml, list_scenarios,
-                               load_scenario, parse_set, parse_value, scenario_path)
+from harness.runs.scenarios import (INSTANCES, SEED_SCENARIOS, Scenario, ScenarioError, dumps_toml, list_scenarios, load_scenario, parse_set, parse_value, scenario_path)
 
 ROOT = Path(__file__).resolve().parents[2]
 
 _BUILD = """
 import json, sys
 from concurrent.futures import ThreadPoolExecutor
-from harness.run import ensure_fmus
+from harness.runs.fmu_cache import ensure_fmus
 out, todo = sys.argv[1], json.loads(sys.argv[2])
 with ThreadPoolExecutor(2) as pool:
     list(pool.map(lambda item: ensure_fmus(item[0], item[1], out), todo.items()))
@@ -100,7 +99,7 @@ def test_key_settings_follow_the_references():
 
 
 def test_every_scenario_builds_a_valid_system(scenario_fmus):
-    from harness.run import build_system
+    from harness.runs.assembly import build_system
 
     for name in list_scenarios():
         for part in load_scenario(name).resolved_variants():
@@ -122,7 +121,7 @@ def test_every_scenario_builds_a_valid_system(scenario_fmus):
 
 
 def test_overrides_reach_the_fmu_parameters(scenario_fmus):
-    from harness.run import build_system
+    from harness.runs.assembly import build_system
 
     p = build_system(load_scenario("t3776-case2-227kg"), scenario_fmus)
     assert p.value("plant", "payload_mass") == 227.0 and p.value("controller", "assumed_payload_mass") == 68.0
@@ -144,8 +143,8 @@ def test_overrides_reach_the_fmu_parameters(scenario_fmus):
 
 
 def test_ssp_export_of_a_scenario_reads_back(scenario_fmus, tmp_path):
-    from harness.run import build_system
-    from harness.ssp import export_ssp, load_ssp
+    from harness.runs.assembly import build_system
+    from harness.interop.ssp import export_ssp, load_ssp
 
     p = build_system(load_scenario("ch6-6link-100hz-zero"), scenario_fmus)
     back = load_ssp(export_ssp(p.system, tmp_path / "s.ssp"))
@@ -156,8 +155,8 @@ def test_ssp_export_of_a_scenario_reads_back(scenario_fmus, tmp_path):
 
 
 def test_bad_parameter_names_are_named(scenario_fmus):
-    from harness.run import build_system
-    from harness.system import ConfigError
+    from harness.runs.assembly import build_system
+    from harness.engine.system import ConfigError
 
     for sets, text in ((["controller.Kpp=1"], "'Kpp'"), (["controller.Kp=[1, 2, 3]"], "2 elements"),
                        (["plant.theta=1"], "output"), (["motors.voltage_limit=[1, 2]"], "6 elements")):

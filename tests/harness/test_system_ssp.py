@@ -6,9 +6,11 @@ import zipfile
 import numpy as np
 import pytest
 
-from harness.master import apply_update_mode, simulate
-from harness.ssp import ANNOTATION_TYPE, export_ssp, load_ssp, validate_ssd
-from harness.system import ConfigError, System, SystemError_
+from harness.runs.update_modes import apply_update_mode
+
+from harness.engine import simulate
+from harness.interop.ssp import ANNOTATION_TYPE, export_ssp, load_ssp, validate_ssd
+from harness.engine.system import ConfigError, System, SystemError_
 
 H = 1e-3
 

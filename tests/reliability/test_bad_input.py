@@ -21,7 +21,7 @@ pytest.importorskip("fmpy")
 
 from plant.description import load_description  # noqa: E402
 from plant.errors import DescriptionError  # noqa: E402
-from harness.system import ConfigError, System  # noqa: E402
+from harness.engine.system import ConfigError, System  # noqa: E402
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
 from tests.reliability.common import assert_one_line, cli_child, cli_inproc  # noqa: E402
 
@@ -199,7 +199,7 @@ def _zip(path: Path, members: dict[str, str]) -> Path:
 
 
 def test_ssp_without_ssd_and_with_malformed_xml(tmp_path):
-    from harness.ssp import load_ssp
+    from harness.interop.ssp import load_ssp
 
     empty = _zip(tmp_path / "empty.ssp", {"readme.txt": "x"})
     with pytest.raises(ConfigError, match=r"empty\.ssp: no SystemStructure\.ssd"):
@@ -213,7 +213,7 @@ def test_ssp_without_ssd_and_with_malformed_xml(tmp_path):
 
 
 def test_ssp_that_is_not_a_zip(tmp_path):
-    from harness.ssp import load_ssp
+    from harness.interop.ssp import load_ssp
 
     junk = tmp_path / "junk.ssp"
     junk.write_bytes(b"PK\x03\x04 truncated")
@@ -222,7 +222,7 @@ def test_ssp_that_is_not_a_zip(tmp_path):
 
 
 def test_ssp_that_does_not_exist(tmp_path):
-    from harness.ssp import load_ssp
+    from harness.interop.ssp import load_ssp
 
     with pytest.raises(OSError, match="none.ssp"):  # OSError: a user error of the CLI (one line, exit 2)
         load_ssp(tmp_path / "none.ssp")
@@ -271,7 +271,7 @@ def test_truncated_fmu_in_the_build_folder_is_rebuilt(scenario_fmus, tmp_path):
 
 def test_fmu_for_another_platform_api_error(scenario_fmus, tmp_path):
     """Through the API the foreign FMU is refused before it runs: simulate() raises, nothing is left open."""
-    from harness.master import simulate
+    from harness.engine import simulate
 
     f = _other_platform(scenario_fmus / "TwoLinkRigidTrajectory.fmu", tmp_path / "win.fmu")
     s = System("s", base_step=1e-3)

@@ -21,10 +21,11 @@ import pytest
 
 pytest.importorskip("fmpy")
 
-from harness.faults import FaultAt  # noqa: E402
-from harness.master import Interrupted, StopRequest, TransferHook, simulate, stop_on_sigint  # noqa: E402
-from harness.run import RunInterrupted, build_system, run_one  # noqa: E402
-from harness.scenarios import load_scenario  # noqa: E402
+from harness.engine.faults import FaultAt  # noqa: E402
+from harness.engine import Interrupted, StopRequest, TransferHook, simulate, stop_on_sigint  # noqa: E402
+from harness.runs.run import RunInterrupted, run_one  # noqa: E402
+from harness.runs.assembly import build_system
+from harness.runs.scenarios import load_scenario  # noqa: E402
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
 from tests.reliability.common import ROOT, cli_inproc  # noqa: E402
 
@@ -135,7 +136,7 @@ def test_interrupt_in_the_loop_writes_summary_and_rows(scenario_fmus, tmp_path, 
 def test_interrupt_stops_run_scenario_after_writing(scenario_fmus, tmp_path, clean_rows, monkeypatch):
     """``run_scenario`` (what sweeps and reproduce loop over) writes the files, then raises RunInterrupted,
     a KeyboardInterrupt, so such a loop stops as on any Ctrl-C; the CLI prints one line, exit 130."""
-    import harness.run as run_module
+    import harness.runs.run as run_module
 
     def build_with_fault(scenario, build_dir=None, *, log=None, _build=run_module.build_system):
         p = _build(scenario, build_dir, log=log)

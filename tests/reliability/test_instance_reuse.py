@@ -11,11 +11,12 @@ import pytest
 
 pytest.importorskip("fmpy")
 
-from harness.faults import FaultAt  # noqa: E402
-from harness.master import simulate  # noqa: E402
-from harness.pool import InstancePool, reuse_enabled  # noqa: E402
-from harness.run import build_system, run_one, run_scenario  # noqa: E402
-from harness.scenarios import load_scenario  # noqa: E402
+from harness.engine.faults import FaultAt  # noqa: E402
+from harness.engine import simulate  # noqa: E402
+from harness.engine.pool import InstancePool, reuse_enabled  # noqa: E402
+from harness.runs.assembly import build_system  # noqa: E402
+from harness.runs.run import run_one, run_scenario
+from harness.runs.scenarios import load_scenario  # noqa: E402
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
 from tests.reliability.common import rss_kib  # noqa: E402
 
@@ -55,7 +56,7 @@ def test_a_reused_instance_gives_the_bytes_of_a_fresh_one(scenario_fmus, tmp_pat
 
 def test_run_scenario_reuses_the_process_pool_and_the_variable_turns_it_off(scenario_fmus, tmp_path,
                                                                            monkeypatch):
-    from harness import pool as pool_module
+    from harness.engine import pool as pool_module
 
     own = InstancePool()
     monkeypatch.setattr(pool_module, "_SHARED", own)
@@ -109,7 +110,7 @@ def test_a_reset_that_fails_falls_back_to_a_fresh_instance(scenario_fmus, tmp_pa
 
 
 def _nan_torque_after(t0):
-    from harness.master import TransferHook
+    from harness.engine import TransferHook
 
     return TransferHook(lambda c, k, t, v: float("nan") if t >= t0 else v, ["plant.torque[1]"])
 
@@ -133,7 +134,7 @@ def test_messages_of_a_reused_instance_reach_the_run_using_it(scenario_fmus):
 
 def test_two_executions_alive_at_once_keep_their_own_messages(scenario_fmus):
     """Without a pool as well: instances of an execution set up before another keep logging to their own."""
-    from harness.master import Execution
+    from harness.engine import Execution
 
     p = build_system(load_scenario("twolink-rigid-ctc", ["duration=0.2"]), scenario_fmus)
     a, b = Execution(p.system), Execution(p.system)
@@ -160,7 +161,7 @@ def test_pool_bounds_and_arguments():
     class Channel:
         sink = "log"
 
-    from harness.pool import PooledInstance
+    from harness.engine.pool import PooledInstance
 
     pool = InstancePool(max_idle=2)
     items = [PooledInstance(Fake(), Channel()) for _ in range(3)]

@@ -6,7 +6,7 @@ docs/reliability.md, section Memory.
 
 What grew before (the bound was 64 KiB per cycle, measured 8-39): pythonfmu 0.7.0's fmi2Instantiate runs
 the slave module's source a second time and never releases the MRO lists it builds, so every instantiation
-kept one copy of the slave class alive (functions, code objects), and added one sys.path entry. fmus/base.py
+kept one copy of the slave class alive (functions, code objects), and added one sys.path entry. fmus/fmi/
 now hands back the existing class for that second run and drops the repeated sys.path entry; what remains
 is the wrapper's lists and class reprs (37-49 blocks, ~3 KiB per cycle). The tests check the mechanism (no
 class copies, no sys.path growth, the module dict's reference count does not fall) and the growth itself:

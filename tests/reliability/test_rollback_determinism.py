@@ -10,9 +10,9 @@ import pytest
 
 pytest.importorskip("fmpy")
 
-from harness.master import Execution  # noqa: E402
-from harness.run import build_system  # noqa: E402
-from harness.scenarios import load_scenario  # noqa: E402
+from harness.engine import Execution  # noqa: E402
+from harness.runs.assembly import build_system  # noqa: E402
+from harness.runs.scenarios import load_scenario  # noqa: E402
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
 
 
@@ -70,7 +70,7 @@ def test_rollback_is_bitwise_after_any_number_of_steps(scenario_fmus, scenario, 
 
 
 def test_same_scenario_twice_is_bitwise_identical(scenario_fmus, tmp_path):
-    from harness.run import run_scenario
+    from harness.runs.run import run_scenario
 
     for name, sets in (("twolink-rigid-ctc", ["duration=1"]), ("ch6-6link-adaptive-zero", ["duration=0.02"])):
         a = run_scenario(name, tmp_path / name / "a", quiet=True, build_dir=scenario_fmus, sets=sets, plots=False)
@@ -83,7 +83,7 @@ def test_same_scenario_twice_is_bitwise_identical(scenario_fmus, tmp_path):
 def test_sweep_with_two_jobs_equals_the_serial_sweep(scenario_fmus, tmp_path):
     import csv
 
-    from harness.sweep import sweep
+    from harness.runs.sweep import sweep
 
     values = ["0.001", "0.002", "0.005"]
     for jobs in (1, 2):

@@ -1,6 +1,6 @@
 """Harness test FMU: a first-order system whose step raises once t >= t_fail (fmus.base turns the
 exception into a logged error and fmi2Discard)."""
-from fmus.base import FlexarmSlave
+from fmus.fmi import FlexarmSlave
 
 
 class Faulty(FlexarmSlave):

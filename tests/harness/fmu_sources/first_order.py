@@ -4,7 +4,7 @@ One multiply-add per step, so a test can redo the arithmetic by hand and compare
 reports how it was stepped: ``steps`` (doStep calls), ``t_start`` and ``h_last`` (arguments of the
 last doStep).
 """
-from fmus.base import FlexarmSlave
+from fmus.fmi import FlexarmSlave
 
 
 class FirstOrder(FlexarmSlave):

@@ -1,5 +1,5 @@
 """Harness test FMU: y = k*u, direct feedthrough (ModelStructure: y depends on u)."""
-from fmus.base import FlexarmSlave
+from fmus.fmi import FlexarmSlave
 
 
 class Gain(FlexarmSlave):

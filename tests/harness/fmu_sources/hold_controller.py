@@ -6,7 +6,7 @@ every step); then y = -gain*u - kz*z, held until the next step (no direct feedth
 flexarm controller FMUs, its initial output (initial="calculated") is the command the first sample
 would give, computed at initialization from the inputs it has then.
 """
-from fmus.base import FlexarmSlave
+from fmus.fmi import FlexarmSlave
 
 
 class HoldController(FlexarmSlave):

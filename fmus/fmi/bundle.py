@@ -1,0 +1,132 @@
+"""What a flexarm FMU carries and how it finds it (docs/pythonfmu-quirks.md Q9): the build manifest in
+resources/ (:data:`CONFIG_FILE`, :func:`package_manifest`), and the checks that the slave module and the
+bundled packages (plant/, controllers/, fmus/) resolve to this FMU's copies in a process that may hold others."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from pythonfmu.enums import Fmi2Status
+
+if TYPE_CHECKING:
+    from .slave import FlexarmSlave
+
+__all__ = ["CONFIG_FILE", "read_config", "package_manifest", "use_bundled_packages", "check_origins"]
+
+CONFIG_FILE = "flexarm_fmu.json"
+"""Build manifest the builder writes into resources/: model and module name, start values, bundle hashes."""
+
+
+def read_config(resources: str | None) -> dict:
+    if resources is None:
+        return {}
+    path = Path(resources) / CONFIG_FILE
+    if not path.is_file():
+        return {}
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def package_manifest(root: Path) -> dict[str, str]:
+    """sha256 of every file below a package folder, keyed by its relative POSIX path."""
+    root = Path(root)
+    out = {}
+    for f in sorted(root.rglob("*")):
+        if f.is_file() and "__pycache__" not in f.parts and f.suffix != ".pyc":
+            out[f.relative_to(root).as_posix()] = hashlib.sha256(f.read_bytes()).hexdigest()
+    return out
+
+
+SEEN_SOURCES: dict[tuple[str, str], dict[str, str | None]] = {}
+"""(top-level module, folder it was loaded from) -> sha256 per file, as first seen in this process."""
+
+
+def extend_package_path(module, folder: str) -> None:
+    """Append ``folder`` to a package's ``__path__`` (last: the copy already imported keeps precedence)."""
+    path = getattr(module, "__path__", None)
+    if path is None or not os.path.isdir(folder):
+        return
+    real = os.path.realpath(folder)
+    if all(os.path.realpath(p) != real for p in list(path)):
+        try:
+            path.append(folder)
+        except AttributeError:  # pragma: no cover - a namespace package's _NamespacePath
+            pass
+
+
+def use_bundled_packages(slave_file: str) -> None:
+    """Make the packages bundled beside a slave script (the FMU's resources/) findable for submodules
+    of packages of the same name that this process imported from elsewhere (Q9).
+
+    Call it at the top of a slave script, before importing plant/ or controllers/: the process may hold
+    ``controllers`` from another FMU's extraction that fmpy.simulate_fmu has deleted since, and a module
+    that FMU never imported (``controllers.ced_controller``) would then not be found. Idempotent.
+    """
+    folder = os.path.dirname(os.path.realpath(slave_file))
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return
+    for name in names:
+        module = sys.modules.get(name)
+        if module is not None and os.path.isfile(os.path.join(folder, name, "__init__.py")):
+            extend_package_path(module, os.path.join(folder, name))
+
+
+def is_inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:
+    try:
+        Path(os.path.realpath(path)).relative_to(os.path.realpath(folder))
+        return True
+    except ValueError:
+        return False
+
+
+
+def check_origins(self: "FlexarmSlave") -> None:
+    """Q9: the slave module and every bundled package resolve by name, once per process.
+
+    Fails (instantiation error) when the slave module in ``sys.modules`` was loaded from
+    elsewhere with other source (a module name collision); warns when a bundled package was
+    loaded from elsewhere and differs from the bundled copy. Identical copies are fine: the
+    same FMU extracted twice (fmpy.simulate_fmu extracts afresh each call) shares one module.
+
+    A bundled package already imported from elsewhere also gets this FMU's copy appended to its
+    ``__path__``: its submodules not imported yet are then found even when the folder it was
+    first imported from is gone (fmpy.simulate_fmu deletes its extraction after the run, and a
+    later FMU may need a module of the package that the first one never imported).
+    """
+    module = type(self).__module__
+    checks = [(module, {f"{module}.py": self._config.get("module_sha256")}, True)]
+    checks += [(pkg, files, False) for pkg, files in self._config.get("packages", {}).items()]
+    for name, files, is_slave in checks:
+        origin = getattr(sys.modules.get(name), "__file__", None)
+        if origin is None or not self.resources:
+            continue
+        folder = os.path.realpath(Path(origin).parent)
+        key = (name, folder)
+        if not is_slave:
+            extend_package_path(sys.modules[name], os.path.join(self.resources, name))
+        if is_inside(origin, self.resources):
+            seen = SEEN_SOURCES.setdefault(key, {})
+            for rel, digest in files.items():  # what was loaded is what was bundled
+                seen.setdefault(rel, digest)
+            continue
+        seen = SEEN_SOURCES.setdefault(key, {})
+        for rel in files:  # per file: FMUs may bundle different files of one package
+            if rel not in seen:
+                f = Path(folder) / rel
+                seen[rel] = hashlib.sha256(f.read_bytes()).hexdigest() if f.is_file() else None
+        differing = [rel for rel, digest in files.items() if SEEN_SOURCES[key].get(rel) != digest]
+        if not differing:
+            continue
+        if is_slave:
+            raise ImportError(
+                f"module name collision (pythonfmu issue #228): module '{name}' is already loaded "
+                f"from {origin} with other source, so this FMU's own copy in {self.resources} would "
+                "be ignored; rebuild one of the FMUs with a unique module name")
+        self.log(f"package '{name}' was already imported in this process from {folder}, and "
+                 f"{', '.join(differing[:5])}{' ...' if len(differing) > 5 else ''} differ(s) from the "
+                 "copy bundled in this FMU; the already imported copy is used", Fmi2Status.warning)

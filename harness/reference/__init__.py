@@ -1,0 +1,16 @@
+"""harness.reference: the oracle. The only harness code that imports plant/ and controllers/: the same
+equations the FMUs integrate, computed in one process, to judge the co-simulation against (design §2, §5).
+
+- ``monolithic``: a scenario's plant, motors (folded in, eq 3.59), trajectory and controller integrated
+  fixed-step in one process, sampled as update mode A, B or C or continuously (``reference_run`` builds it
+  from a prepared run with the controller the controller FMU builds, controllers.constructors);
+- ``tables``: the design tables of both sources recomputed (CED gains, Ch. 5 gains and P blocks, Table 4.1);
+- ``kernels``: the forward-dynamics kernel timings of ``flexarm bench``.
+
+Room is left for a continuous (scipy, adaptive implicit) reference module beside ``monolithic``.
+
+May import: plant/, controllers/, harness.engine (the vocabulary: steps_of, UpdateMode) and
+``fmus.catalog`` (the codes of the plant FMU's enumerated parameters). Not harness.runs (its sibling: a
+prepared run is passed in, not imported) nor anything above. The import-linter contracts in pyproject.toml
+check this.
+"""

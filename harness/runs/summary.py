@@ -1,0 +1,168 @@
+"""A run's ``summary.json`` (its metrics) and how it is made from the recorded time series (the run's
+``results.csv`` is :class:`harness.engine.timeseries.TimeSeries` on disk).
+
+``summary.json`` (design §3.6), a JSON object; lists are per joint / vibratory coordinate / motor, and
+a value that is not finite is written as null:
+
+* ``scenario``, ``variant`` (null without variants), ``status`` (``ok`` | ``diverged`` | ``interrupted`` | ``error``),
+  ``message``, ``t_end`` (s, where the run stopped), ``steps``, ``wall_s``, ``rtf`` (simulated s per wall s);
+* ``rms_tracking_error_deg``, ``max_tracking_error_deg``: theta - theta_ref over the recorded samples (deg
+  for revolute joints; prismatic ones would be in m);
+* ``max_deflection``: max |beta_i| (m or rad, ``deflection_units``), ``max_voltage_V`` per motor (the
+  controller's armature voltages), ``max_torque`` (the generalized torque u the controller asks for);
+* adaptive controllers (Adaptive, NonAdaptive): ``estimation_stop_time_s`` and ``trace_R_at_stop`` (null
+  while estimating), ``final_trace_R``, ``final_estimate`` (a = [m, m r, I_p], eq 6.14), ``true_payload`` (a of
+  the plant's payload), ``final_estimate_error`` (final - true) and its norm;
+* two-link arms: ``max_tip_line_deviation_m`` (distance of the tool point from the task line y = 0.268 x + 0.5);
+* settings: ``robot``, ``controller``, ``base_step``, ``duration``, ``update_mode``, ``update_interval``,
+  ``algorithm``, ``record_interval``, ``sets`` (the --set overrides), ``source``, ``description``; and ``notes``,
+  ``warnings`` (the system's validation warnings), ``files``.
+
+With variants the top-level summary has the same keys, each a mapping variant -> value (``status`` is the
+worst of them, ``t_end`` the smallest, ``wall_s`` the sum), plus ``variants`` (their names).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from fmus.catalog import payload_parameters, task_line
+from harness.engine.timeseries import TimeSeries
+
+__all__ = ["summarize", "write_summary", "read_summary", "combine", "true_payload", "SUMMARY_KEYS", "ADAPTIVE_KEYS"]
+
+SUMMARY_KEYS = ("scenario", "status", "message", "t_end", "wall_s", "rtf", "rms_tracking_error_deg",
+                "max_tracking_error_deg", "max_deflection", "max_voltage_V")
+"""Keys every summary.json has (design §3.6)."""
+ADAPTIVE_KEYS = ("estimation_stop_time_s", "trace_R_at_stop", "final_estimate", "final_estimate_error")
+"""Keys a summary of an adaptive (or non-adaptive Ch. 6) controller adds."""
+
+_STATUS_ORDER = {"ok": 0, "diverged": 1, "interrupted": 2, "error": 3}
+
+
+# ------------------------------------------------------------------------------------------------ JSON
+def _clean(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return x if math.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def write_summary(summary: Mapping[str, Any], path: str | os.PathLike) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(_clean(dict(summary)), indent=1, allow_nan=False) + "\n", encoding="utf-8")
+    return path
+
+
+def read_summary(path: str | os.PathLike) -> dict[str, Any]:
+    return json.loads(Path(path).read_text(encoding="utf-8"))
+
+
+# ------------------------------------------------------------------------------------------------ metrics
+def true_payload(prepared) -> np.ndarray:
+    """a = [m, m r, I_p] (eq 6.14) of the plant's payload parameters in the run (fmus.catalog)."""
+    return payload_parameters(prepared.value("plant", "payload_mass"), prepared.vector("plant", "payload_com"),
+                              prepared.vector("plant", "payload_inertia"))
+
+
+def _stopped(x: float) -> float | None:
+    return None if (x is None or not math.isfinite(x) or x < 0) else float(x)
+
+
+def summarize(prepared, series, result, status: str, message: str) -> dict[str, Any]:
+    """The summary of one run (see the module docstring)."""
+    sc = prepared.scenario
+    s = series if series is not None else TimeSeries([], [], np.zeros((0, 0)))
+    nt, nb = prepared.n_theta, prepared.n_beta
+    out: dict[str, Any] = {
+        "scenario": sc.name, "variant": sc.variant, "status": status, "message": message,
+        "t_end": result.t_end, "steps": result.steps, "wall_s": result.wall_s, "rtf": result.rtf,
+    }
+    theta_names = [f"plant.theta[{j + 1}]" for j in range(nt)]
+    ref_names = [f"trajectory.theta_ref[{j + 1}]" for j in range(nt)]
+    n = len(s)
+    scale = np.array([180.0 / math.pi if u == "rad" else 1.0 for u in prepared.theta_units])
+    if n and all(r in s for r in ref_names):
+        err = (s.matrix(theta_names) - s.matrix(ref_names)) * scale
+        out["rms_tracking_error_deg"] = np.sqrt(np.mean(err ** 2, axis=0))
+        out["max_tracking_error_deg"] = np.max(np.abs(err), axis=0)
+        out["final_tracking_error_deg"] = err[-1]
+    else:
+        out["rms_tracking_error_deg"] = out["max_tracking_error_deg"] = out["final_tracking_error_deg"] = None
+    beta_names = [f"plant.beta[{i + 1}]" for i in range(nb)]
+    out["max_deflection"] = np.max(np.abs(s.matrix(beta_names)), axis=0) if n and nb else []
+    out["deflection_units"] = list(prepared.beta_units)
+    v_names = [f"controller.voltage[{j + 1}]" for j in range(nt)]
+    out["max_voltage_V"] = (np.max(np.abs(s.matrix(v_names)), axis=0)
+                            if n and prepared.has_motors and all(v in s for v in v_names) else [])
+    u_names = [f"controller.torque[{j + 1}]" for j in range(nt)]
+    out["max_torque"] = np.max(np.abs(s.matrix(u_names)), axis=0) if n and all(u in s for u in u_names) else None
+    if prepared.adaptive:
+        a_names = [f"controller.payload_estimate[{k}]" for k in range(1, 11)]
+        true = true_payload(prepared)
+        if n and all(a in s for a in a_names):
+            final = s.matrix(a_names)[-1]
+            out["estimation_stop_time_s"] = _stopped(float(s["controller.estimation_stop_time"][-1]))
+            out["trace_R_at_stop"] = _stopped(float(s["controller.trace_R_at_stop"][-1]))
+            out["final_trace_R"] = float(s["controller.trace_R"][-1])
+            out["final_estimate"] = final
+            out["final_estimate_error"] = final - true
+            out["final_estimate_error_norm"] = float(np.linalg.norm(final - true))
+        else:
+            for k in ADAPTIVE_KEYS + ("final_trace_R", "final_estimate_error_norm"):
+                out[k] = None
+        out["true_payload"] = true
+    if sc.robot.startswith("twolink") and n and "plant.tip_position[1]" in s:
+        task = task_line(sc.robot)
+        d = task.distance(s["plant.tip_position[1]"], s["plant.tip_position[2]"])
+        out["max_tip_line_deviation_m"] = float(np.max(np.abs(d)))
+    out.update({
+        "robot": sc.robot, "controller": sc.controller, "base_step": sc.base_step, "duration": sc.duration,
+        "record_interval": sc.record_interval, "update_mode": sc.update_mode,
+        "update_interval": sc.update_interval, "algorithm": sc.algorithm, "sets": list(sc.sets),
+        "source": sc.source, "description": sc.description,
+        "notes": list(prepared.notes), "warnings": list(result.warnings or prepared.warnings),
+    })
+    return _clean(out)
+
+
+def combine(scenario, summaries: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The top-level summary of a scenario with variants: every key as variant -> value."""
+    names = list(summaries)
+    keys: list[str] = []
+    for s in summaries.values():
+        keys += [k for k in s if k not in keys]
+    out: dict[str, Any] = {"scenario": scenario.name, "variants": names}
+    worst = max((s["status"] for s in summaries.values()), key=lambda x: _STATUS_ORDER.get(x, 4))
+    out["status"] = worst
+    msgs = [f"{n}: {s['message']}" for n, s in summaries.items()]
+    out["message"] = "ok" if worst == "ok" else "; ".join(m for m in msgs if not m.endswith(": ok"))
+    ends = [s["t_end"] for s in summaries.values() if s.get("t_end") is not None]
+    out["t_end"] = min(ends) if ends else None
+    out["wall_s"] = float(sum(s.get("wall_s") or 0.0 for s in summaries.values()))
+    simulated = sum((s.get("t_end") or 0.0) for s in summaries.values())
+    out["rtf"] = simulated / out["wall_s"] if out["wall_s"] > 0 else None
+    for k in keys:
+        if k in out or k in ("scenario", "variant", "files"):
+            continue
+        out[k] = {n: s.get(k) for n, s in summaries.items()}
+    out["per_variant"] = {n: s.get("status") for n, s in summaries.items()}
+    return _clean(out)

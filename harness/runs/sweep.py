@@ -1,0 +1,275 @@
+"""Parameter sweeps (``flexarm sweep``): one scenario run per value, in parallel processes.
+
+``sweep(scenario, param, values, jobs, out_dir)`` applies ``--set param=value`` for each value (so
+``param`` is any override key: ``update_interval``, ``controller.Kp``, ``plant.payload_mass``...), checks
+every point and builds the FMUs once in the calling process, then runs the points in a
+``concurrent.futures.ProcessPoolExecutor`` (spawn start method: each worker is a fresh Python, so FMU
+module names never clash), ``jobs`` at a time. Each run is deterministic (fixed steps, no randomness) and
+the rows keep the order of ``values`` whatever order the processes finish in, so the table does not depend
+on ``jobs``.
+
+Outputs in ``out_dir``: ``sweep.csv`` (one row per value, and per variant for scenarios with variants:
+the value, status, t_end, wall_s, rtf and the summary metrics flattened per joint/coordinate/motor),
+``sweep.png`` (max tracking error per joint against the value; diverged points marked) and, per value,
+``points/<NN>_<param>=<value>/`` with that run's summary.json and results.csv.
+
+``executor="dask"`` with ``scheduler="ADDRESS"`` (``tcp://host:port``) sends the points to an existing Dask
+distributed cluster instead (optional extra ``dask``: ``pip install "dask[distributed]"``): the FMUs are still
+built once here, each point is one ``client.submit`` of the same task a local process runs (so the workers
+must see the same ``out_dir`` and ``build_dir``, e.g. a shared file system, and have flexarm installed),
+and the rows keep the order of ``values``; the table is the one a local run gives (apart from wall_s/rtf).
+"""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import re
+from pathlib import Path
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+
+from .assembly import build_system
+from .plots import figure, save
+from .run import run_scenario
+from .scenarios import Scenario, ScenarioError, load_scenario, parse_value
+from .workers import process_pool
+
+__all__ = ["sweep", "split_values", "SweepPoint", "EXECUTORS"]
+
+EXECUTORS = ("local", "dask")
+
+
+def split_values(text: str) -> list[str]:
+    """``"1,2,[3, 4]"`` -> ["1", "2", "[3, 4]"]: commas inside brackets or quotes do not split."""
+    out, cur, depth, quote = [], "", 0, None
+    for ch in text:
+        if quote:
+            cur += ch
+            if ch == quote:
+                quote = None
+            continue
+        if ch in "\"'":
+            quote = ch
+        elif ch == "[":
+            depth += 1
+        elif ch == "]":
+            depth -= 1
+        if ch == "," and depth == 0:
+            out.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    out.append(cur.strip())
+    if any(not v for v in out):
+        raise ScenarioError(f"--values {text!r}: empty value in the list")
+    return out
+
+
+class SweepPoint:
+    def __init__(self, index: int, text: str, value: Any, folder: str):
+        self.index, self.text, self.value, self.folder = index, text, value, folder
+
+
+def _folder_name(index: int, param: str, text: str) -> str:
+    safe = re.sub(r"[^A-Za-z0-9._=+-]+", "_", f"{param}={text}").strip("_")
+    return f"{index:02d}_{safe}"[:80]
+
+
+def _run_point(args) -> dict:
+    scenario_ref, sets, out_dir, build_dir = args
+    try:
+        return run_scenario(scenario_ref, out_dir, quiet=True, build_dir=build_dir, sets=sets, write_ssp=False,
+                            plots=False)
+    except Exception as exc:  # a point that cannot run is a row with status error, not a lost sweep
+        return {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
+
+
+def _flatten(summary: dict, prefix: str = "") -> dict[str, Any]:
+    keep = ("status", "t_end", "wall_s", "rtf", "rms_tracking_error_deg", "max_tracking_error_deg",
+            "max_deflection", "max_voltage_V", "max_torque", "estimation_stop_time_s", "trace_R_at_stop",
+            "final_trace_R", "final_estimate_error_norm", "max_tip_line_deviation_m", "message")
+    row: dict[str, Any] = {}
+    for k in keep:
+        if k not in summary:
+            continue
+        v = summary[k]
+        if isinstance(v, list):
+            for i, x in enumerate(v):
+                row[f"{k}[{i + 1}]"] = x
+        else:
+            row[k] = v
+    return row
+
+
+def sweep(scenario: Scenario | str | os.PathLike, param: str, values: Sequence[str] | str, jobs: int | None = None,
+          out_dir: str | os.PathLike = "sweep", *, build_dir: str | os.PathLike | None = None,
+          sets: Iterable[str] = (), progress: Callable[[str, dict], None] | None = None,
+          executor: str = "local", scheduler: str | None = None) -> list[dict[str, Any]]:
+    """Run ``scenario`` once per value of ``param``; write sweep.csv and sweep.png; return the rows.
+
+    ``values``: strings as on the command line (each parsed as a --set value) or one comma-separated
+    string. ``sets``: further overrides applied to every point. ``progress(value_text, summary)`` is
+    called in the parent as each point finishes (in value order). ``executor``: ``"local"`` (processes
+    here, ``jobs`` at a time) or ``"dask"`` (the cluster at ``scheduler``; ``jobs`` is ignored)."""
+    if executor not in EXECUTORS:
+        raise ScenarioError(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if executor == "dask":
+        if not scheduler:
+            raise ScenarioError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ScenarioError('--executor dask needs the optional extra: pip install "dask[distributed]"') from None
+    elif scheduler:
+        raise ScenarioError("--scheduler is only used with --executor dask")
+
+    base = load_scenario(scenario, sets)
+    texts = split_values(values) if isinstance(values, str) else [str(v) for v in values]
+    if not texts:
+        raise ScenarioError("--values: give at least one value")
+    if len(set(texts)) != len(texts):
+        raise ScenarioError(f"--values: a value is given twice ({', '.join(texts)})")
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise ScenarioError(f"--jobs must be an integer >= 1, got {jobs!r}")
+    ref = str(base.path) if base.path is not None else base.name
+    out = Path(out_dir)
+    points: list[SweepPoint] = []
+    tasks = []
+    scenarios = []
+    for text in texts:  # every value checked before anything is built or run
+        try:
+            value = parse_value(text)
+        except ScenarioError as exc:
+            raise ScenarioError(f"--values: {exc}") from None
+        scenarios.append((text, value, base.with_sets({param: value})))
+    for i, (text, value, sc) in enumerate(scenarios):
+        for part in sc.resolved_variants():  # checks every parameter name against the FMUs, builds them once
+            build_system(part, build_dir)
+        folder = _folder_name(i, param, text)
+        points.append(SweepPoint(i, text, value, folder))
+        tasks.append((ref, list(sets) + [f"{param}={text}"], str(out / "points" / folder),
+                      None if build_dir is None else str(build_dir)))
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = jobs or min(len(tasks), os.cpu_count() or 1)
+    summaries: list[dict] = []
+    if executor == "dask":
+        summaries = _run_dask(scheduler, points, tasks, progress)
+    elif jobs == 1 or len(tasks) == 1:
+        for p, t in zip(points, tasks):
+            summaries.append(_run_point(t))
+            if progress:
+                progress(p.text, summaries[-1])
+    else:
+        with process_pool(jobs) as pool:
+            for p, s in zip(points, pool.map(_run_point, tasks)):
+                summaries.append(s)
+                if progress:
+                    progress(p.text, s)
+    rows: list[dict[str, Any]] = []
+    for p, s in zip(points, summaries):
+        variants = s.get("variants")
+        if variants:
+            for v in variants:
+                sub = {k: (val.get(v) if isinstance(val, dict) else val) for k, val in s.items()}
+                rows.append({param: p.text, "variant": v, **_flatten(sub)})
+        else:
+            rows.append({param: p.text, **_flatten(s)})
+    _write_csv(rows, out / "sweep.csv")
+    _plot(rows, param, base, out / "sweep.png")
+    return rows
+
+
+def _run_dask(scheduler: str, points: list[SweepPoint], tasks: list, progress) -> list[dict]:
+    """Run the tasks on the Dask cluster at ``scheduler``; summaries in task order."""
+    from distributed import Client
+
+    try:
+        client = Client(scheduler, timeout=30, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise ScenarioError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler ({exc})") from None
+    try:
+        futures = [client.submit(_run_point, t, pure=False, key=f"flexarm-sweep-{os.getpid()}-{i}-{p.folder}")
+                   for i, (p, t) in enumerate(zip(points, tasks))]
+        out = []
+        for p, f in zip(points, futures):
+            try:
+                s = f.result()
+            except Exception as exc:  # a worker lost or a task that cannot be sent: a row with status error
+                s = {"status": "error", "message": f"dask: {type(exc).__name__}: {exc}"}
+            out.append(s)
+            if progress:
+                progress(p.text, s)
+        return out
+    finally:
+        client.close()
+
+
+def _write_csv(rows: list[dict], path: Path) -> None:
+    cols: list[str] = []
+    for r in rows:
+        cols += [k for k in r if k not in cols]
+    if "message" in cols:  # last: it may be long
+        cols.remove("message")
+        cols.append("message")
+    with open(path, "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+
+
+def _plot(rows: list[dict], param: str, scenario: Scenario, path: Path) -> None:
+    try:
+        xs = [float(r[param]) for r in rows]
+        numeric = all(math.isfinite(x) for x in xs)
+    except (TypeError, ValueError):
+        numeric = False
+    labels = list(dict.fromkeys(r[param] for r in rows))
+    pos = {lab: i for i, lab in enumerate(labels)}
+    cols = sorted({k for r in rows for k in r if k.startswith("max_tracking_error_deg[")},
+                  key=lambda k: int(k.split("[")[1][:-1]))
+    extra = "final_estimate_error_norm" if any(r.get("final_estimate_error_norm") is not None for r in rows) else \
+        "max_voltage_V" if any(k.startswith("max_voltage_V[") for r in rows for k in r) else None
+    fig, axes = figure(2 if extra else 1, cols=1, size=(6.5, 3.0), sharex=True)
+    variants = list(dict.fromkeys(r.get("variant") for r in rows))
+    markers = "os^vD<>"
+    for vi, var in enumerate(variants):
+        sel = [r for r in rows if r.get("variant") == var]
+        x = np.array([float(r[param]) if numeric else pos[r[param]] for r in sel])
+        tag = f"{var} " if var else ""
+        for c in cols:
+            y = np.array([np.nan if r.get(c) in (None, "") else float(r[c]) for r in sel])
+            j = c.split("[")[1][:-1]
+            axes[0].plot(x, y, marker=markers[vi % len(markers)], ms=4, label=f"{tag}joint {j}")
+        for i, r in enumerate(sel):  # diverged / error points: a red line labelled with the status
+            if r.get("status") != "ok":
+                axes[0].axvline(x[i], color="r", ls=":", lw=0.8)
+                axes[0].annotate(str(r.get("status", "?")), (x[i], 0.98), xycoords=("data", "axes fraction"),
+                                 rotation=90, va="top", ha="right", fontsize=7, color="r")
+        if extra:
+            if extra == "max_voltage_V":
+                ycols = sorted({k for r in sel for k in r if k.startswith("max_voltage_V[")},
+                               key=lambda k: int(k.split("[")[1][:-1]))
+                y = np.array([[np.nan if r.get(c) in (None, "") else float(r[c]) for c in ycols] for r in sel])
+                axes[1].plot(x, np.nanmax(y, axis=1) if y.size else x * np.nan, marker="o", ms=4, label=f"{tag}max over motors")
+                axes[1].set_ylabel("max |voltage| (V)")
+            else:
+                y = np.array([np.nan if r.get(extra) in (None, "") else float(r[extra]) for r in sel])
+                axes[1].plot(x, y, marker="o", ms=4, label=tag or None)
+                axes[1].set_ylabel("final |a_hat - a|")
+    axes[0].set_ylabel("max tracking error (deg)")
+    if all(float(r[c]) > 0 for r in rows for c in cols if r.get(c) not in (None, "")) and cols:
+        axes[0].set_yscale("log")
+    axes[0].legend(fontsize=6, ncol=2)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        if numeric and len(rows) > 2 and min(xs) > 0 and max(xs) / min(xs) > 20:
+            ax.set_xscale("log")
+    if not numeric:
+        axes[-1].set_xticks(range(len(labels)))
+        axes[-1].set_xticklabels(labels, rotation=30, fontsize=7)
+    axes[-1].set_xlabel(param)
+    fig.suptitle(f"sweep of {scenario.name} over {param}", fontsize=9)
+    save(fig, path)

@@ -1,0 +1,389 @@
+"""``flexarm reproduce``: run every case of both sources through the FMUs and the master, and write REPORT.md.
+
+:func:`reproduce` runs the scenarios of the harness list (harness.run), the update-rate study
+(harness.update_study), recomputes the design tables (harness.tables), evaluates every claim of the four
+reference notes (harness.claims) and writes ``REPORT.md`` with its figures (``report/*.png``) into the output
+folder. The measured values in the report are all computed by this run; the source's values appear only in
+the "source" columns.
+
+Quick form (``--quick``, the CI test): one scenario per source section with shortened durations, the
+structural test nodes not re-run, and a reduced update-rate sweep (2 points, 1 s).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+
+import numpy as np
+
+from fmus.catalog import task_line
+from harness.reference.monolithic import reference_run
+from harness.reference.tables import render_all
+from harness.runs.assembly import build_system
+from harness.runs.scenarios import list_scenarios, load_scenario
+
+from . import claims as claims_mod
+from .claim_tools import CannotEvaluate
+from .claim_tools import beta as deflections
+from .claim_tools import err as tracking_error
+from .claim_tools import est as estimates
+from .claim_tools import nb as n_beta
+from .claim_tools import nt as n_theta
+from .report_md import key_numbers, md, study_md
+from .update_study import STABLE_ERROR_DEG, reusable, run_many, run_study, status_text
+
+__all__ = ["reproduce", "register", "SECTIONS", "QUICK", "FULL_CAPS"]
+
+SECTIONS = [
+    ("ced", "Paper (Mishra 2022): CED modal control vs computed torque on the two-link arm",
+     ["twolink-rigid-ctc", "twolink-rigid-ced", "twolink-rigid-step-pd", "twolink-rigid-step-pid",
+      "twolink-flexible-ctc", "twolink-flexible-ced"]),
+    ("ch2", "Report Ch. 2: rigid dynamics with influence coefficients", []),
+    ("ch3", "Report Ch. 3: compliant models", []),
+    ("ch4", "Report Ch. 4: properties of the compliant dynamics (accessibility, Table 4.1)", []),
+    ("ch5", "Report Ch. 5: modified Lyapunov controller on the T3-776 (Cases 1-3)",
+     ["t3776-case1", "t3776-case1-clip50", "t3776-case2", "t3776-case2-227kg", "t3776-case3",
+      "t3776-case3-improper-p"]),
+    ("ch6", "Report Ch. 6: adaptive control (3-link, 6-link continuous and 100 Hz, non-adaptive)",
+     ["ch6-3link-adaptive", "ch6-6link-adaptive-zero", "ch6-6link-adaptive-over", "ch6-6link-100hz-zero",
+      "ch6-6link-100hz-over", "ch6-6link-nonadaptive-100hz"]),
+]
+SECTION_RUNS = {key: names for key, _, names in SECTIONS}
+
+QUICK = {"twolink-rigid-ced": 2.0, "t3776-case2": 0.3, "ch6-6link-100hz-zero": 1.5}
+"""Quick form: one scenario per simulated source section, and its shortened duration (s)."""
+
+FULL_CAPS: dict[str, float] = {}
+"""Durations capped in the full form (none: every scenario runs its full duration; the 25 s flexible-arm
+runs at 20 us steps are the longest, ~20-30 min each on this machine)."""
+
+
+# ------------------------------------------------------------------------------------------------ running
+EQ_5_60_SUFFIX = "-eq5.60"
+EQ_5_60_SETS = ["controller.eta_damping=0.0"]
+"""The Ch. 5 scenarios run a second time with the report's own u3 (eq 5.60, no damping), in the full form: the
+outcome depends on this reading, and the report shows both (:func:`_u3_reading_table`)."""
+
+CONTINUOUS_CHECKS = ("twolink-flexible-ctc",)
+"""Scenarios whose sampled runs are also checked against a continuous-control monolithic reference (the
+controller evaluated at every stage of the L-stable SDIRK2 at 1 ms, the paper's continuous control): the
+flexible arm's 20 us sampled loop and its continuous form are compared in the claims."""
+CONTINUOUS_SUFFIX = "continuous-reference"
+
+
+def continuous_check(name: str, runs_dir: Path, reuse: bool = True, h: float = 1e-3) -> dict:
+    """Run the scenario's continuous-control reference (harness.monolithic.reference_run with
+    ``continuous_with="sdirk2"``); writes and returns ``runs_dir/<name>-continuous-reference/summary.json``
+    (status, message, t_end, max |beta| per coordinate, max tracking error per joint in deg, wall s)."""
+    out = runs_dir / f"{name}-{CONTINUOUS_SUFFIX}"
+    f = out / "summary.json"
+    if reuse and f.is_file():
+        return json.loads(f.read_text())
+    t0 = time.time()
+    prepared = build_system(load_scenario(name))
+    ref = reference_run(prepared, h=h, continuous_with="sdirk2")
+    nt = prepared.n_theta
+    err = np.degrees(np.abs(ref.q[:, :nt] - ref.reference))
+    summary = {"scenario": name, "variant": CONTINUOUS_SUFFIX, "status": ref.status, "message": ref.message or "ok",
+               "t_end": float(ref.time[-1]), "h": h, "integrator": "sdirk2",
+               "max_deflection": np.max(np.abs(ref.q[:, nt:prepared.n_theta + prepared.n_beta]), axis=0).tolist(),
+               "max_tracking_error_deg": np.max(err, axis=0).tolist(), "wall_s": time.time() - t0}
+    out.mkdir(parents=True, exist_ok=True)
+    f.write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def _tasks(runs_dir: Path, quick: bool, caps: dict[str, float]):
+    names = list_scenarios()
+    tasks = []
+    if quick:
+        for name, d in QUICK.items():
+            tasks.append((name, [f"duration={d!r}"], runs_dir / name, True))
+        return tasks
+    order = sorted(names, key=lambda n: (not n.startswith(("t3776", "twolink-flex")), n))  # longest first
+    for name in order:
+        sets = [f"duration={caps[name]!r}"] if name in caps else []
+        tasks.append((name, sets, runs_dir / name, True))
+    for name in SECTION_RUNS["ch5"]:
+        tasks.append((name, EQ_5_60_SETS, runs_dir / f"{name}{EQ_5_60_SUFFIX}", False))
+    return tasks
+
+
+# ------------------------------------------------------------------------------------------------ figures
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _scenario_figure(runs, name: str, fig_dir: Path) -> list[str]:
+    """The quantities the source's figures showed, one PNG per run (variant)."""
+    plt = _plt()
+    folder = runs.folder(name)
+    variants = sorted(p.name for p in folder.iterdir() if (p / "results.csv").exists())
+    parts = [None] if (folder / "results.csv").exists() else variants
+    files = []
+    for v in parts:
+        try:
+            s = runs.series(name, v)
+        except CannotEvaluate:
+            continue
+        if len(s) == 0:
+            continue
+        nt, nb = n_theta(s), n_beta(s)
+        adaptive = "controller.trace_R" in s
+        tip = name.startswith("twolink") and "plant.tip_position[1]" in s
+        panels = ["err", "beta" if nb else None, "volt", "est" if adaptive else None, "trace" if adaptive else None,
+                  "tip" if tip else None]
+        panels = [p for p in panels if p]
+        ncol = 2
+        nrow = math.ceil(len(panels) / ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(11, 3.1 * nrow), squeeze=False)
+        t = s.times
+        for ax, p in zip(axes.flat, panels):
+            if p == "err":
+                e = tracking_error(s, nt)
+                for j in range(nt):
+                    ax.plot(t, e[:, j], label=f"joint {j + 1}")
+                ax.set_ylabel("theta - theta_ref (deg)")
+                ax.set_title("tracking error")
+            elif p == "beta":
+                b = deflections(s)
+                for i in range(nb):
+                    ax.plot(t, b[:, i], label=f"beta{i + 1}")
+                ax.set_ylabel("deflection (m or rad)")
+                ax.set_title("deflections")
+            elif p == "volt":
+                key = "controller.voltage" if f"controller.voltage[1]" in s else "controller.torque"
+                for j in range(nt):
+                    if f"{key}[{j + 1}]" in s:
+                        ax.plot(t, s[f"{key}[{j + 1}]"], label=f"{j + 1}")
+                ax.set_ylabel("voltage (V)" if key.endswith("voltage") else "torque (N m)")
+                ax.set_title("armature voltages" if key.endswith("voltage") else "joint torques")
+            elif p == "est":
+                a = estimates(s)
+                for k in range(10):
+                    ax.plot(t, a[:, k], label=f"a{k + 1}")
+                ax.set_ylabel("estimate")
+                ax.set_title("payload estimates [m, m r, I]")
+            elif p == "trace":
+                ax.semilogy(t, np.maximum(s["controller.trace_R"], 1e-12))
+                ax.set_ylabel("trace R")
+                ax.set_title("trace of R")
+            elif p == "tip":
+                x, y = s["plant.tip_position[1]"], s["plant.tip_position[2]"]
+                task = task_line("twolink-rigid")  # the paper's task line, the same for both two-link arms
+                d = task.distance(x, y)
+                ax.plot(t, np.asarray(d) * 1000)
+                ax.set_ylabel("tip distance from line (mm)")
+                ax.set_title("tip path against the line")
+            ax.set_xlabel("t (s)")
+            ax.grid(alpha=0.3)
+            if p in ("err", "beta", "volt") and ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=6, ncol=3)
+        for ax in list(axes.flat)[len(panels):]:
+            ax.axis("off")
+        label = name + (f" / {v}" if v else "")
+        fig.suptitle(label)
+        fig.tight_layout()
+        fname = f"{name}{'-' + v if v else ''}.png"
+        fig.savefig(fig_dir / fname, dpi=80)
+        plt.close(fig)
+        files.append(fname)
+    return files
+
+
+# ------------------------------------------------------------------------------------------------ report
+def _settings_rows(runs, names) -> list[str]:
+    rows = ["| scenario | source | robot / controller | base step | duration run | update mode / interval | "
+            "overrides | status |", "|---|---|---|---|---|---|---|---|"]
+    for n in names:
+        try:
+            s = runs.summary(n)
+        except CannotEvaluate:
+            rows.append(f"| {n} | — | — | — | — | — | — | not run in this form |")
+            continue
+        def first(k):
+            v = s.get(k)
+            return next(iter(v.values())) if isinstance(v, dict) else v
+        ctrl = s.get("controller")
+        ctrl = ", ".join(f"{k}: {v}" for k, v in ctrl.items()) if isinstance(ctrl, dict) else ctrl
+        rows.append(f"| {n} | {md(first('source'))} | {first('robot')} / {md(ctrl)} | {first('base_step')} s | "
+                    f"{md(first('duration'))} s (ended {s.get('t_end'):.4g} s) | {first('update_mode')} / "
+                    f"{first('update_interval')} s | {md(' '.join(first('sets') or []) or 'none')} | "
+                    f"{md(s.get('status'))} |")
+    return rows
+
+
+def _readings(runs, names) -> list[str]:
+    seen, out = set(), []
+    for n in names:
+        try:
+            s = runs.summary(n)
+        except CannotEvaluate:
+            continue
+        notes = s.get("notes")
+        if isinstance(notes, dict):
+            notes = [x for v in notes.values() for x in (v or [])]
+        for line in notes or []:
+            if line not in seen:
+                seen.add(line)
+                out.append(f"- {md(line)}")
+    return out
+
+
+def _claims_table(results) -> list[str]:
+    rows = ["| claim | lines | source says | source value | we measure | verdict | why |", "|---|---|---|---|---|---|---|"]
+    for c, v in results:
+        verdict = {"agrees": "agrees", "differs": "**differs**"}.get(v.verdict, v.verdict)
+        rows.append(f"| {c.id} | {md(c.lines)} | {md(c.statement)} | {md(c.source_value)} | {md(v.measured)} | "
+                    f"{verdict} | {md(v.why)} |")
+    return rows
+
+
+def _u3_reading_table(runs) -> list[str]:
+    """Ch. 5 under both u3 readings: the scenarios' damped u3 (delta = 1e5) and eq 5.60 (delta = 0)."""
+    L = ["### The u3 reading: damped (the scenarios, delta = 1e5) against eq 5.60 (delta = 0)", "",
+         "Eq 5.60 drives eta to zero in finite time; its sampled loop amplifies round-off ~1e3-fold per ms, so "
+         "the details of its run (a divergence time, say) are set by round-off. The damped u3 is well-conditioned "
+         "but, once eta has collapsed (within 1 ms), close to zero, so P, which acts only through u3, hardly "
+         "shapes the response (docs/controllers.md). The table shows whether the outcome depends on this "
+         "reading: where both columns agree, the difference from the report lies elsewhere.", "",
+         "| scenario | damped: status | damped: RMS err over joints (deg) | eq 5.60: status | "
+         "eq 5.60: RMS err over joints (deg) |", "|---|---|---|---|---|"]
+
+    def cell(name):
+        try:
+            s = runs.summary(name)
+        except CannotEvaluate:
+            return "not run", "—"
+        st = s["status"] if s["status"] == "ok" else f"{s['status']} at {s['t_end']:.3g} s"
+        e = np.asarray([np.nan if x is None else x for x in s.get("rms_tracking_error_deg") or []], float)
+        return st, (f"{float(np.sqrt(np.nanmean(e ** 2))):.4g}" if e.size else "—")
+
+    for name in SECTION_RUNS["ch5"]:
+        (a, ea), (b, eb) = cell(name), cell(f"{name}{EQ_5_60_SUFFIX}")
+        L.append(f"| {name} | {a} | {ea} | {b} | {eb} |")
+    return L + [""]
+
+
+def _design_tables(key: str) -> list[str]:
+    """The recomputed design tables of a section (harness.tables.render_all split at its headings)."""
+    blocks = ["### " + b for b in render_all().split("### ") if b.strip()]
+    want = {"ced": ("### CED",), "ch5": ("### Ch. 5",), "ch4": ("### Ch. 4",)}.get(key, ())
+    return [b for b in blocks if b.startswith(want)] if want else []
+
+
+def reproduce(out_dir: str | os.PathLike = "reproduce", quick: bool = False, jobs: int = 2,
+              runs_dir: str | os.PathLike | None = None, reuse: bool = True, study_dir: str | os.PathLike | None = None,
+              progress=print) -> Path:
+    """Run everything and write ``out_dir/REPORT.md`` (figures in ``out_dir/report/``); returns the report path.
+
+    ``runs_dir``: where the scenario runs go (default ``out_dir/runs``); a run folder whose summary.json has
+    the same overrides is reused when ``reuse``. ``study_dir``: the update-rate study's runs (default
+    ``out_dir/update-study``)."""
+    t0 = time.time()
+    out = Path(out_dir)
+    fig_dir = out / "report"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    runs_dir = Path(runs_dir) if runs_dir is not None else out / "runs"
+    study_dir = Path(study_dir) if study_dir is not None else out / "update-study"
+    caps = {} if quick else FULL_CAPS
+    tasks = _tasks(runs_dir, quick, caps)
+    say = progress or (lambda *a: None)
+    say(f"reproduce: {len(tasks)} scenario runs ({'quick' if quick else 'full'} form), {jobs} jobs")
+    reused = sum(1 for t in tasks if reuse and reusable(Path(t[2]), t[1]) is not None)
+    summaries = run_many(tasks, jobs=jobs, reuse=reuse,
+                         progress=lambda t, s: say(f"  {Path(t[2]).name}: {status_text(s)}"))
+    run_wall = sum(float(s.get("wall_s") or 0.0) for s in summaries)
+    if not quick:
+        for name in CONTINUOUS_CHECKS:
+            s = continuous_check(name, runs_dir, reuse=reuse)
+            say(f"  {name} {CONTINUOUS_SUFFIX}: {s['status']} at {s['t_end']:.3g} s")
+    say("reproduce: update-rate study")
+    study = run_study(study_dir, quick=quick, jobs=jobs, reuse=reuse,
+                      progress=lambda t, s: say(f"  {Path(t[2]).name}: {status_text(s)}"))
+    runs = claims_mod.Runs(runs_dir)
+    say("reproduce: claims")
+    results = claims_mod.evaluate_all(runs, quick=quick)
+    # figures
+    fig_files: dict[str, list[str]] = {}
+    for _, _, names in SECTIONS:
+        for n in names:
+            try:
+                fig_files[n] = _scenario_figure(runs, n, fig_dir)
+            except claims_mod.CannotEvaluate:
+                fig_files[n] = []
+    import shutil
+
+    study_fig = fig_dir / "update_rate_summary.png"
+    shutil.copyfile(study["figure"], study_fig)
+
+    counts = {k: sum(1 for _, v in results if v.verdict == k) for k in ("agrees", "differs", "cannot be evaluated")}
+    L = [f"# flexarm reproduction report{' (quick form)' if quick else ''}", "",
+         f"Generated by `flexarm reproduce{' --quick' if quick else ''}` on "
+         f"{_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} in {time.time() - t0:.0f} s ({jobs} jobs; the "
+         f"{len(tasks)} scenario runs took {run_wall:.0f} s of run time, {reused} of them reused from an earlier "
+         "invocation with the same settings). Every value in "
+         "the *measured* columns is computed by this run (FMUs and the fmpy master for simulations, plant/ and "
+         "controllers/ for the design tables, the unit tests for the structural identities); the *source* columns "
+         "are the report's and the paper's numbers as the reference notes give them (design §5: compared, never "
+         "copied).", "",
+         f"Claims: {len(results)} in all; {counts['agrees']} agree, {counts['differs']} differ, "
+         f"{counts['cannot be evaluated']} cannot be evaluated (each says why).", ""]
+    if quick:
+        L += ["**Quick form**: one scenario per simulated section with shortened durations "
+              f"({', '.join(f'{k} {v} s' for k, v in QUICK.items())}), a 2-point update sweep of 1 s runs, and the "
+              "structural test nodes not re-run; most simulation claims therefore say which run is missing.", ""]
+    elif caps:
+        L += ["Durations capped in this form (reading): " + ", ".join(f"{k} {v} s" for k, v in caps.items()) +
+              " (the flexible arm needs 20 us steps; its claims are measured on the capped runs).", ""]
+    L += key_numbers(runs) + [""]
+    for key, title, names in SECTIONS:
+        sec = [(c, v) for c, v in results if c.section == key]
+        L += [f"## {title}", ""]
+        if names:
+            L += ["### Settings used", ""] + _settings_rows(runs, names) + [""]
+            rd = _readings(runs, names)
+            if rd:
+                L += ["Readings chosen where the source is ambiguous (from the presets and FMUs of these runs):", ""]
+                L += rd + [""]
+            figs = [f for n in names for f in fig_files.get(n, [])]
+            if figs:
+                L += ["### Figures", ""] + [f"![{f}](report/{f})" for f in figs] + [""]
+        if key == "ch5" and not quick:
+            L += _u3_reading_table(runs)
+        L += _design_tables(key)
+        L += ["### Claims", ""] + _claims_table(sec) + [""]
+    L += study_md(study, "report/update_rate_summary.png", runs, STABLE_ERROR_DEG) + [""]
+    report = out / "REPORT.md"
+    report.write_text("\n".join(L) + "\n", encoding="utf-8")
+    say(f"reproduce: wrote {report} in {time.time() - t0:.0f} s")
+    return report
+
+
+# ------------------------------------------------------------------------------------------------ CLI
+def _cmd(args: argparse.Namespace) -> int:
+    reproduce(args.out, quick=args.quick, jobs=args.jobs, runs_dir=args.runs, reuse=not args.fresh)
+    return 0
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add ``reproduce`` to the ``flexarm`` subcommands (harness/cli.py)."""
+    p = subparsers.add_parser("reproduce", help="run every case of both sources and write REPORT.md")
+    p.add_argument("--out", default="reproduce", metavar="DIR", help="output folder (default: reproduce)")
+    p.add_argument("--quick", action="store_true", help="one short scenario per section, reduced sweep (CI)")
+    p.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel runs (default 2)")
+    p.add_argument("--runs", default=None, metavar="DIR", help="scenario run folder (default: OUT/runs)")
+    p.add_argument("--fresh", action="store_true", help="re-run even when a run folder can be reused")
+    p.set_defaults(func=_cmd)
+    return p

@@ -1,0 +1,97 @@
+"""The motor/arm power bond split across two FMUs (design §3.4): the arm integrates a linear torque law over
+each communication step (:class:`CoupledArm`), the motors advance their armature currents exactly over the
+step with the inputs held (:func:`advance_currents`, eq 3.52).
+
+Why the split does not change the physics is explained in fmus/slaves/plant.py; docs/motor-arm-coupling.md
+measures it against the folded equations (eq 3.59) for communication steps of 0.1-10 ms.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .dynamics import Dynamics
+from .integrators import Stepper, rk4_advance
+from .kinematics import forward_kinematics, tool_jacobian, tool_pose
+
+__all__ = ["CoupledArm", "advance_currents", "INTEGRATORS"]
+
+INTEGRATORS = ("rk4", "sdirk2")
+"""The fixed-step methods the arm may integrate its step with (plant.integrators)."""
+
+
+class CoupledArm:
+    """The arm's equations of motion driven by the linear torque law of design §3.4.
+
+    Over one communication step [t_k, t_k + H] the joint-side input is
+
+        tau(theta, theta_dot) = torque_k + dtau_dthd (theta_dot - theta_dot_k)
+                                         + dtau_dth (theta - theta_k) + disturbance
+
+    (the motor FMU's torque and its derivatives at the step start), integrated together with
+    I*(q) q_dd + f(q, q_d) + [0; K beta] = [tau; 0] (plant.dynamics, rotor inertia J in I*) by a fixed-step
+    method in equal substeps of at most ``internal_step``.
+
+    On the Pinocchio backend with RK4 the step runs the lean path: the torque law, springs and dissipation
+    folded into one affine map of the state per step (``Dynamics.torque_law_derivative``) and
+    ``plant.integrators.rk4_advance``; the tool point comes from Pinocchio's forward kinematics. Both agree
+    with the general path (``Stepper`` on ``Dynamics.forward_dynamics``, ``plant.kinematics``) to round-off.
+    """
+
+    def __init__(self, dyn: Dynamics, method: str, internal_step: float):
+        if method not in INTEGRATORS:
+            raise ValueError(f"integrator: unknown method {method!r}")
+        self.dyn = dyn
+        self.nt, self.nq = dyn.nt, dyn.nq
+        self.method = method
+        self.internal_step = float(internal_step)
+        self.data = dyn.model.create_data()
+        self._lean = method == "rk4" and dyn.backend_name == "pinocchio"
+        self._tool = None
+        if dyn.backend_name == "pinocchio":
+            model = dyn.model
+            self._tool = dyn.kernel.tool_kinematics(model.tool_segment, model.tool_point)
+
+    def rhs(self, tau0: np.ndarray, dthd: np.ndarray, dth: np.ndarray):
+        nt, nq, fd = self.nt, self.nq, self.dyn.forward_dynamics
+
+        def f(t, x):
+            q, qd = x[:nq], x[nq:]
+            tau = tau0 + dthd * qd[:nt] + dth * q[:nt]
+            return np.concatenate((qd, fd(q, qd, tau=tau)))
+        return f
+
+    def advance(self, t: float, x: np.ndarray, h: float, torque, dtau_dthd, dtau_dth, disturbance) -> np.ndarray:
+        nt, nq = self.nt, self.nq
+        dthd = np.asarray(dtau_dthd, dtype=float)
+        dth = np.asarray(dtau_dth, dtype=float)
+        # tau0 collects everything constant over the step, so tau(x) = tau0 + dthd theta_dot + dth theta
+        tau0 = np.asarray(torque, dtype=float) + np.asarray(disturbance, dtype=float) \
+            - dthd * x[nq:nq + nt] - dth * x[:nt]
+        if self._lean:
+            return rk4_advance(self.dyn.torque_law_derivative(tau0, dthd, dth), t, x, h, self.internal_step)
+        stepper = Stepper(self.rhs(tau0, dthd, dth), self.method, self.internal_step)
+        return stepper.advance(t, x, h)
+
+    def tip(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tool-point position and velocity (plant.kinematics, or Pinocchio's on that backend)."""
+        if self._tool is not None:
+            return self._tool(q, qd)
+        model = self.dyn.model
+        forward_kinematics(model, self.data, q)
+        p, _ = tool_pose(model, self.data)
+        JT, _ = tool_jacobian(model, self.data)
+        return p, JT @ qd
+
+
+def advance_currents(bank, current: np.ndarray, voltage, theta_dot, h: float) -> np.ndarray:
+    """Armature currents of the L > 0 motors after h with voltage and speed held (eq 3.52 solved exactly:
+    i(h) = i_ss + (i(0) - i_ss) exp(-h R / L), i_ss = (u' - K_v N theta_dot) / R)."""
+    k = bank.inductive
+    if k.size == 0:
+        return current
+    drive = bank.clip_voltage(voltage) - bank.back_emf_constant * bank.gear_ratio * np.asarray(theta_dot, float)
+    i_ss = drive[k] / bank.resistance[k]
+    decay = np.exp(-h * bank.resistance[k] / bank.inductance[k])
+    out = np.array(current, dtype=float)
+    out[k] = i_ss + (out[k] - i_ss) * decay
+    return out
