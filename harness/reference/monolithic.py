@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -178,19 +178,29 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
 
 
 # ------------------------------------------------------------------------------------------------ from a run
-def parameter_values(prepared, instance: str) -> dict[str, Any]:
-    """The parameters of ``instance`` in a prepared run (the overrides, else the FMU's start values) by their
-    declared names, vectors as arrays: what controllers.constructors takes."""
-    names = dict.fromkeys(n.split("[")[0] for n, v in prepared.info(instance).variables.items()
-                          if v.causality == "parameter")
-    return {n: (prepared.value(instance, n) if n in prepared.info(instance).variables else prepared.vector(instance, n))
-            for n in names}
+def parameter_values(info, overrides: Mapping[str, Any] = {}) -> dict[str, Any]:
+    """The parameters of an FMU (``info``: its harness.engine FmuInfo) by their declared names, vectors
+    (``Kp[1]``, ``Kp[2]``...) as arrays, each value the override if given, else the FMU's start value:
+    what controllers.constructors takes."""
+    def value(name: str) -> float:
+        if name in overrides:
+            return float(overrides[name])
+        start = info.variables[name].start
+        return float(start) if start is not None else 0.0
+
+    groups: dict[str, list[str]] = {}
+    for name, v in info.variables.items():
+        if v.causality == "parameter":
+            groups.setdefault(name.split("[")[0], []).append(name)
+    return {base: value(base) if names == [base] else np.array([value(n) for n in names])
+            for base, names in groups.items()}
 
 
 def reference_controller(prepared) -> Controller:
     """The controller the run's controller FMU builds, from the run's parameter values."""
+    inst = prepared.system.instances["controller"]
     return controller_from_parameters(prepared.scenario.controller, prepared.scenario.robot,
-                                      parameter_values(prepared, "controller"))
+                                      parameter_values(inst.info, {**inst.parameters, **inst.start_values}))
 
 
 def reference_run(prepared, perturb: float = 0.0, h: float | None = None, continuous_with: str | None = None):

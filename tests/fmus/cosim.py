@@ -1,7 +1,8 @@
-"""Test helpers: drive catalog FMUs through FMPy's FMU2Slave (logging on, every message captured), a minimal
-Gauss-Seidel loop of Plant + Motors + Trajectory + controller FMUs, and the monolithic reference: the same
-equations (eq 3.59 with the motors folded in, the same controller sampled at the same instants) integrated
-in one process with plant/ and controllers/.
+"""Test helpers: drive catalog FMUs through FMPy's FMU2Slave (logging on, every message captured) for the
+tests of one FMU; run Plant + Motors + Trajectory + controller FMUs as a harness.engine System (Gauss-Seidel,
+controller first) for the coupling tests; and the monolithic reference harness.reference.monolithic (the same
+equations, eq 3.59 with the motors folded in, the same controller sampled at the same instants, integrated in
+one process with plant/ and controllers/), with the controller the FMU builds from its default parameters.
 
 Also runnable: ``python -m tests.fmus.cosim OUT_DIR`` builds the FMUs it needs and prints the coupling table
 of docs/motor-arm-coupling.md.
@@ -99,159 +100,135 @@ class Slave:
 
 
 # ------------------------------------------------------------------------------------------- the loop
-def cosim(slaves: dict, H: float, t_end: float, linear_law: bool = True, record=("theta", "beta"),
-          voltage=None) -> dict:
-    """Step initialized ``slaves`` (keys plant, motors, trajectory, controller) with communication step H,
+ROLES = (("plant", "Plant"), ("motors", "Motors"), ("trajectory", "Trajectory"))
+
+
+def catalog_system(fmus: dict, robot: str, kind: str | None, H: float, linear_law: bool = True, voltage=0.0):
+    """Plant + Motors + Trajectory (+ controller) FMUs of ``robot`` as a harness.engine System at base step H,
     Gauss-Seidel with the controller first (design §3.5 mode B). ``linear_law=False`` leaves the plant's
-    torque_speed_derivative at 0: the naive explicit torque/speed exchange. Without a controller the
-    motors get the constant ``voltage``. Returns time and records."""
-    plant, motors, traj = (slaves[k] for k in ("plant", "motors", "trajectory"))
-    ctrl = slaves.get("controller")
-    has_beta = bool(plant.names("beta"))
-    n = round(t_end / H)
-    out = {"time": np.arange(n + 1) * H}
-    rec = {k: [] for k in record if k != "beta" or has_beta}
-    rec["voltage"] = []
+    torque derivatives unconnected (0): the naive explicit torque/speed exchange. Without a controller the
+    motors' voltage inputs keep the constant ``voltage``."""
+    from fmus.catalog import entry
+    from harness.engine.system import System
 
-    def sample():
-        for k in rec:
-            if k != "voltage":
-                rec[k].append(plant.get(k))
+    s = System(f"{robot}-{kind}", base_step=H)
+    roles = ROLES + ((("controller", kind),) if kind else ())
+    for role, k in roles:
+        s.add(role, fmus[entry(robot, k).file_name])
+    nt = len([n for n in s.instances["plant"].info.variables if n.startswith("theta[")])
+    nb = len([n for n in s.instances["plant"].info.variables if n.startswith("beta[")])
+    if kind is None:
+        for j in range(nt):
+            s.set_start(f"motors.voltage[{j + 1}]", float(voltage))
+    per_joint = []
+    if kind:
+        per_joint += [("plant.theta", "controller.theta"), ("plant.theta_dot", "controller.theta_dot"),
+                      ("trajectory.theta_ref", "controller.theta_ref"),
+                      ("trajectory.theta_ref_dot", "controller.theta_ref_dot"),
+                      ("trajectory.theta_ref_ddot", "controller.theta_ref_ddot"),
+                      ("controller.voltage", "motors.voltage")]
+    per_joint += [("plant.theta", "motors.theta"), ("plant.theta_dot", "motors.theta_dot"), ("motors.torque", "plant.torque")]
+    if linear_law:
+        per_joint += [("motors.torque_speed_derivative", "plant.torque_speed_derivative"),
+                      ("motors.torque_angle_derivative", "plant.torque_angle_derivative")]
+    for src, dst in per_joint:
+        for j in range(nt):
+            s.connect(f"{src}[{j + 1}]", f"{dst}[{j + 1}]")
+    if kind:
+        for src, dst in (("plant.beta", "controller.beta"), ("plant.beta_dot", "controller.beta_dot")):
+            for i in range(nb):
+                s.connect(f"{src}[{i + 1}]", f"{dst}[{i + 1}]")
+    s.order = [r for r in ("controller", "motors", "plant", "trajectory") if r in s.instances]
+    return s, nt, nb
 
-    sample()
-    status = "ok"
-    for k in range(n):
-        t = k * H
-        theta, theta_dot = plant.get("theta"), plant.get("theta_dot")
-        if ctrl is not None:
-            ctrl.set("theta", theta)
-            ctrl.set("theta_dot", theta_dot)
-            if has_beta:
-                ctrl.set("beta", plant.get("beta"))
-                ctrl.set("beta_dot", plant.get("beta_dot"))
-            for name in ("theta_ref", "theta_ref_dot", "theta_ref_ddot"):
-                ctrl.set(name, traj.get(name))
-            ctrl.step(H, t)
-            v = ctrl.get("voltage")
-        else:
-            v = np.broadcast_to(np.asarray(voltage, dtype=float), theta.shape)
-        rec["voltage"].append(v)
-        motors.set("voltage", v)
-        motors.set("theta", theta)
-        motors.set("theta_dot", theta_dot)
-        plant.set("torque", motors.get("torque"))
-        if linear_law:
-            plant.set("torque_speed_derivative", motors.get("torque_speed_derivative"))
-            plant.set("torque_angle_derivative", motors.get("torque_angle_derivative"))
-        try:
-            motors.step(H, t)
-            plant.step(H, t)
-        except Exception:
-            status = f"discarded at t = {t:.4g} s"
-            break
-        traj.step(H, t)
-        sample()
-    for k, v in rec.items():
-        out[k] = np.array(v)
-    out["status"] = status
+
+def cosim(fmus: dict, robot: str, kind: str | None, H: float, t_end: float, linear_law: bool = True,
+          voltage=0.0) -> dict:
+    """Run the catalog system of :func:`catalog_system` on the harness.engine master to ``t_end``; returns
+    time, theta and beta at every H, and the voltage applied over each step (the controller's command
+    computed at t_k, or the constant one)."""
+    from harness.engine.execution import simulate
+
+    system, nt, nb = catalog_system(fmus, robot, kind, H, linear_law, voltage)
+    record = [f"plant.theta[{j + 1}]" for j in range(nt)] + [f"plant.beta[{i + 1}]" for i in range(nb)]
+    record += [f"controller.voltage[{j + 1}]" for j in range(nt)] if kind else []
+    r = simulate(system, t_end, record=record)
+    s = r.series
+    out = {"time": s.times, "theta": s.matrix(record[:nt])}
+    if nb:
+        out["beta"] = s.matrix(record[nt:nt + nb])
+    n = len(s) - 1
+    out["voltage"] = s.matrix(record[nt + nb:])[1:] if kind else np.full((n, nt), float(voltage))
+    err = r.error
+    out["status"] = "ok" if r.ok else (f"discarded at t = {err.time:.4g} s"
+                                      if getattr(err, "status", None) == "fmi2Discard" else r.message)
     return out
+
+
+def open_loop(nt: int, nb: int, voltage: float):
+    """The "controller" of an open-loop reference run: the constant armature voltage ``voltage``."""
+    from controllers.base import Controller, ControlOutput
+
+    class OpenLoop(Controller):
+        def output(self, t, xc, m, r):
+            v = np.full(nt, float(voltage))
+            return ControlOutput(u=v, voltage=v)
+
+    return OpenLoop(nt, nb)
 
 
 def monolithic(robot: str, controller, H: float, t_end: float, method: str | None = None,
                internal_step: float | None = None, backend: str = "auto", voltage=0.0,
                perturbation: float = 0.0) -> dict:
-    """Eq 3.59 (motors folded into the arm, voltage input) with ``controller`` sampled every H
-    (Controller.step: output at t_k held over [t_k, t_k + H]), integrated by plant.integrators.
-    Without a controller the voltage is the constant ``voltage``. ``perturbation`` is added to theta0[1]
-    (to measure how much the closed loop amplifies round-off)."""
-    from controllers.base import Measurement, Reference
+    """The monolithic reference (harness.reference.monolithic.simulate_reference): eq 3.59 with the motors
+    folded in, ``controller`` sampled every H (its output at t_k held over [t_k, t_k + H]), the plant FMU's
+    default integrator and internal step. Without a controller the voltage is the constant ``voltage``.
+    ``perturbation`` is added to theta0[1] (to measure how much the closed loop amplifies round-off)."""
     from controllers.trajectory import table_trajectory
-    from fmus import runtime as rt
+    from fmus.catalog import TRAJECTORY_TABLE
+    from fmus.runtime import DEFAULT_INTERNAL_STEP
+    from harness.reference.monolithic import simulate_reference
     from plant.dynamics import Dynamics
-    from plant.integrators import Stepper
     from plant.presets import initial_configuration, preset
 
     desc = preset(robot)
     dyn = Dynamics(desc, backend=backend)
     nt, nb, nq = dyn.nt, dyn.nb, dyn.nq
-    quintic, _ = table_trajectory(rt.TRAJECTORY_TABLE[robot])
-    method = method or "rk4"
-    h_int = internal_step or rt.DEFAULT_INTERNAL_STEP[robot]
-    x = np.concatenate([initial_configuration(robot), np.zeros(nq)])
-    x[0] += perturbation
-    n = round(t_end / H)
-    theta, beta, volt = [x[:nt].copy()], [x[nt:nq].copy()], []
-    for k in range(n):
-        t = k * H
-        if controller is not None:
-            m = Measurement.from_state(x, nt, nb)
-            r = Reference(*quintic.evaluate(t))
-            v = controller.step(t, H, m, r).voltage
-        else:
-            v = np.broadcast_to(np.asarray(voltage, dtype=float), (nt,))
-
-        def f(tt, xx, v=v):
-            return np.concatenate((xx[nq:], dyn.forward_dynamics(xx[:nq], xx[nq:], voltage=v)))
-
-        x = Stepper(f, method, h_int).advance(t, x, H)
-        theta.append(x[:nt].copy())
-        beta.append(x[nt:nq].copy())
-        volt.append(v)
-    out = {"time": np.arange(n + 1) * H, "theta": np.array(theta), "voltage": np.array(volt)}
+    quintic, _ = table_trajectory(TRAJECTORY_TABLE[robot])
+    h_int = internal_step or DEFAULT_INTERNAL_STEP[robot]
+    x0 = np.concatenate([initial_configuration(robot), np.zeros(nq)])
+    x0[0] += perturbation
+    if controller is None:
+        controller = open_loop(nt, nb, voltage)
+    ref = simulate_reference(dyn, controller, quintic, x0, t_end, H, mode="A", integrator=method or "rk4",
+                             substeps=max(1, math.ceil(H / h_int * (1.0 - 1e-12))))
+    out = {"time": ref.time, "theta": ref.q[:, :nt], "voltage": ref.voltage[:-1]}
     if nb:
-        out["beta"] = np.array(beta)
+        out["beta"] = ref.q[:, nt:nq]
     return out
 
 
-def reference_controller(robot: str, kind: str):
-    """The controller a catalog controller FMU builds with its default parameters, made directly with
-    controllers/ (so the comparison also checks the FMU's defaults)."""
-    from plant.presets import preset
+def reference_controller(robot: str, kind: str, fmus: dict):
+    """The controller the catalog controller FMU builds with its default parameters (their start values in
+    its model description), by the constructor the FMU itself calls (controllers.constructors)."""
+    from controllers.constructors import controller_from_parameters
+    from fmus.catalog import entry
+    from harness.engine.fmu import fmu_info
+    from harness.reference.monolithic import parameter_values
 
     if kind is None:  # open loop
         return None
-    if kind == "CTC" and robot.startswith("twolink"):
-        from controllers.ctc import CTCController
-
-        return CTCController(preset(robot), [289.0, 121.0])
-    if kind in ("Adaptive", "NonAdaptive"):
-        from controllers.adaptive import ch6_controller
-
-        return ch6_controller(robot, adaptive=kind == "Adaptive")
-    if kind == "Lyapunov":
-        from controllers.lyapunov import t3776_case_controller
-
-        return t3776_case_controller(int(robot[-1]))
-    raise ValueError(f"no reference controller for {robot} {kind}")
-
-
-def open_loop(fmus: dict, unzipped: dict, robot: str, kind: str, prefix: str = "") -> dict:
-    from fmus.catalog import entry
-
-    out = {}
-    roles = [("plant", "Plant"), ("motors", "Motors"), ("trajectory", "Trajectory")]
-    roles += [("controller", kind)] if kind else []
-    for role, k in roles:
-        e = entry(robot, k)
-        out[role] = Slave(fmus[e.file_name], unzipped[e.file_name], f"{prefix}{role}")
-    for s in out.values():
-        s.init()
-    return out
+    return controller_from_parameters(kind, robot, parameter_values(fmu_info(fmus[entry(robot, kind).file_name])))
 
 
 def compare(robot: str, kind: str, fmus: dict, unzipped: dict, H: float, t_end: float, linear_law: bool = True):
     """(co-simulation result, monolithic result, max |theta| error, max |beta| error, wall seconds)."""
-    slaves = open_loop(fmus, unzipped, robot, kind, prefix=f"{H:g}_")
-    try:
-        t0 = time.perf_counter()
-        co = cosim(slaves, H, t_end, linear_law=linear_law, voltage=0.0)
-        wall = time.perf_counter() - t0
-    finally:
-        for s in slaves.values():
-            s.free()
-    mono = monolithic(robot, reference_controller(robot, kind), H, t_end)
+    t0 = time.perf_counter()
+    co = cosim(fmus, robot, kind, H, t_end, linear_law=linear_law, voltage=0.0)
+    wall = time.perf_counter() - t0
+    mono = monolithic(robot, reference_controller(robot, kind, fmus), H, t_end)
     n = len(co["theta"])
-    if n < len(mono["theta"]):  # discarded: compare what there is, and say so by an infinite error
+    if co["status"] != "ok" or n < len(mono["theta"]):  # discarded: say so by an infinite error
         return co, mono, math.inf, math.inf, wall
     err_theta = float(np.max(np.abs(co["theta"] - mono["theta"][:n])))
     err_beta = float(np.max(np.abs(co["beta"] - mono["beta"][:n]))) if "beta" in co else 0.0
@@ -275,7 +252,7 @@ def table(fmus: dict, unzipped: dict, cases, t_end: float, steps=STEPS, out=sys.
             naive = f"{net:.2e}" if nco["status"] == "ok" and math.isfinite(net) and net < 1.0 else \
                 f"diverged ({nco['status']}, err {net:.1e})"
             beta = f"{eb:.2e}" if "beta" in co else "-"
-            other = monolithic(robot, reference_controller(robot, kind), H, t_end, perturbation=1e-15)
+            other = monolithic(robot, reference_controller(robot, kind, fmus), H, t_end, perturbation=1e-15)
             sens = float(np.max(np.abs(other["theta"] - mono["theta"])))
             label = f"{robot} {kind}" if kind else f"{robot} open loop, u' = 0"
             print(f"| {label} | {H * 1e3:g} | {et:.2e} | {beta} | {naive} | {sens:.2e} | {wall:.2f} |", file=out, flush=True)

@@ -2,8 +2,9 @@
 validated, simulated alone, loaded together, coupled against the monolithic reference (design §3.4), fed
 bad inputs and parameters, saved and restored, and run from a clean Python.
 
-Instances are driven through FMPy's FMU2Slave with loggingOn=True (tests/fmus/cosim.py), because pythonfmu
-drops every message when logging is off (docs/pythonfmu-quirks.md Q4).
+Single instances are driven through FMPy's FMU2Slave with loggingOn=True (tests/fmus/cosim.py), because
+pythonfmu drops every message when logging is off (docs/pythonfmu-quirks.md Q4); coupled FMUs run on the
+harness.engine master.
 """
 from __future__ import annotations
 
@@ -178,7 +179,7 @@ def test_cosim_matches_monolithic_for_every_communication_step(catalog_fmus, cat
     assert co["status"] == "ok"
     tol = 1e-9
     if kind == "Lyapunov":
-        other = monolithic(robot, reference_controller(robot, kind), H, 1.0, perturbation=1e-15)
+        other = monolithic(robot, reference_controller(robot, kind, catalog_fmus), H, 1.0, perturbation=1e-15)
         tol += 100.0 * float(np.max(np.abs(other["theta"] - mono["theta"])))
     assert err_theta < tol and err_beta < tol, (err_theta, err_beta, tol)
 
