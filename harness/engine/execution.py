@@ -39,8 +39,9 @@ controller computes its initial command from the plant's actual initial state. A
 outputs are read and every connection is applied once more, in Gauss-Seidel order, re-reading each FMU
 so feedthrough chains settle (the values recorded at t_0, and the initial values of delayed connections).
 
-Update modes (design §3.5, :func:`apply_update_mode`): A (parameter hold: controller at the plant step,
-its own ``model_update_interval`` parameter set), B (full hold: controller multiplier = interval / h),
+Update modes (design §3.5; harness/engine/update_modes.py names them, harness/runs/update_modes.py
+``apply_update_mode`` applies one to a system): A (parameter hold: controller at the plant step, its own
+``model_update_interval`` parameter set), B (full hold: controller multiplier = update_interval / h),
 C (B + delay 1 on every connection leaving the controller: the command computed from samples at t_k is
 applied from t_(k+1)). With Gauss-Seidel and the controller stepped before the FMUs it feeds, B applies
 the command computed from samples at t_k from t_k on; under Jacobi every mode gains one base step.
@@ -146,7 +147,7 @@ class Execution:
     ::
 
         ex = Execution(system)                       # or Execution(base_step=1e-3) + add_simulator/connect
-        ex.add_observer(Recorder(interval=1e-2, csv="results.csv"))
+        ex.add_observer(Recorder(record_interval=1e-2, csv="results.csv"))
         with ex:                                     # terminate() on leaving, whatever happened
             ex.setup(stop_time=1.0)
             ex.initialize()
@@ -452,12 +453,12 @@ class RunResult:
 
 
 def simulate(system: System, stop_time: float | None = None, *, algorithm: str | None = None,
-             record: Iterable[str] | None = None, interval: float | None = None,
+             record: Iterable[str] | None = None, record_interval: float | None = None,
              csv: str | os.PathLike | None = None, observers: Iterable[Observer] = (),
              manipulators: Iterable[Manipulator] = (), raise_on_error: bool = False,
              stop: StopRequest | None = None, pool: InstancePool | None = None) -> RunResult:
     """Run ``system`` to ``stop_time`` (default: ``system.stop_time``), recording ``record`` (default every
-    output) every ``interval`` (default the base step). A ConfigError is raised before anything runs; an
+    output) every ``record_interval`` (default the base step). A ConfigError is raised before anything runs; an
     FMU failure gives status "error" with the data recorded until then (``raise_on_error``: raise it,
     with the partial result as ``exc.result``). A KeyboardInterrupt during initialization or stepping, or
     ``stop`` set (e.g. by :func:`stop_on_sigint`), gives status "interrupted" the same way (every FMU freed,
@@ -467,7 +468,7 @@ def simulate(system: System, stop_time: float | None = None, *, algorithm: str |
     if algorithm is not None and algorithm not in ALGORITHMS:
         raise ConfigError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
     ex = Execution(system, algorithm=algorithm, stop=stop, pool=pool)
-    recorder = ex.add_observer(Recorder(record, interval=interval, csv=csv))
+    recorder = ex.add_observer(Recorder(record, record_interval=record_interval, csv=csv))
     for o in observers:
         ex.add_observer(o)
     for m in manipulators:

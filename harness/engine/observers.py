@@ -42,17 +42,17 @@ class Observer:
 
 
 class Recorder(Observer):
-    """Record chosen Real variables (default: every output of every instance) every ``interval``.
+    """Record chosen Real variables (default: every output of every instance) every ``record_interval``.
 
-    ``interval`` (seconds) or ``every`` (base steps) must be a whole number of base steps; rows are
+    ``record_interval`` (seconds) or ``every`` (base steps) must be a whole number of base steps; rows are
     taken at t_0 and at every k*h with k a multiple of it (times computed from k). The data is held in
     memory (``series``) and, if ``csv`` is given, written there when the run ends, also after a failure.
     """
 
-    def __init__(self, variables: Iterable[str] | None = None, *, interval: float | None = None,
+    def __init__(self, variables: Iterable[str] | None = None, *, record_interval: float | None = None,
                  every: int | None = None, csv: str | os.PathLike | None = None):
         self.variables = None if variables is None else list(variables)
-        self.interval, self.every_steps = interval, every
+        self.record_interval, self.every_steps = record_interval, every
         self.csv = None if csv is None else Path(csv)
         self.series: TimeSeries | None = None
         self._cols: list[tuple[Simulator, int]] = []
@@ -65,16 +65,16 @@ class Recorder(Observer):
 
     def setup(self, execution: "Execution") -> None:
         h = execution.system.base_step
-        if self.every_steps is not None and self.interval is not None:
+        if self.every_steps is not None and self.record_interval is not None:
             raise ConfigError("give a recording interval or a step count, not both")
         if self.every_steps is not None:
             every = self.every_steps
             if isinstance(every, bool) or not isinstance(every, int) or every < 1:
                 raise ConfigError(f"recording every {every!r} steps: must be an integer >= 1")
-        elif self.interval is not None:
-            every = steps_of(self.interval, h, "recording interval")
+        elif self.record_interval is not None:
+            every = steps_of(self.record_interval, h, "recording interval")
             if every < 1:
-                raise ConfigError(f"recording interval {self.interval!r} s is shorter than the base step")
+                raise ConfigError(f"recording interval {self.record_interval!r} s is shorter than the base step")
         else:
             every = 1
         self.every = every

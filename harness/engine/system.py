@@ -139,7 +139,7 @@ class System:
         self.order: list[str] | None = list(order) if order is not None else None
         self.instances: dict[str, Instance] = {}
         self.connections: list[Connection] = []
-        self.update_modes: dict[str, dict[str, Any]] = {}  # instance -> {"mode": "B", "interval": 0.01}
+        self.update_modes: dict[str, dict[str, Any]] = {}  # instance -> {"mode": "B", "update_interval": 0.01}
 
     # ------------------------------------------------------------------ building
     def add(self, name: str, fmu: str | os.PathLike, *, parameters: Mapping[str, Any] | None = None,

@@ -19,7 +19,7 @@ in the namespace ``urn:flexarm:ssp-master:1``, prefix ``flx``):
 
 - in ``ssd:DefaultExperiment``: ``<flx:Master version="1" baseStep=".." algorithm="gauss-seidel|jacobi">``
   with optional children ``<flx:Order><flx:Instance name=".."/>...</flx:Order>`` (explicit Gauss-Seidel
-  order) and ``<flx:UpdateMode instance=".." mode="A|B|C" interval=".."/>`` (what ``apply_update_mode``
+  order) and ``<flx:UpdateMode instance=".." mode="A|B|C" updateInterval=".."/>`` (what ``apply_update_mode``
   configured);
 - in each ``ssd:Component``: ``<flx:Component stepMultiplier="m">`` with ``<flx:RequiredInput name=".."/>``
   children;
@@ -59,7 +59,8 @@ NS = {
 ANNOTATION_TYPE = "org.flexarm.master"
 OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
 PARAMETER_SET_NAME = "flexarm"
-_FORMAT_VERSION = "1"
+_FORMAT_VERSION = "2"
+"""2: ``flx:UpdateMode updateInterval`` (1 named it ``interval``)."""
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -175,7 +176,7 @@ def build_ssd(system: System, sources: dict[str, str]) -> ET.Element:
             ET.SubElement(order, _q("flx", "Instance"), name=n)
     for inst_name, um in system.update_modes.items():
         ET.SubElement(master, _q("flx", "UpdateMode"), instance=inst_name, mode=str(um["mode"]),
-                      interval=_xs_double(um["interval"]))
+                      updateInterval=_xs_double(um["update_interval"]))
     osp = ET.SubElement(_annotation(de, "ssd", OSP_ANNOTATION_TYPE), _q("osp", "Algorithm"))
     ET.SubElement(osp, _q("osp", "FixedStepAlgorithm"), baseStepSize=_xs_double(system.base_step))
     return root
@@ -354,7 +355,7 @@ def load_ssp(path: str | os.PathLike, *, extract_to: str | os.PathLike | None = 
         if o is not None:
             order = [i.get("name") for i in o.findall("flx:Instance", NS)]
         for um in master.findall("flx:UpdateMode", NS):
-            update_modes[um.get("instance")] = {"mode": um.get("mode"), "interval": _parse_double(um.get("interval"))}
+            update_modes[um.get("instance")] = {"mode": um.get("mode"), "update_interval": _parse_double(um.get("updateInterval"))}
     elif osp_step is not None:
         base_step = osp_step
     if algorithm is not None and algorithm not in ALGORITHMS:

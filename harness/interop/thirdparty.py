@@ -1,6 +1,6 @@
 """Third-party masters on flexarm systems: libcosim (PyPI ``libcosimpy``) and Ecos (PyPI ``ecospy``).
 
-``simulate_with(system_or_ssp, master, stop_time, record=..., interval=...)`` runs a :class:`System` (or an
+``simulate_with(system_or_ssp, master, stop_time, record=..., record_interval=...)`` runs a :class:`System` (or an
 ``.ssp`` made by ``harness.ssp.export_ssp``) with that tool and returns the same :class:`RunResult` /
 :class:`TimeSeries` as ``harness.master.simulate``, so ``results.csv`` and ``summary.json`` are written by the
 same code. Each tool loads the system through its own SSP parser (``CosimExecution.from_ssp_file``,
@@ -35,7 +35,7 @@ listed in ``RunResult.warnings``):
   the rows of the result are labelled t_0 + k h from the integer step count, as by the fmpy master.
 
 Recording: the variables ``record`` (default: every Real output of every instance) at t_0 and every
-``interval`` (a whole number of base steps). libcosim: the row at t_0 from a time-series observer (libcosim
+``record_interval`` (a whole number of base steps). libcosim: the row at t_0 from a time-series observer (libcosim
 initializes on the first step; libcosimpy's ``time_series_real_samples`` drops step-0 samples, so the C
 function is called directly), the others from a last-value observer; Ecos: ``get_real`` between steps.
 
@@ -299,11 +299,11 @@ class _ToolError(SimulationError):
 
 
 def simulate_with(system_or_ssp, master: str = "libcosim", stop_time: float | None = None, *,
-                  record: Iterable[str] | None = None, interval: float | None = None,
+                  record: Iterable[str] | None = None, record_interval: float | None = None,
                   csv: str | os.PathLike | None = None, multirate: str = "auto", algorithm: str | None = None,
                   raise_on_error: bool = False) -> RunResult:
     """Run a System (or an .ssp file) with ``master`` ("libcosim" or "ecos") to ``stop_time`` (default: the
-    system's), recording ``record`` (default every Real output) every ``interval`` (default the base step).
+    system's), recording ``record`` (default every Real output) every ``record_interval`` (default the base step).
 
     ConfigError (UnsupportedByMaster for what the tool cannot express) before anything runs;
     MasterUnavailable when the tool cannot be loaded. A failure during the run gives status "error" with the
@@ -324,9 +324,9 @@ def simulate_with(system_or_ssp, master: str = "libcosim", stop_time: float | No
     n_steps = steps_of(stop - t0, h, "run length (stop - start)")
     if n_steps < 1:
         raise ConfigError(f"stop time {stop!r} is not after the start time {t0!r}")
-    every = 1 if interval is None else steps_of(interval, h, "recording interval")
+    every = 1 if record_interval is None else steps_of(record_interval, h, "recording interval")
     if every < 1:
-        raise ConfigError(f"recording interval {interval!r} s is shorter than the base step")
+        raise ConfigError(f"recording interval {record_interval!r} s is shorter than the base step")
     names, units = _record_names(s, record)
     rows = _Rows(names, units, t0, h)
     runner = _run_libcosim if master == "libcosim" else _run_ecos

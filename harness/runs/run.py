@@ -118,11 +118,11 @@ def _simulate(prepared: Prepared, master: str, quiet: bool, progress_label: str 
     if want_progress(quiet):
         observers.append(ProgressBar(sc.n_steps, progress_label or sc.label))
     if master == "fmpy":
-        return simulate(prepared.system, sc.duration, record=prepared.record, interval=sc.record_interval,
+        return simulate(prepared.system, sc.duration, record=prepared.record, record_interval=sc.record_interval,
                         observers=observers, manipulators=prepared.manipulators, stop=stop, pool=pool)
     if prepared.manipulators:
         raise UnsupportedByMaster(master, "a step load after t = 0 is applied by the fmpy master (SetAt)")
-    return simulate_with(prepared.system, master, sc.duration, record=prepared.record, interval=sc.record_interval)
+    return simulate_with(prepared.system, master, sc.duration, record=prepared.record, record_interval=sc.record_interval)
 
 
 def _refused_before_the_first_step(result: RunResult, where: str) -> None:

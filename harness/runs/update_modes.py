@@ -46,7 +46,7 @@ def apply_update_mode(system: System, controller: str, mode: str | UpdateMode, u
     inst.step_multiplier = plant_rate if mode is UpdateMode.A else n
     for c in system.connections_from(controller):
         system.set_delay(c, 1 if mode is UpdateMode.C else 0)
-    system.update_modes[controller] = {"mode": mode.value, "interval": float(update_interval)}
+    system.update_modes[controller] = {"mode": mode.value, "update_interval": float(update_interval)}
     if controller_first and system.algorithm == "gauss-seidel":
         _step_before_first_fed(system, controller)
     return system

@@ -143,7 +143,7 @@ def _breakdown(scenario: str, sets: list[str], build_dir) -> dict:
     prepared = build_system(sc.resolved_variants()[0], build_dir)
     timers = _Timers()
     t0 = time.perf_counter()
-    r = simulate(prepared.system, sc.duration, record=prepared.record, interval=sc.record_interval,
+    r = simulate(prepared.system, sc.duration, record=prepared.record, record_interval=sc.record_interval,
                  observers=[timers], manipulators=prepared.manipulators)
     total = time.perf_counter() - t0
     r.raise_for_status()

@@ -52,11 +52,11 @@ def test_1000_steps_of_1ms_end_exactly_at_1(fmus):
 def test_recording_interval_is_a_multiple_of_the_base_step(fmus):
     s = System("rec", base_step=H)
     first_order(s, "ramp", fmus, a=1.0, b=1.0, u=1.0)
-    r = simulate(s, 0.1, record=["ramp.y"], interval=0.01)
+    r = simulate(s, 0.1, record=["ramp.y"], record_interval=0.01)
     assert np.array_equal(r.series.times, np.array([k * 1e-3 for k in range(0, 101, 10)]))
     assert np.array_equal(r.series["ramp.y"], np.arange(0, 101, 10, dtype=float))
     with pytest.raises(ConfigError, match="recording interval"):
-        simulate(s, 0.1, record=["ramp.y"], interval=0.0015)
+        simulate(s, 0.1, record=["ramp.y"], record_interval=0.0015)
     with pytest.raises(ConfigError, match="ramp.nope"):
         simulate(s, 0.1, record=["ramp.nope"])
 
@@ -189,7 +189,7 @@ def test_apply_update_mode_configures_multiplier_delay_and_order(fmus):
     assert [x.delay for x in c.connections_from("ctrl")] == [1]
     assert [x.delay for x in c.connections_to("ctrl")] == [0]
     assert b.gauss_seidel_order() == ["ramp", "ctrl", "plant"]
-    assert c.update_modes == {"ctrl": {"mode": "C", "interval": T}}
+    assert c.update_modes == {"ctrl": {"mode": "C", "update_interval": T}}
     with pytest.raises(ConfigError, match="model_update_interval"):
         open_loop(fmus, "A")  # FirstOrder declares no such parameter
     with pytest.raises(ConfigError, match="whole number of base steps"):
