@@ -8,13 +8,13 @@ of the build folder, one FMU after the other in this process (tests/reliability/
 ``probe_cycles``); per FMU: time, RSS after the 50-cycle warm-up and at the end, KiB per cycle and Python
 memory blocks per cycle after the warm-up, sys.path growth and copies of the slave class left alive.
 ``--reset``: one instantiation, then count x (setupExperiment ... terminate, fmi2Reset), the cycle of a kept
-instance (harness/pool.py), growth counted after 100 cycles.
+instance (harness/engine/pool.py), growth counted after 100 cycles.
 ``soak``: runs ch6-6link-adaptive-zero (``--set duration=...``, default 0.5 s) into one folder again and again
 for the given wall time (or ``--runs`` runs); every run must be ok and give the same results.csv bytes;
 prints (and with ``--csv`` writes) RSS and Python memory blocks (after a gc) per run, and at the end the
 slopes of both over the last two thirds of the runs (least squares, per run). ``--trim`` calls glibc
 ``malloc_trim(0)`` before each RSS sample (what of the growth is free memory the allocator keeps). The runs
-reuse FMU instances (harness/pool.py) as ``run_scenario`` does by default; ``--fresh`` instantiates and
+reuse FMU instances (harness/engine/pool.py) as ``run_scenario`` does by default; ``--fresh`` instantiates and
 frees every FMU in every run instead.
 """
 from __future__ import annotations
@@ -120,7 +120,7 @@ def main() -> int:
     c.add_argument("--build-dir", default=str(ROOT / "fmus" / "build"))
     c.add_argument("--only", default="*", help="file name pattern of the FMUs to cycle (default: all)")
     c.add_argument("--reset", action="store_true",
-                   help="one instantiation, then cycles of a kept instance (fmi2Reset; harness/pool.py)")
+                   help="one instantiation, then cycles of a kept instance (fmi2Reset; harness/engine/pool.py)")
     s = sub.add_parser("soak")
     s.add_argument("--minutes", type=float, default=10.0)
     s.add_argument("--runs", type=int, default=None, help="stop after this many runs (default: run for --minutes)")
@@ -130,7 +130,7 @@ def main() -> int:
     s.add_argument("--csv", default=None, help="write run, seconds, RSS (KiB) per run to this file")
     s.add_argument("--trim", action="store_true", help="malloc_trim(0) before each RSS sample")
     s.add_argument("--fresh", action="store_true",
-                   help="instantiate and free every FMU in every run (no instance reuse, harness/pool.py)")
+                   help="instantiate and free every FMU in every run (no instance reuse, harness/engine/pool.py)")
     args = p.parse_args()
     return cycles(args) if args.what == "cycles" else soak(args)
 

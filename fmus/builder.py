@@ -107,9 +107,47 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
                   written to the manifest; the slave reads it as ``self.settings``.
     fmus_files    further files of fmus/ to carry in the FMU's ``fmus`` package besides RUNTIME_FILES.
     """
+    script = _checked_script(slave_script)
+    sources = _checked_resources(resources)
+    if model_name is not None and not model_name.isidentifier():
+        raise ValueError(f"model name {model_name!r} must be an identifier (it names the binary)")
+    start_values = {str(k): ([float(x) for x in v] if isinstance(v, (list, tuple)) or getattr(v, "ndim", 0)
+                             else float(v))
+                    for k, v in dict(start_values or {}).items()}
+    settings = json.loads(json.dumps(dict(settings or {})))  # fails early if not JSON-serialisable
+    runtime = _checked_runtime(fmus_files)
+    out_dir = Path(out_dir).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="flexarm_fmu_") as tmp:
+        staging = Path(tmp) / "src"
+        packages = _stage(staging, runtime, sources)
+        script_sha = _sha256(script)
+        if module_name is None:
+            digest = hashlib.sha256(json.dumps(
+                [script_sha, model_name, start_values, settings, packages], sort_keys=True).encode()).hexdigest()
+            module_name = f"{script.stem}_{digest[:12]}"
+        _check_module_name(module_name, list(packages) + [p.name for p in sources])
+        staged_script = staging / f"{module_name}.py"
+        shutil.copy2(script, staged_script)
+        config = {"format": 1, "model_name": model_name, "module_name": module_name, "module_sha256": script_sha,
+                  "source": script.name, "start_values": start_values, "settings": settings, "packages": packages}
+        (staging / CONFIG_FILE).write_text(json.dumps(config, indent=1, sort_keys=True), encoding="utf-8")
+        built = _run_pythonfmu(staged_script, staging, Path(tmp) / "out", timeout, f"{script.name} (module {module_name})")
+        dest = out_dir / built.name
+        shutil.copyfile(built, dest)
+    verify_fmu(dest)
+    return dest
+
+
+def _checked_script(slave_script) -> Path:
     script = Path(slave_script).resolve()
     if not script.is_file() or script.suffix != ".py":
         raise ValueError(f"slave script {script} is not a .py file")
+    return script
+
+
+def _checked_resources(resources) -> list[Path]:
+    """The resource folders or files, each existing, none reserved or given twice."""
     sources = [Path(r).resolve() for r in resources]
     bundled = [p.name for p in sources]
     for p, name in zip(sources, bundled):
@@ -117,67 +155,44 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
             raise ValueError(f"resource {p} does not exist")
         if name in _RESERVED or bundled.count(name) > 1:
             raise ValueError(f"resource name {name!r} is reserved or given twice")
-    if model_name is not None and not model_name.isidentifier():
-        raise ValueError(f"model name {model_name!r} must be an identifier (it names the binary)")
-    start_values = {str(k): ([float(x) for x in v] if isinstance(v, (list, tuple)) or getattr(v, "ndim", 0)
-                             else float(v))
-                    for k, v in dict(start_values or {}).items()}
-    settings = json.loads(json.dumps(dict(settings or {})))  # fails early if not JSON-serialisable
+    return sources
+
+
+def _checked_runtime(fmus_files) -> list[str]:
+    """RUNTIME_FILES plus the further files of fmus/ asked for, each a file of fmus/."""
     runtime = list(RUNTIME_FILES) + [f for f in fmus_files if f not in RUNTIME_FILES]
     for f in runtime:
         if ".." in Path(f).parts or Path(f).is_absolute() or not (FMUS_DIR / f).is_file():
             raise ValueError(f"fmus_files: {f!r} is not a file of {FMUS_DIR}")
-    out_dir = Path(out_dir).resolve()
-    out_dir.mkdir(parents=True, exist_ok=True)
+    return runtime
 
-    with tempfile.TemporaryDirectory(prefix="flexarm_fmu_") as tmp:
-        staging = Path(tmp) / "src"
-        (staging / "fmus").mkdir(parents=True)
-        for f in runtime:
-            (staging / "fmus" / f).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(FMUS_DIR / f, staging / "fmus" / f)
-        for p in sources:
-            if p.is_dir():
-                shutil.copytree(p, staging / p.name, ignore=_IGNORE)
-            else:
-                shutil.copy2(p, staging / p.name)
-        packages = {d.name: package_manifest(d) for d in sorted(staging.iterdir()) if d.is_dir()}
-        script_sha = _sha256(script)
-        if module_name is None:
-            digest = hashlib.sha256(json.dumps(
-                [script_sha, model_name, start_values, settings, packages], sort_keys=True).encode()).hexdigest()
-            module_name = f"{script.stem}_{digest[:12]}"
-        _check_module_name(module_name, list(packages) + bundled)
-        staged_script = staging / f"{module_name}.py"
-        shutil.copy2(script, staged_script)
-        config = {
-            "format": 1,
-            "model_name": model_name,
-            "module_name": module_name,
-            "module_sha256": script_sha,
-            "source": script.name,
-            "start_values": start_values,
-            "settings": settings,
-            "packages": packages,
-        }
-        (staging / CONFIG_FILE).write_text(json.dumps(config, indent=1, sort_keys=True), encoding="utf-8")
 
-        project_files = [str(p) for p in sorted(staging.iterdir()) if p != staged_script]
-        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
-        build_out = Path(tmp) / "out"
-        proc = subprocess.run(
-            [sys.executable, "-c", _BUILD_SNIPPET, str(staged_script), str(build_out),
-             json.dumps(project_files)],
-            cwd=staging, env=env, capture_output=True, text=True, timeout=timeout)
-        if proc.returncode != 0:
-            tail = "\n".join(proc.stderr.strip().splitlines()[-15:])
-            raise BuildError(f"pythonfmu could not build {script.name} (module {module_name}):\n{tail}")
-        built = Path(proc.stdout.strip().splitlines()[-1])
-        dest = out_dir / built.name
-        shutil.copyfile(built, dest)
+def _stage(staging: Path, runtime: list[str], sources: list[Path]) -> dict[str, dict[str, str]]:
+    """Lay out resources/ in ``staging`` (the fmus package, then the resources); returns the package manifests."""
+    (staging / "fmus").mkdir(parents=True)
+    for f in runtime:
+        (staging / "fmus" / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(FMUS_DIR / f, staging / "fmus" / f)
+    for p in sources:
+        if p.is_dir():
+            shutil.copytree(p, staging / p.name, ignore=_IGNORE)
+        else:
+            shutil.copy2(p, staging / p.name)
+    return {d.name: package_manifest(d) for d in sorted(staging.iterdir()) if d.is_dir()}
 
-    verify_fmu(dest)
-    return dest
+
+def _run_pythonfmu(staged_script: Path, staging: Path, build_out: Path, timeout: float, what: str) -> Path:
+    """pythonfmu's FmuBuilder in a child Python (it leaves its temporary folder on sys.path and the slave's
+    modules in sys.modules of the process it runs in); returns the FMU it wrote."""
+    project_files = [str(p) for p in sorted(staging.iterdir()) if p != staged_script]
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+    proc = subprocess.run([sys.executable, "-c", _BUILD_SNIPPET, str(staged_script), str(build_out),
+                           json.dumps(project_files)], cwd=staging, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+    if proc.returncode != 0:
+        tail = "\n".join(proc.stderr.strip().splitlines()[-15:])
+        raise BuildError(f"pythonfmu could not build {what}:\n{tail}")
+    return Path(proc.stdout.strip().splitlines()[-1])
 
 
 def read_manifest(fmu: str | os.PathLike) -> dict:

@@ -31,8 +31,18 @@ class HotPath:
                  "vr_slot")
 
     def __init__(self, slave: "FlexarmSlave"):
-        d = slave.__dict__
         groups = list(slave._groups.values())
+        spans = self._lay_out(slave, groups)
+        self._after_step_check(slave, spans)
+        self._capture(slave, spans)
+        self.vr_slot = self._slots(slave, groups, spans)
+        self.get_plans: dict[tuple, Any] = {}
+        self.set_plans: dict[tuple, Any] = {}
+
+    def _lay_out(self, slave: "FlexarmSlave", groups: list[Group]) -> dict[str, tuple[int, int]]:
+        """One float buffer, [inputs | parameters | outputs and locals]; every vector variable's storage
+        becomes a view of it (values unchanged). Returns each vector's span in the buffer."""
+        d = slave.__dict__
         sections = (("input",), ("parameter",), ("output", "local"))
         vectors = [g for sec in sections for g in groups if g.causality in sec and g.size is not None]
         total = sum(g.size for g in vectors)
@@ -44,7 +54,7 @@ class HotPath:
             a, b = pos, pos + g.size
             buf[a:b] = np.asarray(d[g.name], dtype=float).reshape(-1)
             view = buf[a:b]
-            d[g.name] = view  # storage becomes a view of the buffer (values unchanged)
+            d[g.name] = view
             spans[g.name] = (a, b)
             views.append((g.name, view))
             pos = b
@@ -55,16 +65,21 @@ class HotPath:
         self.scalar_inputs = [g.name for g in groups if g.causality == "input" and g.size is None]
         self.views = views
         self.out_views = [(n, v) for n, v in views if slave._groups[n].causality in ("output", "local")]
-        # the after-step check: vector parts in one gather, the rest (states, scalars) one by one
+        return spans
+
+    def _after_step_check(self, slave: "FlexarmSlave", spans: dict[str, tuple[int, int]]) -> None:
+        """The after-step finiteness check: vector parts in one gather, the rest (states, scalars) one by one."""
         self.after_names = list(slave._checked_after_step())
         idx = [i for n in self.after_names if n in spans for i in range(*spans[n])]
         self.after_contiguous = bool(idx) and idx == list(range(idx[0], idx[-1] + 1))
         if self.after_contiguous:  # every output and local: a view of the buffer's last section
-            self.after_idx = buf[idx[0]:idx[-1] + 1]
+            self.after_idx = self.buf[idx[0]:idx[-1] + 1]
         else:  # a subset: gathered by position
             self.after_idx = np.asarray(idx, dtype=np.intp) if idx else None
         self.after_others = [n for n in self.after_names if n not in spans]
-        # the rollback snapshot, in the order (and with the keys) of FlexarmSlave._capture
+
+    def _capture(self, slave: "FlexarmSlave", spans: dict[str, tuple[int, int]]) -> None:
+        """The rollback snapshot, in the order (and with the keys) of FlexarmSlave._capture."""
         names = slave._names("input", "parameter", "output", "local", states=True)
         self.scalar_names = [n for n in names if n in slave._groups and n not in spans]
         self.state_names = [n for n in names if n not in slave._groups]
@@ -72,7 +87,10 @@ class HotPath:
         st = {n: k for k, n in enumerate(self.state_names)}
         self.capture_plan = [(n, "v", spans[n]) if n in spans else (n, "s", sc[n]) if n in sc else (n, "t", st[n])
                              for n in names]
-        # value reference -> (group, element index or None, buffer position or -1)
+
+    @staticmethod
+    def _slots(slave: "FlexarmSlave", groups: list[Group], spans: dict[str, tuple[int, int]]) -> dict:
+        """Value reference -> (group, element index or None, buffer position or -1)."""
         vr_of = {v.name: vr for vr, v in slave.vars.items()}
         slot: dict[int, tuple[Group, int | None, int]] = {}
         for g in groups:
@@ -82,9 +100,7 @@ class HotPath:
                 a = spans.get(g.name, (None,))[0]
                 for i, elem in enumerate(g.element_names()):
                     slot[vr_of[elem]] = (g, i, a + i)
-        self.vr_slot = slot
-        self.get_plans: dict[tuple, Any] = {}
-        self.set_plans: dict[tuple, Any] = {}
+        return slot
 
     def sync(self, d: dict, views) -> None:
         """Put the buffer views back where a hook rebound a vector variable (copying its value in)."""

@@ -21,7 +21,7 @@ Orderings (at macro step k, for the FMUs due at k):
   their outputs are read. Each FMU sees the others' values at t_k.
 - **Gauss-Seidel**: the due FMUs go one by one in ``System.gauss_seidel_order()`` (topological order of
   the zero-delay connections, feedback loops opened at the earliest-added instance, or
-  ``System.order``; see harness/system.py): set inputs from the current outputs, step, read outputs.
+  ``System.order``; see harness/engine/system.py): set inputs from the current outputs, step, read outputs.
   An FMU later in the order sees the outputs an earlier one produced in this macro step (its values at
   t_k + m*h); an earlier one sees the later one's values at t_k.
 
@@ -60,7 +60,7 @@ terminated and freed, the rows recorded are kept, and ``simulate`` returns statu
 :func:`stop_on_sigint` turns SIGINT into such a request for the length of a run, so Ctrl-C never raises
 inside an FMU's Python (where pythonfmu would turn it into fmi2Fatal).
 
-Instance reuse: an Execution given an :class:`InstancePool` (harness/pool.py) takes instances kept by
+Instance reuse: an Execution given an :class:`InstancePool` (harness/engine/pool.py) takes instances kept by
 earlier runs (``fmi2Reset`` instead of ``fmi2Instantiate``) and, at ``terminate``, gives back those that
 did not fail instead of freeing them (not after an interruption: then every one is freed).
 
@@ -182,7 +182,7 @@ class Execution:
         self._log = FmuLog()
         self._step_actions: list[Manipulator] = []
         self.stop = stop if stop is not None else StopRequest()  # checked before every communication step
-        self.pool = pool  # instances kept across runs (harness/pool.py); None: instantiate and free each
+        self.pool = pool  # instances kept across runs (harness/engine/pool.py); None: instantiate and free each
         self._keep = pool is not None  # cleared by an interruption: its instances are freed
 
     # ------------------------------------------------------------------ building
@@ -425,7 +425,7 @@ class Execution:
 @dataclass
 class RunResult:
     """What a run produced. ``status`` is "ok", "error" (an FMU or the master failed) or "interrupted"
-    (:class:`Interrupted`); ``harness.run.classify`` adds "diverged" (design §3.6 summary.json)."""
+    (:class:`Interrupted`); ``harness.runs.monitor.classify`` adds "diverged" (design §3.6 summary.json)."""
 
     status: str
     message: str
@@ -464,7 +464,7 @@ def simulate(system: System, stop_time: float | None = None, *, algorithm: str |
     ``stop`` set (e.g. by :func:`stop_on_sigint`), gives status "interrupted" the same way (every FMU freed,
     the rows kept; ``raise_on_error`` raises the :class:`Interrupted`). ``pool``: take instances kept by
     earlier runs from it (reset instead of instantiated) and give back those that did not fail
-    (harness/pool.py); default: instantiate and free every FMU."""
+    (harness/engine/pool.py); default: instantiate and free every FMU."""
     if algorithm is not None and algorithm not in ALGORITHMS:
         raise ConfigError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
     ex = Execution(system, algorithm=algorithm, stop=stop, pool=pool)

@@ -1,11 +1,11 @@
-"""Fault injection for reliability tests (issue 9): manipulators of the FMPy master (harness/master.py) that
+"""Fault injection for reliability tests (issue 9): manipulators of the FMPy master (harness/engine/execution.py) that
 make one FMU instance misbehave from a given time on, and record what the master then does to the FMUs.
 
 ::
 
-    from harness.faults import FaultAt
+    from harness.engine.faults import FaultAt
     fault = FaultAt(0.05, "plant", "raise")          # or "discard", "error", "nonfinite", "interrupt"
-    prepared.manipulators.append(fault)              # harness.run.build_system(...) -> Prepared
+    prepared.manipulators.append(fault)              # harness.runs.assembly.build_system(...) -> Prepared
     summary = run_one(prepared, out)                 # status/message in summary.json, results.csv kept
     assert fault.all_freed() and fault.calls["plant"] == ["fmi2Terminate", "fmi2FreeInstance"]
 
@@ -23,7 +23,7 @@ seen exactly as a misbehaving FMU binary would be):
                master ends the run with status ``interrupted``, as for the request.
 
 Nothing here changes the master: the manipulator only uses ``setup`` / ``step_starting``
-(:class:`harness.master.Manipulator`). ``calls[instance]`` lists the life-cycle calls the master made after
+(:class:`harness.engine.Manipulator`). ``calls[instance]`` lists the life-cycle calls the master made after
 setup (``fmi2Terminate``, ``fmi2FreeInstance``), ``all_freed()`` says whether every instance was freed.
 """
 from __future__ import annotations

@@ -20,7 +20,7 @@ frees the instance and lets the caller instantiate a fresh one.
 Key: the FMU's content hash, model identifier and instance name (an FMU keeps the name it was instantiated
 with). ``max_idle`` bounds what waits (least recently used freed first).
 
-The process-wide pool (:func:`shared_pool`) is what ``harness.run.run_scenario`` uses, so variants, sweeps,
+The process-wide pool (:func:`shared_pool`) is what ``harness.runs.run.run_scenario`` uses, so variants, sweeps,
 the update-rate study and reproduce reuse instances within each process (workers included). Setting the
 environment variable ``FLEXARM_REUSE_INSTANCES=0`` turns it off (every run instantiates and frees, as
 before). Idle instances are freed at interpreter exit by an atexit hook registered again at every

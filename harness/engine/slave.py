@@ -63,7 +63,7 @@ class LogChannel:
     """The FMI callbacks one FMU instance is instantiated with; its messages go to ``sink`` (anything with
     ``add(instance_name, status, text)``: here the :class:`FmuLog` of the execution using the instance
     now; None: dropped). An instance kept for
-    another run (harness/pool.py) keeps its channel, since the FMU may hold the callbacks' pointer, and
+    another run (harness/engine/pool.py) keeps its channel, since the FMU may hold the callbacks' pointer, and
     the next execution points the sink at its own log."""
 
     def __init__(self, sink: FmuLog | None) -> None:

@@ -1,6 +1,6 @@
 """A co-simulation system: named FMU instances, their connections and the master settings (design §3.5).
 
-A :class:`System` is plain data built in code (or loaded from an SSP, ``harness/ssp.py``)::
+A :class:`System` is plain data built in code (or loaded from an SSP, ``harness/interop/ssp.py``)::
 
     sys = System("loop", base_step=1e-3)
     sys.add("ctrl", "Ctrl.fmu", parameters={"gain": 2.0}, step_multiplier=10)
@@ -46,8 +46,6 @@ inputs (a controller's initial command).
 from __future__ import annotations
 
 import copy
-import math
-import numbers
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,14 +53,13 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from .errors import ConfigError, SystemError_, did_you_mean
 from .fmu import FmuInfo, VariableInfo, fmu_info, range_problem
+from .validation import ALGORITHMS, validate
 
 __all__ = [
     "ConfigError", "SystemError_", "System", "Instance", "Connection", "VariableInfo", "FmuInfo", "range_problem",
     "fmu_info", "split_name", "steps_of", "ALGORITHMS",
 ]
 
-ALGORITHMS = ("gauss-seidel", "jacobi")
-"""Orderings the fixed-step master implements (harness/engine/algorithms.py)."""
 
 
 def split_name(qualified: str) -> tuple[str, str]:
@@ -278,156 +275,9 @@ class System:
 
     # ------------------------------------------------------------------ validation
     def validate(self, algorithm: str | None = None) -> list[str]:
-        """Check the whole system; raise :class:`ConfigError` listing every problem, else return warnings."""
-        algorithm = self.algorithm if algorithm is None else algorithm
-        problems: list[str] = []
-        warnings: list[str] = []
-
-        if not isinstance(self.base_step, (int, float)) or not math.isfinite(self.base_step) or self.base_step <= 0:
-            problems.append(f"base step {self.base_step!r} must be a finite number > 0")
-        if not isinstance(self.start_time, (int, float)) or not math.isfinite(self.start_time):
-            problems.append(f"start time {self.start_time!r} must be a finite number")
-        if self.stop_time is not None and not (isinstance(self.stop_time, (int, float))
-                                               and self.stop_time > self.start_time):
-            problems.append(f"stop time {self.stop_time!r} must be after the start time {self.start_time!r}")
-        if algorithm not in ALGORITHMS:
-            problems.append(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
-        if not self.instances:
-            problems.append("the system has no FMU instances")
-
-        infos: dict[str, FmuInfo] = {}
-        for name, inst in self.instances.items():
-            if not Path(inst.fmu).is_file():
-                problems.append(f"instance '{name}': FMU file {inst.fmu} does not exist")
-                continue
-            try:
-                info = inst.info
-            except ConfigError as exc:
-                problems.append(f"instance '{name}': {exc.problems[0]}")
-                continue
-            except Exception as exc:  # any unreadable file (a bad zip, a broken XML)
-                problems.append(f"instance '{name}': cannot read {inst.fmu}: {exc}")
-                continue
-            if not str(info.fmi_version).startswith("2."):
-                problems.append(f"instance '{name}': FMI version {info.fmi_version} (only FMI 2.0 is supported)")
-                continue
-            infos[name] = info
-            m = inst.step_multiplier
-            if isinstance(m, bool) or not isinstance(m, int) or m < 1:
-                problems.append(f"instance '{name}': step multiplier {m!r} must be an integer >= 1")
-            self._check_values(name, inst, info, problems)
-            for r in sorted(inst.required_inputs):
-                v = info.variables.get(r)
-                if v is None or v.causality != "input":
-                    problems.append(f"instance '{name}': required input '{name}.{r}' is not an input of "
-                                    f"{info.model_name}{did_you_mean(r, info.names('input'))}")
-
-        fed: dict[str, list[Connection]] = {}
-        valid: list[Connection] = []
-        for c in self.connections:
-            ok = True
-            for role, inst_name, var, want in (("source", c.src_instance, c.src_variable, "output"),
-                                               ("destination", c.dst_instance, c.dst_variable, "input")):
-                if inst_name not in self.instances:
-                    problems.append(f"connection {c}: {role} instance '{inst_name}' does not exist"
-                                    f"{did_you_mean(inst_name, self.instances)}")
-                    ok = False
-                    continue
-                info = infos.get(inst_name)
-                if info is None:
-                    ok = False
-                    continue
-                v = info.variables.get(var)
-                if v is None:
-                    problems.append(f"connection {c}: unknown variable '{inst_name}.{var}': {info.model_name} "
-                                    f"has no such variable{did_you_mean(var, info.names(want))}")
-                    ok = False
-                    continue
-                if v.causality != want:
-                    problems.append(f"connection {c}: '{inst_name}.{var}' has causality {v.causality}; a "
-                                    f"connection {'starts at an output' if want == 'output' else 'ends at an input'}")
-                    ok = False
-                if v.type != "Real":
-                    problems.append(f"connection {c}: '{inst_name}.{var}' is {v.type}; only Real -> Real "
-                                    "connections are supported")
-                    ok = False
-            if isinstance(c.delay, bool) or not isinstance(c.delay, int) or c.delay < 0:
-                problems.append(f"connection {c}: delay {c.delay!r} must be an integer number of samples >= 0")
-                ok = False
-            if ok:
-                su = infos[c.src_instance].unit_of(c.src_variable)
-                du = infos[c.dst_instance].unit_of(c.dst_variable)
-                if su and du and su != du:
-                    warnings.append(f"connection {c}: unit {su} -> {du} (values are passed unconverted)")
-                valid.append(c)
-            fed.setdefault(c.dst, []).append(c)
-        for dst, conns in fed.items():
-            if len(conns) > 1:
-                problems.append(f"input '{dst}' is connected {len(conns)} times (from "
-                                f"{', '.join(c.src for c in conns)}); an input takes one connection")
-
-        for name, info in infos.items():
-            unconnected = [v for v in info.names("input") if f"{name}.{v}" not in fed]
-            required = [v for v in unconnected if v in self.instances[name].required_inputs]
-            for v in required:
-                problems.append(f"required input '{name}.{v}' is not connected")
-            optional = [v for v in unconnected if v not in self.instances[name].required_inputs]
-            if optional:
-                shown = ", ".join(optional[:8]) + (" ..." if len(optional) > 8 else "")
-                warnings.append(f"instance '{name}': {len(optional)} input(s) not connected, kept at their "
-                                f"start values: {shown}")
-
-        if self.order is not None:
-            order = list(self.order)
-            missing = [n for n in self.instances if n not in order]
-            unknown = [n for n in order if n not in self.instances]
-            twice = sorted({n for n in order if order.count(n) > 1})
-            if missing or unknown or twice:
-                problems.append("Gauss-Seidel order must list every instance once: "
-                                + "; ".join(s for s in (
-                                    f"missing {missing}" if missing else "",
-                                    f"unknown {unknown}" if unknown else "",
-                                    f"repeated {twice}" if twice else "") if s))
-
-        if len(infos) == len(self.instances):
-            for cycle in self.algebraic_loops(valid):
-                text = " -> ".join(cycle + [cycle[0]])
-                if algorithm == "gauss-seidel":
-                    problems.append(f"algebraic loop (direct feedthrough around a zero-delay cycle): {text}; "
-                                    "Gauss-Seidel cannot order it: add a delay to one connection or use Jacobi")
-                else:
-                    warnings.append(f"algebraic loop {text}: Jacobi breaks it with a one-step delay")
-        if problems:
-            raise ConfigError(problems, title=f"system '{self.name}' is invalid")
-        return warnings
-
-    def _check_values(self, name: str, inst: Instance, info: FmuInfo, problems: list[str]) -> None:
-        for kind, values in (("parameter", inst.parameters), ("start value", inst.start_values)):
-            for var, value in values.items():
-                v = info.variables.get(var)
-                label = f"instance '{name}': {kind} '{name}.{var}'"
-                if v is None:
-                    pool = info.names("parameter") if kind == "parameter" else [
-                        n for n, x in info.variables.items() if x.causality != "parameter"]
-                    problems.append(f"{label}: no such variable in {info.model_name}"
-                                    f"{did_you_mean(var, pool)}")
-                    continue
-                if v.variability == "constant":
-                    problems.append(f"{label}: the variable is a constant")
-                    continue
-                if kind == "parameter" and v.causality != "parameter":
-                    problems.append(f"{label}: causality is {v.causality}, not parameter (use start_values)")
-                    continue
-                if kind == "start value":
-                    if v.causality == "parameter":
-                        problems.append(f"{label}: it is a parameter (use parameters)")
-                        continue
-                    if v.causality != "input" and v.initial not in ("exact", "approx"):
-                        problems.append(f"{label}: a {v.causality} with initial={v.initial} takes no start value")
-                        continue
-                err = _check_type(v.type, value)
-                if err:
-                    problems.append(f"{label}: {err}")
+        """Check the whole system; raise :class:`ConfigError` listing every problem, else return warnings
+        (the rules: harness/engine/validation.py)."""
+        return validate(self, self.algorithm if algorithm is None else algorithm)
 
     def algebraic_loops(self, connections: Iterable[Connection] | None = None) -> list[list[str]]:
         """Cycles of zero-delay connections and direct feedthrough, each as a list of variable names."""
@@ -449,26 +299,6 @@ def steps_of(duration: float, base_step: float, what: str = "interval") -> int:
     if n < 0 or abs(n * base_step - duration) > 1e-9 * max(abs(duration), base_step):
         raise ConfigError(f"{what} {duration!r} s is not a whole number of base steps of {base_step!r} s")
     return int(n)
-
-
-def _check_type(vtype: str, value: Any) -> str | None:
-    if vtype == "Real":
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            return f"value {value!r} is not a number"
-        return None
-    if vtype in ("Integer", "Enumeration"):
-        if isinstance(value, bool) or not isinstance(value, int):
-            return f"value {value!r} is not an integer ({vtype} variable)"
-        return None
-    if vtype == "Boolean":
-        if not isinstance(value, bool):
-            return f"value {value!r} is not a bool (Boolean variable)"
-        return None
-    if vtype == "String":
-        if not isinstance(value, str):
-            return f"value {value!r} is not a string (String variable)"
-        return None
-    return f"variables of type {vtype} are not supported"
 
 
 def _cycles(graph: Mapping[str, Sequence[str]]) -> list[list[str]]:

@@ -17,7 +17,7 @@ step, for every embedded FMU; an importer's doStep of H runs H / h internal step
 steps from the values of the last internal step) is the fmpy master's Jacobi ordering; sequential mode (one
 after the other, in the order of the configuration) its Gauss-Seidel ordering, used with the system's
 Gauss-Seidel order. Time is counted in internal steps (t = t0 + n h). Multi-rate and latency are translated
-as for the third-party masters (harness/thirdparty.py :func:`~harness.thirdparty.plan`): a controller stepped
+as for the third-party masters (harness/interop/thirdparty.py :func:`~harness.interop.thirdparty.plan`): a controller stepped
 every m base steps runs at the base step with its own ``sample_interval`` = m h, mode C as its
 ``output_delay`` = 1; any other multi-rate FMU or connection delay raises UnsupportedByMaster.
 
@@ -128,18 +128,7 @@ def build_container(system: System, out_fmu: str | os.PathLike, *, record: Itera
     files = container_names(s)
     out = Path(out_fmu).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
-    if record is None:
-        record = [f"{n}.{v}" for n, inst in s.instances.items()
-                  for v, vi in inst.info.variables.items() if vi.causality == "output" and vi.type == "Real"]
-    record = list(record)
-    problems = []
-    for q in record:
-        inst, var = split_name(q)
-        v = s.instances[inst].info.variables.get(var) if inst in s.instances else None
-        if v is None or v.causality != "output" or v.type != "Real":
-            problems.append(f"recorded variable {q!r} is not a Real output of an instance")
-    if problems:
-        raise ConfigError(problems, title="invalid container outputs")
+    record = _outputs(s, record)
 
     build = Path(tempfile.mkdtemp(prefix="flexarm_container_"))
     log = logging.getLogger("fmu_manipulation_toolbox")
@@ -153,25 +142,7 @@ def build_container(system: System, out_fmu: str | os.PathLike, *, record: Itera
         stop = stop_time if stop_time is not None else s.stop_time
         if stop is not None:
             c.stop_time = stop
-        for name in order:
-            c.get_fmu(files[name])
-        fed = set()
-        for conn in s.connections:
-            c.add_link(files[conn.src_instance], conn.src_variable, files[conn.dst_instance], conn.dst_variable)
-            fed.add((conn.dst_instance, conn.dst_variable))
-        for name in order:
-            inst = s.instances[name]
-            for var, value in {**inst.parameters, **inst.start_values}.items():
-                vtype = inst.info.variables[var].type
-                text = repr(float(value)) if vtype == "Real" else (
-                    ("true" if value else "false") if vtype == "Boolean" else str(value))
-                c.add_start_value(files[name], var, text)
-            for var, v in inst.info.variables.items():
-                if v.causality == "input" and (name, var) not in fed:
-                    c.add_input(f"{name}.{var}", files[name], var)
-        for q in record:
-            inst, var = split_name(q)
-            c.add_output(files[inst], var, q)
+        _configure(c, s, order, files, record)
         c.add_implicit_rule(auto_input=False, auto_output=False, auto_link=False)
         built = c.make_fmu(out.name, step_size=s.base_step, sequential=sequential)
         produced = build / out.name
@@ -183,3 +154,47 @@ def build_container(system: System, out_fmu: str | os.PathLike, *, record: Itera
         if not keep_build_dir:
             shutil.rmtree(build, ignore_errors=True)
     return out
+
+
+def _outputs(s: System, record: Iterable[str] | None) -> list[str]:
+    """The container's outputs: ``record`` (default every Real output of every instance), each checked."""
+    if record is None:
+        record = [f"{n}.{v}" for n, inst in s.instances.items()
+                  for v, vi in inst.info.variables.items() if vi.causality == "output" and vi.type == "Real"]
+    record = list(record)
+    problems = []
+    for q in record:
+        inst, var = split_name(q)
+        v = s.instances[inst].info.variables.get(var) if inst in s.instances else None
+        if v is None or v.causality != "output" or v.type != "Real":
+            problems.append(f"recorded variable {q!r} is not a Real output of an instance")
+    if problems:
+        raise ConfigError(problems, title="invalid container outputs")
+    return record
+
+
+def _start_text(vtype: str, value) -> str:
+    """A start value as the container's configuration writes it."""
+    return repr(float(value)) if vtype == "Real" else (("true" if value else "false") if vtype == "Boolean"
+                                                       else str(value))
+
+
+def _configure(c, s: System, order: Sequence[str], files: dict[str, str], record: list[str]) -> None:
+    """The embedded FMUs in ``order``, the links, the start values, the unconnected inputs as container
+    inputs and ``record`` as container outputs."""
+    for name in order:
+        c.get_fmu(files[name])
+    fed = set()
+    for conn in s.connections:
+        c.add_link(files[conn.src_instance], conn.src_variable, files[conn.dst_instance], conn.dst_variable)
+        fed.add((conn.dst_instance, conn.dst_variable))
+    for name in order:
+        inst = s.instances[name]
+        for var, value in {**inst.parameters, **inst.start_values}.items():
+            c.add_start_value(files[name], var, _start_text(inst.info.variables[var].type, value))
+        for var, v in inst.info.variables.items():
+            if v.causality == "input" and (name, var) not in fed:
+                c.add_input(f"{name}.{var}", files[name], var)
+    for q in record:
+        inst, var = split_name(q)
+        c.add_output(files[inst], var, q)

@@ -1,4 +1,4 @@
-"""Export a :class:`~harness.system.System` as SSP 1.0 and load one back (design §3.5).
+"""Export a :class:`~harness.engine.system.System` as SSP 1.0 and load one back (design §3.5).
 
 An ``.ssp`` is a zip holding ``SystemStructure.ssd`` and the FMUs under ``resources/`` (one file per
 distinct FMU content, named after its model identifier). The ssd, valid against the SSP 1.0 XSD
@@ -38,6 +38,7 @@ import os
 import shutil
 import tempfile
 import zipfile
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -61,6 +62,8 @@ OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
 PARAMETER_SET_NAME = "flexarm"
 _FORMAT_VERSION = "2"
 """2: ``flx:UpdateMode updateInterval`` (1 named it ``interval``)."""
+_READ_VERSIONS = ("1", "2")
+"""Annotation versions load_ssp reads."""
 
 for _prefix, _uri in NS.items():
     ET.register_namespace(_prefix, _uri)
@@ -292,30 +295,28 @@ def _parameter_sets(comp: ET.Element, root_dir: Path) -> list[ET.Element]:
     return sets
 
 
-def load_ssp(path: str | os.PathLike, *, extract_to: str | os.PathLike | None = None,
-             validate_schema: bool = True) -> System:
-    """Load an SSP 1.0 archive (or an extracted folder holding SystemStructure.ssd) as a System.
-
-    The archive is extracted to ``extract_to`` (default: a temporary folder removed at exit); the
-    System's FMU paths point there.
-    """
-    path = Path(path)
+def _extract(path: Path, extract_to: str | os.PathLike | None) -> Path:
+    """The folder holding SystemStructure.ssd: ``path`` itself, or the archive extracted (safely) there."""
     if path.is_dir():
-        root_dir = path
+        return path
+    if extract_to is None:
+        root_dir = Path(tempfile.mkdtemp(prefix="flexarm_ssp_"))
+        _LOAD_DIRS.append(str(root_dir))
     else:
-        if extract_to is None:
-            root_dir = Path(tempfile.mkdtemp(prefix="flexarm_ssp_"))
-            _LOAD_DIRS.append(str(root_dir))
-        else:
-            root_dir = Path(extract_to)
-            root_dir.mkdir(parents=True, exist_ok=True)
-        if path.exists() and not zipfile.is_zipfile(path):  # a missing file stays an OSError
-            raise ConfigError(f"{path}: not an SSP archive (not a zip file, or truncated)")
-        with zipfile.ZipFile(path) as z:
-            for n in z.namelist():
-                if n.startswith("/") or ".." in Path(n).parts:
-                    raise ConfigError(f"{path.name}: unsafe path {n!r} in the archive")
-            z.extractall(root_dir)
+        root_dir = Path(extract_to)
+        root_dir.mkdir(parents=True, exist_ok=True)
+    if path.exists() and not zipfile.is_zipfile(path):  # a missing file stays an OSError
+        raise ConfigError(f"{path}: not an SSP archive (not a zip file, or truncated)")
+    with zipfile.ZipFile(path) as z:
+        for n in z.namelist():
+            if n.startswith("/") or ".." in Path(n).parts:
+                raise ConfigError(f"{path.name}: unsafe path {n!r} in the archive")
+        z.extractall(root_dir)
+    return root_dir
+
+
+def _read_ssd(root_dir: Path, path: Path, validate_schema: bool) -> tuple[ET.Element, ET.Element]:
+    """(SystemStructureDescription, its System), checked against the schema when asked."""
     ssd_file = root_dir / "SystemStructure.ssd"
     if not ssd_file.is_file():
         raise ConfigError(f"{path}: no SystemStructure.ssd")
@@ -328,117 +329,173 @@ def load_ssp(path: str | os.PathLike, *, extract_to: str | os.PathLike | None = 
     sysel = root.find("ssd:System", NS)
     if sysel is None:
         raise ConfigError(f"{path.name}: the ssd has no System")
+    return root, sysel
 
+
+def _annotations(el: ET.Element, prefix: str = "ssd") -> dict[str, ET.Element]:
+    """An element's annotations by type (ours, the OSP one)."""
+    return {a.get("type"): a for a in el.findall(f"{prefix}:Annotations/ssc:Annotation", NS)}
+
+
+@dataclass
+class _Experiment:
+    """What the DefaultExperiment and its annotations say about the master."""
+
+    start: float = 0.0
+    stop: float | None = None
+    base_step: float | None = None
+    algorithm: str | None = None
+    order: list[str] | None = None
+    update_modes: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def _update_mode(um: ET.Element, version: str) -> dict[str, Any]:
+    attr = "interval" if version == "1" else "updateInterval"  # format 1 named it interval
+    return {"mode": um.get("mode"), "update_interval": _parse_double(um.get(attr))}
+
+
+def _experiment(root: ET.Element, path: Path) -> _Experiment:
+    """The master settings: our annotation (format 1 or 2), else the OSP one (base step only)."""
     de = root.find("ssd:DefaultExperiment", NS)
-    start = _parse_double(de.get("startTime", "0")) if de is not None else 0.0
-    stop = _parse_double(de.get("stopTime")) if de is not None and de.get("stopTime") is not None else None
-    master = None
-    osp_step = None
-    if de is not None:
-        for a in de.findall("ssd:Annotations/ssc:Annotation", NS):
-            if a.get("type") == ANNOTATION_TYPE:
-                master = a.find("flx:Master", NS)
-            elif a.get("type") == OSP_ANNOTATION_TYPE:
-                fs = a.find("osp:Algorithm/osp:FixedStepAlgorithm", NS)
-                if fs is not None and fs.get("baseStepSize"):
-                    osp_step = _parse_double(fs.get("baseStepSize"))
-    base_step = algorithm = None
-    order = None
-    update_modes: dict[str, dict[str, Any]] = {}
+    if de is None:
+        return _Experiment()
+    e = _Experiment(start=_parse_double(de.get("startTime", "0")),
+                    stop=_parse_double(de.get("stopTime")) if de.get("stopTime") is not None else None)
+    notes = _annotations(de)
+    master = notes[ANNOTATION_TYPE].find("flx:Master", NS) if ANNOTATION_TYPE in notes else None
     if master is not None:
-        if master.get("version") != _FORMAT_VERSION:
-            raise ConfigError(f"{path.name}: {ANNOTATION_TYPE} annotation version {master.get('version')!r} "
-                              f"is not {_FORMAT_VERSION}")
-        base_step = _parse_double(master.get("baseStep"))
-        algorithm = master.get("algorithm", "gauss-seidel")
+        version = master.get("version")
+        if version not in _READ_VERSIONS:
+            raise ConfigError(f"{path.name}: {ANNOTATION_TYPE} annotation version {version!r} is not one of "
+                              f"{', '.join(_READ_VERSIONS)}")
+        e.base_step = _parse_double(master.get("baseStep"))
+        e.algorithm = master.get("algorithm", "gauss-seidel")
         o = master.find("flx:Order", NS)
         if o is not None:
-            order = [i.get("name") for i in o.findall("flx:Instance", NS)]
-        for um in master.findall("flx:UpdateMode", NS):
-            update_modes[um.get("instance")] = {"mode": um.get("mode"), "update_interval": _parse_double(um.get("updateInterval"))}
-    elif osp_step is not None:
-        base_step = osp_step
-    if algorithm is not None and algorithm not in ALGORITHMS:
-        raise ConfigError(f"{path.name}: algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+            e.order = [i.get("name") for i in o.findall("flx:Instance", NS)]
+        e.update_modes = {um.get("instance"): _update_mode(um, version) for um in master.findall("flx:UpdateMode", NS)}
+    elif OSP_ANNOTATION_TYPE in notes:
+        fs = notes[OSP_ANNOTATION_TYPE].find("osp:Algorithm/osp:FixedStepAlgorithm", NS)
+        if fs is not None and fs.get("baseStepSize"):
+            e.base_step = _parse_double(fs.get("baseStepSize"))
+    if e.algorithm is not None and e.algorithm not in ALGORITHMS:
+        raise ConfigError(f"{path.name}: algorithm {e.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+    return e
 
+
+@dataclass
+class _Component:
+    name: str
+    fmu: Path
+    multiplier: int | None
+    required: list[str]
+    element: ET.Element
+    hint: float | None  # osp:StepSizeHint (s)
+
+
+def _component(comp: ET.Element, root_dir: Path, problems: list[str]) -> _Component | None:
+    name = comp.get("name")
+    ctype = comp.get("type", "application/x-fmu-sharedlibrary")
+    if ctype != "application/x-fmu-sharedlibrary":
+        problems.append(f"component '{name}': type {ctype} is not an FMU")
+        return None
+    fmu = root_dir / comp.get("source")
+    if not fmu.is_file():
+        problems.append(f"component '{name}': {comp.get('source')} is not in the SSP")
+        return None
+    c = _Component(name, fmu, None, [], comp, None)
+    notes = _annotations(comp)
+    fc = notes[ANNOTATION_TYPE].find("flx:Component", NS) if ANNOTATION_TYPE in notes else None
+    if fc is not None:
+        c.multiplier = int(fc.get("stepMultiplier", "1"))
+        c.required = [r.get("name") for r in fc.findall("flx:RequiredInput", NS)]
+    hint = notes[OSP_ANNOTATION_TYPE].find("osp:StepSizeHint", NS) if OSP_ANNOTATION_TYPE in notes else None
+    if hint is not None and hint.get("value"):
+        c.hint = _parse_double(hint.get("value"))
+    return c
+
+
+def _components(sysel: ET.Element, root_dir: Path, path: Path) -> list[_Component]:
+    """The FMU components; ConfigError for what flexarm does not support (nested systems, non-FMUs)."""
     problems: list[str] = []
     if sysel.find("ssd:Elements/ssd:System", NS) is not None:
         problems.append("nested systems are not supported")
-    components = sysel.findall("ssd:Elements/ssd:Component", NS)
-    hints: dict[str, float] = {}
-    entries = []
-    for comp in components:
-        name = comp.get("name")
-        ctype = comp.get("type", "application/x-fmu-sharedlibrary")
-        if ctype != "application/x-fmu-sharedlibrary":
-            problems.append(f"component '{name}': type {ctype} is not an FMU")
-            continue
-        fmu = root_dir / comp.get("source")
-        if not fmu.is_file():
-            problems.append(f"component '{name}': {comp.get('source')} is not in the SSP")
-            continue
-        multiplier = None
-        required: list[str] = []
-        for a in comp.findall("ssd:Annotations/ssc:Annotation", NS):
-            if a.get("type") == ANNOTATION_TYPE:
-                fc = a.find("flx:Component", NS)
-                if fc is not None:
-                    multiplier = int(fc.get("stepMultiplier", "1"))
-                    required = [r.get("name") for r in fc.findall("flx:RequiredInput", NS)]
-            elif a.get("type") == OSP_ANNOTATION_TYPE:
-                hint = a.find("osp:StepSizeHint", NS)
-                if hint is not None and hint.get("value"):
-                    hints[name] = _parse_double(hint.get("value"))
-        entries.append((name, fmu, multiplier, required, comp))
+    comps = [_component(c, root_dir, problems) for c in sysel.findall("ssd:Elements/ssd:Component", NS)]
     if problems:
         raise ConfigError(problems, title=f"{path.name}: unsupported SSP")
+    return [c for c in comps if c is not None]
 
-    if base_step is None:
-        defaults = [fmu_info(f).default_step for _, f, *_ in entries]
-        defaults = [d for d in defaults if d]
-        if not defaults:
-            raise ConfigError(f"{path.name}: no base step (no {ANNOTATION_TYPE} or OSP annotation, and no FMU "
-                              "default step size)")
-        base_step = min(defaults)
+
+def _base_step(e: _Experiment, comps: list[_Component], path: Path) -> float:
+    """The annotated base step, else the smallest default step size of the FMUs."""
+    if e.base_step is not None:
+        return e.base_step
+    defaults = [d for d in (fmu_info(c.fmu).default_step for c in comps) if d]
+    if not defaults:
+        raise ConfigError(f"{path.name}: no base step (no {ANNOTATION_TYPE} or OSP annotation, and no FMU "
+                          "default step size)")
+    return min(defaults)
+
+
+def _values(c: _Component, info: FmuInfo, root_dir: Path, problems: list[str]) -> tuple[dict, dict]:
+    """(parameters, start values) of a component from its parameter sets (by the FMU variable's causality)."""
+    params: dict[str, Any] = {}
+    starts: dict[str, Any] = {}
+    for pset in _parameter_sets(c.element, root_dir):
+        for p in pset.findall("ssv:Parameters/ssv:Parameter", NS):
+            pname = p.get("name")
+            value_el = next((x for x in p if x.tag.split("}", 1)[1] in
+                             ("Real", "Integer", "Boolean", "String", "Enumeration")), None)
+            if value_el is None:
+                problems.append(f"component '{c.name}': parameter '{pname}' has no supported value")
+                continue
+            _, value = _value_of(value_el)
+            v = info.variables.get(pname)
+            (params if v is not None and v.causality == "parameter" else starts)[pname] = value
+    return params, starts
+
+
+def _add_connection(system: System, c: ET.Element, problems: list[str]) -> None:
+    se, sc, ee, ec = (c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
+    if se is None or ee is None:
+        problems.append(f"connection {se}.{sc} -> {ee}.{ec}: connections to system connectors are not supported")
+        return
+    if c.find("ssc:LinearTransformation", NS) is not None or len(
+            [x for x in c if not x.tag.endswith("Annotations") and not x.tag.endswith("ConnectionGeometry")]):
+        problems.append(f"connection {se}.{sc} -> {ee}.{ec}: transformations are not supported")
+        return
+    notes = _annotations(c)
+    fc = notes[ANNOTATION_TYPE].find("flx:Connection", NS) if ANNOTATION_TYPE in notes else None
+    system.connect(f"{se}.{sc}", f"{ee}.{ec}", delay=int(fc.get("delay", "0")) if fc is not None else 0)
+
+
+def load_ssp(path: str | os.PathLike, *, extract_to: str | os.PathLike | None = None,
+             validate_schema: bool = True) -> System:
+    """Load an SSP 1.0 archive (or an extracted folder holding SystemStructure.ssd) as a System.
+
+    The archive is extracted to ``extract_to`` (default: a temporary folder removed at exit); the
+    System's FMU paths point there. The steps: extract, read (and validate) the ssd, the master settings,
+    the components, their parameter values, the connections.
+    """
+    path = Path(path)
+    root_dir = _extract(path, extract_to)
+    root, sysel = _read_ssd(root_dir, path, validate_schema)
+    e = _experiment(root, path)
+    comps = _components(sysel, root_dir, path)
+    base_step = _base_step(e, comps, path)
     system = System(sysel.get("name") or root.get("name") or path.stem, base_step=base_step,
-                    start_time=start, stop_time=stop, algorithm=algorithm or "gauss-seidel", order=order,
+                    start_time=e.start, stop_time=e.stop, algorithm=e.algorithm or "gauss-seidel", order=e.order,
                     description=sysel.get("description", ""))
-    for name, fmu, multiplier, required, comp in entries:
-        info: FmuInfo = fmu_info(fmu)
-        if multiplier is None:
-            multiplier = max(1, round(hints[name] / base_step)) if name in hints else 1
-        params: dict[str, Any] = {}
-        starts: dict[str, Any] = {}
-        for pset in _parameter_sets(comp, root_dir):
-            for p in pset.findall("ssv:Parameters/ssv:Parameter", NS):
-                pname = p.get("name")
-                value_el = next((c for c in p if c.tag.split("}", 1)[1] in
-                                 ("Real", "Integer", "Boolean", "String", "Enumeration")), None)
-                if value_el is None:
-                    problems.append(f"component '{name}': parameter '{pname}' has no supported value")
-                    continue
-                _, value = _value_of(value_el)
-                v = info.variables.get(pname)
-                (params if v is not None and v.causality == "parameter" else starts)[pname] = value
-        system.add(name, fmu, parameters=params, start_values=starts, step_multiplier=multiplier,
-                   required_inputs=required)
+    problems: list[str] = []
+    for c in comps:
+        multiplier = c.multiplier if c.multiplier is not None else (
+            max(1, round(c.hint / base_step)) if c.hint is not None else 1)
+        params, starts = _values(c, fmu_info(c.fmu), root_dir, problems)
+        system.add(c.name, c.fmu, parameters=params, start_values=starts, step_multiplier=multiplier,
+                   required_inputs=c.required)
     for c in sysel.findall("ssd:Connections/ssd:Connection", NS):
-        se, sc, ee, ec = (c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
-        if se is None or ee is None:
-            problems.append(f"connection {se}.{sc} -> {ee}.{ec}: connections to system connectors are not supported")
-            continue
-        if c.find("ssc:LinearTransformation", NS) is not None or len(
-                [x for x in c if not x.tag.endswith("Annotations") and not x.tag.endswith("ConnectionGeometry")]):
-            problems.append(f"connection {se}.{sc} -> {ee}.{ec}: transformations are not supported")
-            continue
-        delay = 0
-        for a in c.findall("ssd:Annotations/ssc:Annotation", NS):
-            if a.get("type") == ANNOTATION_TYPE:
-                fc = a.find("flx:Connection", NS)
-                if fc is not None:
-                    delay = int(fc.get("delay", "0"))
-        system.connect(f"{se}.{sc}", f"{ee}.{ec}", delay=delay)
+        _add_connection(system, c, problems)
     if problems:
         raise ConfigError(problems, title=f"{path.name}: unsupported SSP")
-    system.update_modes = update_modes
+    system.update_modes = e.update_modes
     return system

@@ -1,8 +1,8 @@
 """Third-party masters on flexarm systems: libcosim (PyPI ``libcosimpy``) and Ecos (PyPI ``ecospy``).
 
 ``simulate_with(system_or_ssp, master, stop_time, record=..., record_interval=...)`` runs a :class:`System` (or an
-``.ssp`` made by ``harness.ssp.export_ssp``) with that tool and returns the same :class:`RunResult` /
-:class:`TimeSeries` as ``harness.master.simulate``, so ``results.csv`` and ``summary.json`` are written by the
+``.ssp`` made by ``harness.interop.ssp.export_ssp``) with that tool and returns the same :class:`RunResult` /
+:class:`TimeSeries` as ``harness.engine.simulate``, so ``results.csv`` and ``summary.json`` are written by the
 same code. Each tool loads the system through its own SSP parser (``CosimExecution.from_ssp_file``,
 ``EcosSimulation(ssp_path=...)``); only Ecos with FMUs at several rates is built through its own system
 structure (``EcosSimulationStructure``), because its SSP loader ignores step-size hints.
@@ -291,7 +291,7 @@ class _Rows:
 
 
 class _ToolError(SimulationError):
-    """A run stopped by the tool; a harness.master.SimulationError (what run.classify reads), ``step`` = the
+    """A run stopped by the tool; a harness.engine.SimulationError (what run.classify reads), ``step`` = the
     steps completed."""
 
     def __init__(self, message: str, step: int, time: float | None = None, instance: str | None = None):
@@ -307,7 +307,7 @@ def simulate_with(system_or_ssp, master: str = "libcosim", stop_time: float | No
 
     ConfigError (UnsupportedByMaster for what the tool cannot express) before anything runs;
     MasterUnavailable when the tool cannot be loaded. A failure during the run gives status "error" with the
-    rows recorded until then, ``result.error`` a harness.master.SimulationError (``raise_on_error``: raise it,
+    rows recorded until then, ``result.error`` a harness.engine.SimulationError (``raise_on_error``: raise it,
     with ``.result``)."""
     _require(master)
     system = _load(system_or_ssp)

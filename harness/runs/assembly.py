@@ -116,119 +116,148 @@ def _in_range(info: FmuInfo, instance: str, values: dict[str, Any], where: str) 
     return values
 
 
-def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None, *, log=None) -> Prepared:
-    """The System of one scenario (without variants: pass one of ``scenario.resolved_variants()``)."""
-    if scenario.variants:
-        raise ConfigError(f"scenario {scenario.name} has variants ({', '.join(v.name for v in scenario.variants)}): "
-                          "build one of scenario.resolved_variants()")
-    sc = scenario
+ADD_ORDER = ("plant", "trajectory", "controller", "motors")
+"""Instances in the order they are added: the initialization tie-break opens the plant/controller loop at the
+plant, so the controller's first command sees the plant's initial state."""
+GAUSS_SEIDEL_ORDER = ("controller", "motors", "plant", "trajectory")
+"""Stepping order: the command computed from the samples at t_k is applied from t_k (mode B), and the
+controller reads the reference at t_k."""
+
+STANDARD_CONNECTIONS: tuple[tuple[str, str, str, str | None], ...] = (
+    # (from instance, variable, to instance, only when the system has / has not motors)
+    ("plant", "theta", "controller", None), ("plant", "theta_dot", "controller", None),
+    ("plant", "beta", "controller", None), ("plant", "beta_dot", "controller", None),
+    ("trajectory", "theta_ref", "controller", None), ("trajectory", "theta_ref_dot", "controller", None),
+    ("trajectory", "theta_ref_ddot", "controller", None),
+    ("controller", "voltage", "motors", "motors"), ("plant", "theta", "motors", "motors"),
+    ("plant", "theta_dot", "motors", "motors"),
+    ("motors", "torque", "plant", "motors"),  # the linear torque law of design §3.4: torque and its derivatives
+    ("motors", "torque_speed_derivative", "plant", "motors"), ("motors", "torque_angle_derivative", "plant", "motors"),
+    ("controller", "torque", "plant", "no motors"),  # without motors the controller's u drives the arm
+)
+"""The connections every scenario gets, element by element where both ends declare the variable."""
+
+
+def _instances(sc: Scenario, build_dir, log) -> tuple[System, dict[str, Path]]:
+    """The System with one instance per role of the scenario (the catalog FMUs, built when needed)."""
     kinds = {"plant": "Plant", "controller": sc.controller}
     if sc.trajectory:
         kinds["trajectory"] = "Trajectory"
     if sc.motors:
         kinds["motors"] = "Motors"
     paths = ensure_fmus(sc.robot, kinds.values(), build_dir, log=log)
-    info = robot_facts(sc.robot)
     system = System(sc.name if sc.variant is None else f"{sc.name}-{sc.variant}", base_step=sc.base_step,
                     stop_time=sc.duration, algorithm=sc.algorithm,
                     description=f"{sc.description} [{sc.source}]" if sc.source else sc.description)
-    fmus: dict[str, Path] = {}
-    for role in ("plant", "trajectory", "controller", "motors"):  # add order = initialization tie-break
-        if role in kinds:
-            system.add(role, paths[kinds[role]])
-            fmus[role] = paths[kinds[role]]
-    infos = {role: system.instances[role].info for role in system.instances}
+    fmus = {role: paths[kinds[role]] for role in ADD_ORDER if role in kinds}
+    for role, path in fmus.items():
+        system.add(role, path)
+    return system, fmus
 
-    # parameters (preset options were merged into plant/motors parameters by the scenario)
-    where = sc.where
+
+def _set_parameters(sc: Scenario, system: System) -> None:
+    """The scenario's parameter values (preset options were merged into plant/motors parameters by the
+    scenario), each checked against the FMU's variables and declared range; a bad one is named by the
+    --set that gave it, else by the scenario file."""
     set_origin = {}
-    for text in sc.sets:  # name a bad parameter by the --set that gave it
+    for text in sc.sets:
         key = text.split("=", 1)[0].strip()
         set_origin[key.removeprefix("parameters.")] = f"--set {text}"
     for role, params in sc.parameters.items():
         if role not in system.instances:
-            raise ConfigError(f"{where}: parameters for instance {role!r}, which this scenario does not have")
+            raise ConfigError(f"{sc.where}: parameters for instance {role!r}, which this scenario does not have")
         inst = system.instances[role]
         for name, value in params.items():
-            origin = set_origin.get(f"{role}.{name}", where)
-            inst.parameters.update(_in_range(infos[role], role, _expand(infos[role], role, name, value, origin),
-                                             origin))
+            origin = set_origin.get(f"{role}.{name}", sc.where)
+            inst.parameters.update(_in_range(inst.info, role, _expand(inst.info, role, name, value, origin), origin))
+
+
+def _set_initial_state(sc: Scenario, system: System, n_beta: int) -> None:
+    """``[initial]`` as the plant's theta0, theta_dot0, beta0, beta_dot0 parameters (``*_deg`` converted)."""
     plant = system.instances["plant"]
+    where = f"{sc.where} [initial]"
     for key, value in sc.initial.items():
         base = key.removesuffix("_deg")
         vals = [math.radians(x) for x in value] if key.endswith("_deg") else list(value)
-        if base in ("beta", "beta_dot") and not info.n_beta:
-            raise ConfigError(f"{where}: initial.{key}: robot {sc.robot} has no vibratory coordinates")
-        values = _expand(infos["plant"], "plant", base + "0", vals if len(vals) > 1 else vals[0], f"{where} [initial]")
-        plant.parameters.update(_in_range(infos["plant"], "plant", values, f"{where} [initial]"))
-    manipulators: list[Manipulator] = []
-    notes: list[str] = []
-    if sc.disturbance is not None:
-        d = sc.disturbance
-        torque = list(d.torque)
-        names = elements(infos["plant"], "disturbance")
-        if len(torque) == 1:
-            torque = torque * len(names)
-        if len(torque) != len(names):
-            raise ConfigError(f"{where}: disturbance.torque has {len(torque)} values; the plant has {len(names)} joints")
-        if d.time == 0.0:
-            for n, x in zip(names, torque):
-                plant.start_values[n] = float(x)
-            _in_range(infos["plant"], "plant", plant.start_values, f"{where} [disturbance]")
-        else:
-            for n, x in zip(names, torque):
-                manipulators.append(SetAt(d.time, f"plant.{n}", float(x)))
-            notes.append(f"the step load at t = {d.time:g} s is applied by the master (SetAt); system.ssp "
-                         "carries the disturbance inputs' start values (0) only")
+        if base in ("beta", "beta_dot") and not n_beta:
+            raise ConfigError(f"{sc.where}: initial.{key}: robot {sc.robot} has no vibratory coordinates")
+        values = _expand(plant.info, "plant", base + "0", vals if len(vals) > 1 else vals[0], where)
+        plant.parameters.update(_in_range(plant.info, "plant", values, where))
 
-    # standard connections
-    conns: list[tuple[str, str, int]] = []
 
-    def link(src_role, src, dst_role, dst=None):
-        dst = src if dst is None else dst
-        if src_role not in infos or dst_role not in infos:
-            return
-        for s_name in elements(infos[src_role], src):
-            d_name = dst + s_name[len(src):]
-            if d_name in infos[dst_role].variables:
-                conns.append((f"{src_role}.{s_name}", f"{dst_role}.{d_name}", 0))
+def _step_load(sc: Scenario, system: System) -> tuple[list[Manipulator], list[str]]:
+    """The step load on the plant's disturbance inputs: their start values from t = 0 (carried by
+    system.ssp), or SetAt manipulators from a later time; returns (manipulators, notes)."""
+    if sc.disturbance is None:
+        return [], []
+    plant = system.instances["plant"]
+    d = sc.disturbance
+    torque = list(d.torque)
+    names = elements(plant.info, "disturbance")
+    if len(torque) == 1:
+        torque = torque * len(names)
+    if len(torque) != len(names):
+        raise ConfigError(f"{sc.where}: disturbance.torque has {len(torque)} values; the plant has {len(names)} joints")
+    if d.time == 0.0:
+        plant.start_values.update({n: float(x) for n, x in zip(names, torque)})
+        _in_range(plant.info, "plant", plant.start_values, f"{sc.where} [disturbance]")
+        return [], []
+    return ([SetAt(d.time, f"plant.{n}", float(x)) for n, x in zip(names, torque)],
+            [f"the step load at t = {d.time:g} s is applied by the master (SetAt); system.ssp carries the "
+             "disturbance inputs' start values (0) only"])
 
-    for v in ("theta", "theta_dot", "beta", "beta_dot"):
-        link("plant", v, "controller")
-    for v in ("theta_ref", "theta_ref_dot", "theta_ref_ddot"):
-        link("trajectory", v, "controller")
-    if "motors" in infos:
-        link("controller", "voltage", "motors")
-        link("plant", "theta", "motors")
-        link("plant", "theta_dot", "motors")
-        for v in ("torque", "torque_speed_derivative", "torque_angle_derivative"):
-            link("motors", v, "plant")
-    else:
-        link("controller", "torque", "plant")
+
+def standard_connections(system: System) -> list[tuple[str, str]]:
+    """(source, destination) of every standard connection the system's FMUs allow (STANDARD_CONNECTIONS)."""
+    infos = {role: inst.info for role, inst in system.instances.items()}
+    motors = "motors" if "motors" in infos else "no motors"
+    out = []
+    for src_role, var, dst_role, when in STANDARD_CONNECTIONS:
+        if src_role not in infos or dst_role not in infos or when not in (None, motors):
+            continue
+        for s_name in elements(infos[src_role], var):
+            if s_name in infos[dst_role].variables:  # theta[j] -> theta[j]: the names match element by element
+                out.append((f"{src_role}.{s_name}", f"{dst_role}.{s_name}"))
+    return out
+
+
+def _connect(sc: Scenario, system: System) -> None:
+    """The standard connections less those the scenario removes or replaces, then the scenario's own."""
+    conns = standard_connections(system)
     removed = set(sc.disconnect)
-    standard_dsts = {d for _, d, _ in conns}
+    standard_dsts = {d for _, d in conns}
     for d in removed:
         if d not in standard_dsts:
-            raise ConfigError(f"{where}: disconnect {d!r}: no standard connection ends there")
-    extra = {c.dst: c for c in sc.connections}
-    for src, dst, delay in conns:
-        if dst in removed or dst in extra:
-            continue
-        system.connect(src, dst, delay=delay)
+            raise ConfigError(f"{sc.where}: disconnect {d!r}: no standard connection ends there")
+    extra = {c.dst for c in sc.connections}
+    for src, dst in conns:
+        if dst not in removed and dst not in extra:
+            system.connect(src, dst)
     for c in sc.connections:
         system.connect(c.src, c.dst, delay=c.delay)
-    system.order = [r for r in ("controller", "motors", "plant", "trajectory") if r in system.instances]
 
+
+def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None, *, log=None) -> Prepared:
+    """The System of one scenario (without variants: pass one of ``scenario.resolved_variants()``): the
+    instances, their parameter values and initial state, the step load, the connections and the stepping
+    order, validated, then the update mode; with what recording, monitoring and the summary need."""
+    sc = scenario
+    if sc.variants:
+        raise ConfigError(f"scenario {sc.name} has variants ({', '.join(v.name for v in sc.variants)}): "
+                          "build one of scenario.resolved_variants()")
+    facts = robot_facts(sc.robot)
+    system, fmus = _instances(sc, build_dir, log)
+    _set_parameters(sc, system)
+    _set_initial_state(sc, system, facts.n_beta)
+    manipulators, notes = _step_load(sc, system)
+    _connect(sc, system)
+    system.order = [r for r in GAUSS_SEIDEL_ORDER if r in system.instances]
     warnings = system.validate()  # names every bad parameter/connection before the update mode is applied
     apply_update_mode(system, "controller", sc.update_mode, sc.update_interval)
-
-    record = [f"{role}.{n}" for role, inf in infos.items() for n, v in inf.variables.items()
+    record = [f"{role}.{n}" for role, inst in system.instances.items() for n, v in inst.info.variables.items()
               if v.causality == "output" and v.type == "Real"]
     if sc.disturbance is not None:
-        record += [f"plant.{n}" for n in elements(infos["plant"], "disturbance")]
+        record += [f"plant.{n}" for n in elements(system.instances["plant"].info, "disturbance")]
     return Prepared(scenario=sc, system=system, manipulators=manipulators, record=record, fmus=fmus,
-                    n_theta=info.n_theta, n_beta=info.n_beta, theta_units=tuple(info.theta_units),
-                    beta_units=tuple(info.beta_units), beta_labels=tuple(info.beta_labels), notes=notes,
-                    warnings=warnings)
-
-
+                    n_theta=facts.n_theta, n_beta=facts.n_beta, theta_units=facts.theta_units,
+                    beta_units=facts.beta_units, beta_labels=facts.beta_labels, notes=notes, warnings=warnings)

@@ -72,16 +72,11 @@ def _beta_scale(unit: str) -> tuple[float, str]:
     return (1e3, "mm") if unit == "m" else (180.0 / math.pi, "deg")
 
 
-def plot_run(prepared, series, out_dir: str | os.PathLike) -> list[str]:
-    """Every plot the run's data allow, into ``out_dir``; returns the file names."""
-    s = series
-    out = Path(out_dir)
+def _plot_tracking(prepared, s, out: Path, title: str) -> list[str]:
+    """tracking.png: per joint, theta and theta_ref (deg) and the error theta - theta_ref."""
     t = s.times
-    nt, nb = prepared.n_theta, prepared.n_beta
-    files = []
-    title = _title(prepared)
-
-    # tracking
+    nt = prepared.n_theta
+    files: list[str] = []
     ref = [f"trajectory.theta_ref[{j + 1}]" for j in range(nt)]
     fig, axes = figure(2 * nt if nt <= 3 else nt, cols=2 if nt > 1 else 1)
     if nt <= 3:
@@ -111,21 +106,36 @@ def plot_run(prepared, series, out_dir: str | os.PathLike) -> list[str]:
         ax.set_xlabel("time (s)")
     fig.suptitle(f"{title}: tracking (theta - theta_ref)", fontsize=9)
     files.append(save(fig, out / "tracking.png"))
+    return files
 
-    if nb:
-        fig, axes = figure(nb)
-        for i in range(nb):
-            k, unit = _beta_scale(prepared.beta_units[i])
-            axes[i].plot(t, s[f"plant.beta[{i + 1}]"] * k, color="C2")
-            label = prepared.beta_labels[i] if i < len(prepared.beta_labels) else f"beta {i + 1}"
-            axes[i].set_ylabel(f"beta {i + 1} ({unit})")
-            axes[i].set_title(label, fontsize=7)
-            axes[i].grid(alpha=0.3)
-        for ax in axes[-2:]:
-            ax.set_xlabel("time (s)")
-        fig.suptitle(f"{title}: deflections", fontsize=9)
-        files.append(save(fig, out / "deflection.png"))
 
+def _plot_deflections(prepared, s, out: Path, title: str) -> list[str]:
+    """deflection.png: the vibratory coordinates (mm for link springs and modes, deg for joint springs)."""
+    t = s.times
+    nb = prepared.n_beta
+    files: list[str] = []
+    if not nb:
+        return files
+    fig, axes = figure(nb)
+    for i in range(nb):
+        k, unit = _beta_scale(prepared.beta_units[i])
+        axes[i].plot(t, s[f"plant.beta[{i + 1}]"] * k, color="C2")
+        label = prepared.beta_labels[i] if i < len(prepared.beta_labels) else f"beta {i + 1}"
+        axes[i].set_ylabel(f"beta {i + 1} ({unit})")
+        axes[i].set_title(label, fontsize=7)
+        axes[i].grid(alpha=0.3)
+    for ax in axes[-2:]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(f"{title}: deflections", fontsize=9)
+    files.append(save(fig, out / "deflection.png"))
+    return files
+
+
+def _plot_commands(prepared, s, out: Path, title: str) -> list[str]:
+    """voltage.png and torque.png: what the controller sends."""
+    t = s.times
+    nt = prepared.n_theta
+    files: list[str] = []
     for base, fname, unit in (("voltage", "voltage.png", "V"), ("torque", "torque.png", "N m")):
         names = [f"controller.{base}[{j + 1}]" for j in range(nt)]
         if not all(n in s for n in names) or (base == "voltage" and not prepared.has_motors):
@@ -139,7 +149,13 @@ def plot_run(prepared, series, out_dir: str | os.PathLike) -> list[str]:
             ax.set_xlabel("time (s)")
         fig.suptitle(f"{title}: controller {base}", fontsize=9)
         files.append(save(fig, out / fname))
+    return files
 
+
+def _plot_estimates(prepared, s, out: Path, title: str) -> list[str]:
+    """estimates.png: the 10 payload estimates against the true values, and trace(R)."""
+    t = s.times
+    files: list[str] = []
     a_names = [f"controller.payload_estimate[{k}]" for k in range(1, 11)]
     if prepared.adaptive and all(a in s for a in a_names):
         true = true_payload(prepared)
@@ -160,7 +176,16 @@ def plot_run(prepared, series, out_dir: str | os.PathLike) -> list[str]:
             ax.set_xlabel("time (s)")
         fig.suptitle(f"{title}: payload estimates (eq 6.14) and trace(R)", fontsize=9)
         files.append(save(fig, out / "estimates.png"))
+    return files
 
+
+def plot_run(prepared, series, out_dir: str | os.PathLike) -> list[str]:
+    """Every plot the run's data allow, into ``out_dir``; returns the file names."""
+    out, title = Path(out_dir), _title(prepared)
+    files = []
+    for plot in (_plot_tracking, _plot_deflections, _plot_commands, _plot_estimates):
+        files += plot(prepared, series, out, title)
+    s = series
     if prepared.scenario.robot.startswith("twolink") and "plant.tip_position[1]" in s:
         files.append(_tip_path(prepared.scenario.robot, [(prepared.scenario.label, s)], out / "tip_path.png", title))
     return files

@@ -5,30 +5,30 @@
 1. the catalog FMUs the scenario needs are built into a cache folder (default ``fmus/build``) when they
    are missing or stale (slave script or bundled plant/, controllers/, fmus/ sources changed since the
    build: the build manifest's sha256 sums are compared with the sources);
-2. the :class:`~harness.system.System` is made (:func:`build_system`): instances ``plant``, ``trajectory``,
+2. the :class:`~harness.engine.system.System` is made (:func:`build_system`): instances ``plant``, ``trajectory``,
    ``controller``, ``motors`` (added in that order, so initialization opens the plant/controller loop at the
    plant and the controller's first command sees the plant's initial state), the standard connections
    generated from the FMUs' variable names (plant -> controller and motors, trajectory -> controller,
    controller -> motors -> plant with the linear torque law of design §3.4, or controller -> plant without
    motors), then the scenario's extra or replacing connections; Gauss-Seidel order controller, motors,
    plant, trajectory (the command computed from the samples at t_k is applied from t_k, and the controller
-   reads the reference at t_k); the update mode applied with ``harness.master.apply_update_mode``;
-3. ``system.ssp`` is exported (SSP 1.0, harness/ssp.py), the run is made by the FMPy master with a
-   :class:`~harness.master.Recorder` (every output of every FMU, plus the plant's disturbance inputs when
+   reads the reference at t_k); the update mode applied with ``harness.runs.update_modes.apply_update_mode``;
+3. ``system.ssp`` is exported (SSP 1.0, harness/interop/ssp.py), the run is made by the FMPy master with a
+   :class:`~harness.engine.Recorder` (every output of every FMU, plus the plant's disturbance inputs when
    a disturbance is set), a :class:`DivergenceMonitor` and, on a terminal, a :class:`ProgressBar`;
-4. ``results.csv``, ``summary.json`` and the plots are written (harness/results.py, harness/plots.py).
+4. ``results.csv``, ``summary.json`` and the plots are written (harness/runs/summary.py, harness/runs/plots.py).
 
 A scenario with variants runs each in its own subfolder, one after the other, then writes a combined
 ``summary.json`` (every key, as a mapping variant -> value) and ``comparison.png``.
 
 The step-load disturbance drives the plant's ``disturbance[j]`` inputs, which no connection feeds: from
 t = 0 as their start values (part of the system, so ``system.ssp`` carries it), from a later time through a
-:class:`~harness.master.SetAt` manipulator (then system.ssp holds the start values 0 only; the summary says so).
+:class:`~harness.engine.SetAt` manipulator (then system.ssp holds the start values 0 only; the summary says so).
 
 Status: ``ok``; ``diverged`` when the monitor finds a non-finite value or a bound exceeded, or an FMU
 rejects a step because its state became non-finite or its integration failed (the time is in the message);
 ``error`` for any other FMU failure; ``interrupted`` when the run was stopped by Ctrl-C (SIGINT, which
-:func:`run_one` turns into a stop at the next communication step, see ``harness.master.stop_on_sigint``) or
+:func:`run_one` turns into a stop at the next communication step, see ``harness.engine.stop_on_sigint``) or
 a KeyboardInterrupt in the master's loop. The files are written in every case, with every row recorded.
 ``run_scenario`` then raises :class:`RunInterrupted` (a KeyboardInterrupt: a sweep or reproduction over
 runs stops as on any Ctrl-C; ``flexarm run`` prints one line and exits 130).
@@ -89,7 +89,7 @@ def run_one(prepared: Prepared, out_dir: str | os.PathLike, *, quiet: bool = Tru
     With the fmpy master, Ctrl-C (SIGINT) during the run stops it at the next communication step with
     status "interrupted" (a second Ctrl-C interrupts at once); the files are written as for any status.
     An FMU refusing its configuration before the first step raises a ConfigError and writes nothing.
-    ``pool``: reuse FMU instances kept by earlier runs and keep this run's (harness/pool.py; fmpy master)."""
+    ``pool``: reuse FMU instances kept by earlier runs and keep this run's (harness/engine/pool.py; fmpy master)."""
     sc = prepared.scenario
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -158,11 +158,11 @@ def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathL
                  reuse_instances: bool | None = None) -> dict[str, Any]:
     """Run a scenario (with every variant) into ``out_dir``; returns the summary written to summary.json.
 
-    ``master``: ``"fmpy"`` (ours), ``"libcosim"`` or ``"ecos"`` (harness/thirdparty.py: the exported system
+    ``master``: ``"fmpy"`` (ours), ``"libcosim"`` or ``"ecos"`` (harness/interop/thirdparty.py: the exported system
     run by that tool; Jacobi only, and modes a tool cannot express raise a clear error). ``quiet``: no progress bar (there is none anyway when stderr is
     not a terminal). ``build_dir``: the FMU cache (default fmus/build). ``log``: a callable for one-line
     messages (FMU builds), default: none. ``reuse_instances``: run on FMU instances kept from this
-    process's earlier runs, and keep this run's for the next (harness/pool.py: ``fmi2Reset`` instead of
+    process's earlier runs, and keep this run's for the next (harness/engine/pool.py: ``fmi2Reset`` instead of
     free + instantiate; the results are the same bytes); default: yes unless ``FLEXARM_REUSE_INSTANCES=0``.
 
     An interrupted run (status "interrupted") raises :class:`RunInterrupted` once its files are written;

@@ -1,11 +1,11 @@
-"""Scenarios: declarative runs of the seed cases, one TOML file each in ``harness/scenarios/``.
+"""Scenarios: declarative runs of the seed cases, one TOML file each in ``harness/runs/scenarios/``.
 
 A scenario names the robot preset, the FMU kinds of the catalog (plant, motors when the robot has motors,
 trajectory, controller), how they are stepped (base step, duration, controller update mode and interval,
 algorithm), what is recorded, parameter overrides per FMU instance, initial conditions, an optional step
 load and the bounds that declare a run diverged. The standard connections (plant -> controller,
 trajectory -> controller, controller -> motors -> plant, or controller -> plant without motors) are made
-by ``harness/run.py`` from the FMUs' own variable names; a scenario may add, replace or remove some.
+by ``harness/runs/run.py`` from the FMUs' own variable names; a scenario may add, replace or remove some.
 
 File format (every key but ``name``, ``robot``, ``controller``, ``base_step`` and ``duration`` optional)::
 
@@ -35,7 +35,7 @@ File format (every key but ``name``, ``robot``, ``controller``, ``base_step`` an
 
     [disturbance]                         # step load on the plant's disturbance[j] inputs
     time = 0.0                            # s; 0: the inputs' start values (carried by system.ssp);
-    torque = [1.0, 1.0]                   # > 0: set by the master at that time (harness.master.SetAt)
+    torque = [1.0, 1.0]                   # > 0: set by the master at that time (harness.engine.SetAt)
 
     [bounds]                              # divergence: the run stops with status "diverged"
     tracking_error_deg = 90.0             # |theta - theta_ref| of any joint (deg)
@@ -64,7 +64,7 @@ Overrides (``flexarm run SCENARIO --set key=value``, :meth:`Scenario.with_sets`)
 variant's own values). The value is read as a TOML value (numbers, lists, true/false); anything else is a
 string. All overrides are applied, then the result is validated once (their order does not matter); a bad
 key or value raises :class:`ScenarioError` naming the override.
-Parameter names are checked against the FMUs when the system is built (``harness/run.py``).
+Parameter names are checked against the FMUs when the system is built (``harness/runs/run.py``).
 """
 from __future__ import annotations
 
@@ -286,7 +286,7 @@ class Scenario:
 
 # ------------------------------------------------------------------------------------------------ loading
 def scenario_path(name_or_path: str | os.PathLike) -> Path:
-    """The file of a scenario name (``harness/scenarios/<name>.toml``) or a path to a .toml file."""
+    """The file of a scenario name (``harness/runs/scenarios/<name>.toml``) or a path to a .toml file."""
     text = str(name_or_path)
     p = Path(text)
     if text.endswith(".toml") or os.sep in text or p.is_file():

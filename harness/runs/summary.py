@@ -87,53 +87,75 @@ def _stopped(x: float) -> float | None:
     return None if (x is None or not math.isfinite(x) or x < 0) else float(x)
 
 
+def _tracking(prepared, s: TimeSeries) -> dict[str, Any]:
+    """RMS, peak and final theta - theta_ref per joint (deg for revolute joints), None without a reference."""
+    nt = prepared.n_theta
+    theta_names = [f"plant.theta[{j + 1}]" for j in range(nt)]
+    ref_names = [f"trajectory.theta_ref[{j + 1}]" for j in range(nt)]
+    if not (len(s) and all(r in s for r in ref_names)):
+        return dict.fromkeys(("rms_tracking_error_deg", "max_tracking_error_deg", "final_tracking_error_deg"))
+    scale = np.array([180.0 / math.pi if u == "rad" else 1.0 for u in prepared.theta_units])
+    err = (s.matrix(theta_names) - s.matrix(ref_names)) * scale
+    return {"rms_tracking_error_deg": np.sqrt(np.mean(err ** 2, axis=0)),
+            "max_tracking_error_deg": np.max(np.abs(err), axis=0), "final_tracking_error_deg": err[-1]}
+
+
+def _peaks(prepared, s: TimeSeries) -> dict[str, Any]:
+    """Peak deflection per vibratory coordinate, peak armature voltage per motor, peak torque per joint."""
+    n, nt, nb = len(s), prepared.n_theta, prepared.n_beta
+    beta_names = [f"plant.beta[{i + 1}]" for i in range(nb)]
+    v_names = [f"controller.voltage[{j + 1}]" for j in range(nt)]
+    u_names = [f"controller.torque[{j + 1}]" for j in range(nt)]
+    return {
+        "max_deflection": np.max(np.abs(s.matrix(beta_names)), axis=0) if n and nb else [],
+        "deflection_units": list(prepared.beta_units),
+        "max_voltage_V": (np.max(np.abs(s.matrix(v_names)), axis=0)
+                          if n and prepared.has_motors and all(v in s for v in v_names) else []),
+        "max_torque": np.max(np.abs(s.matrix(u_names)), axis=0) if n and all(u in s for u in u_names) else None,
+    }
+
+
+def _estimation(prepared, s: TimeSeries) -> dict[str, Any]:
+    """Adaptive controllers: when estimation stopped, trace R, the final estimate and its error."""
+    if not prepared.adaptive:
+        return {}
+    out: dict[str, Any] = {}
+    a_names = [f"controller.payload_estimate[{k}]" for k in range(1, 11)]
+    true = true_payload(prepared)
+    if len(s) and all(a in s for a in a_names):
+        final = s.matrix(a_names)[-1]
+        out["estimation_stop_time_s"] = _stopped(float(s["controller.estimation_stop_time"][-1]))
+        out["trace_R_at_stop"] = _stopped(float(s["controller.trace_R_at_stop"][-1]))
+        out["final_trace_R"] = float(s["controller.trace_R"][-1])
+        out["final_estimate"] = final
+        out["final_estimate_error"] = final - true
+        out["final_estimate_error_norm"] = float(np.linalg.norm(final - true))
+    else:
+        for k in ADAPTIVE_KEYS + ("final_trace_R", "final_estimate_error_norm"):
+            out[k] = None
+    out["true_payload"] = true
+    return out
+
+
+def _tip_line(prepared, s: TimeSeries) -> dict[str, Any]:
+    """Two-link arms: the largest distance of the tool point from the task line."""
+    task = task_line(prepared.scenario.robot)
+    if task is None or not len(s) or "plant.tip_position[1]" not in s:
+        return {}
+    d = task.distance(s["plant.tip_position[1]"], s["plant.tip_position[2]"])
+    return {"max_tip_line_deviation_m": float(np.max(np.abs(d)))}
+
+
 def summarize(prepared, series, result, status: str, message: str) -> dict[str, Any]:
     """The summary of one run (see the module docstring)."""
     sc = prepared.scenario
     s = series if series is not None else TimeSeries([], [], np.zeros((0, 0)))
-    nt, nb = prepared.n_theta, prepared.n_beta
     out: dict[str, Any] = {
         "scenario": sc.name, "variant": sc.variant, "status": status, "message": message,
         "t_end": result.t_end, "steps": result.steps, "wall_s": result.wall_s, "rtf": result.rtf,
     }
-    theta_names = [f"plant.theta[{j + 1}]" for j in range(nt)]
-    ref_names = [f"trajectory.theta_ref[{j + 1}]" for j in range(nt)]
-    n = len(s)
-    scale = np.array([180.0 / math.pi if u == "rad" else 1.0 for u in prepared.theta_units])
-    if n and all(r in s for r in ref_names):
-        err = (s.matrix(theta_names) - s.matrix(ref_names)) * scale
-        out["rms_tracking_error_deg"] = np.sqrt(np.mean(err ** 2, axis=0))
-        out["max_tracking_error_deg"] = np.max(np.abs(err), axis=0)
-        out["final_tracking_error_deg"] = err[-1]
-    else:
-        out["rms_tracking_error_deg"] = out["max_tracking_error_deg"] = out["final_tracking_error_deg"] = None
-    beta_names = [f"plant.beta[{i + 1}]" for i in range(nb)]
-    out["max_deflection"] = np.max(np.abs(s.matrix(beta_names)), axis=0) if n and nb else []
-    out["deflection_units"] = list(prepared.beta_units)
-    v_names = [f"controller.voltage[{j + 1}]" for j in range(nt)]
-    out["max_voltage_V"] = (np.max(np.abs(s.matrix(v_names)), axis=0)
-                            if n and prepared.has_motors and all(v in s for v in v_names) else [])
-    u_names = [f"controller.torque[{j + 1}]" for j in range(nt)]
-    out["max_torque"] = np.max(np.abs(s.matrix(u_names)), axis=0) if n and all(u in s for u in u_names) else None
-    if prepared.adaptive:
-        a_names = [f"controller.payload_estimate[{k}]" for k in range(1, 11)]
-        true = true_payload(prepared)
-        if n and all(a in s for a in a_names):
-            final = s.matrix(a_names)[-1]
-            out["estimation_stop_time_s"] = _stopped(float(s["controller.estimation_stop_time"][-1]))
-            out["trace_R_at_stop"] = _stopped(float(s["controller.trace_R_at_stop"][-1]))
-            out["final_trace_R"] = float(s["controller.trace_R"][-1])
-            out["final_estimate"] = final
-            out["final_estimate_error"] = final - true
-            out["final_estimate_error_norm"] = float(np.linalg.norm(final - true))
-        else:
-            for k in ADAPTIVE_KEYS + ("final_trace_R", "final_estimate_error_norm"):
-                out[k] = None
-        out["true_payload"] = true
-    if sc.robot.startswith("twolink") and n and "plant.tip_position[1]" in s:
-        task = task_line(sc.robot)
-        d = task.distance(s["plant.tip_position[1]"], s["plant.tip_position[2]"])
-        out["max_tip_line_deviation_m"] = float(np.max(np.abs(d)))
+    for part in (_tracking, _peaks, _estimation, _tip_line):
+        out.update(part(prepared, s))
     out.update({
         "robot": sc.robot, "controller": sc.controller, "base_step": sc.base_step, "duration": sc.duration,
         "record_interval": sc.record_interval, "update_mode": sc.update_mode,

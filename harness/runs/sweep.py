@@ -103,6 +103,87 @@ def _flatten(summary: dict, prefix: str = "") -> dict[str, Any]:
     return row
 
 
+def _check_executor(executor: str, scheduler: str | None) -> None:
+    if executor not in EXECUTORS:
+        raise ScenarioError(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if executor == "dask":
+        if not scheduler:
+            raise ScenarioError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
+        try:
+            import distributed  # noqa: F401  (the optional extra: checked before anything runs)
+        except ImportError:
+            raise ScenarioError('--executor dask needs the optional extra: pip install "dask[distributed]"') from None
+    elif scheduler:
+        raise ScenarioError("--scheduler is only used with --executor dask")
+
+
+def _values(values: Sequence[str] | str, jobs) -> list[str]:
+    texts = split_values(values) if isinstance(values, str) else [str(v) for v in values]
+    if not texts:
+        raise ScenarioError("--values: give at least one value")
+    if len(set(texts)) != len(texts):
+        raise ScenarioError(f"--values: a value is given twice ({', '.join(texts)})")
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise ScenarioError(f"--jobs must be an integer >= 1, got {jobs!r}")
+    return texts
+
+
+def _points(base: Scenario, param: str, texts: list[str], sets: Iterable[str], out: Path, build_dir):
+    """(points, tasks): every value checked (parameter names against the FMUs, which are built here, once)
+    before anything runs."""
+    parsed = []
+    for text in texts:
+        try:
+            value = parse_value(text)
+        except ScenarioError as exc:
+            raise ScenarioError(f"--values: {exc}") from None
+        parsed.append((text, value, base.with_sets({param: value})))
+    ref = str(base.path) if base.path is not None else base.name
+    points, tasks = [], []
+    for i, (text, value, sc) in enumerate(parsed):
+        for part in sc.resolved_variants():
+            build_system(part, build_dir)
+        folder = _folder_name(i, param, text)
+        points.append(SweepPoint(i, text, value, folder))
+        tasks.append((ref, list(sets) + [f"{param}={text}"], str(out / "points" / folder),
+                      None if build_dir is None else str(build_dir)))
+    return points, tasks
+
+
+def _run_points(points, tasks, jobs, executor, scheduler, progress) -> list[dict]:
+    """The summaries of the points, in value order (dask cluster, here one by one, or local processes)."""
+    if executor == "dask":
+        return _run_dask(scheduler, points, tasks, progress)
+
+    def collect(results) -> list[dict]:
+        summaries = []
+        for p, s in zip(points, results):
+            summaries.append(s)
+            if progress:
+                progress(p.text, s)
+        return summaries
+
+    jobs = jobs or min(len(tasks), os.cpu_count() or 1)
+    if jobs == 1 or len(tasks) == 1:
+        return collect(_run_point(t) for t in tasks)
+    with process_pool(jobs) as pool:
+        return collect(pool.map(_run_point, tasks))
+
+
+def _rows(points, summaries, param: str) -> list[dict[str, Any]]:
+    """One row per point, and per variant for scenarios with variants."""
+    rows: list[dict[str, Any]] = []
+    for p, s in zip(points, summaries):
+        variants = s.get("variants")
+        if variants:
+            for v in variants:
+                sub = {k: (val.get(v) if isinstance(val, dict) else val) for k, val in s.items()}
+                rows.append({param: p.text, "variant": v, **_flatten(sub)})
+        else:
+            rows.append({param: p.text, **_flatten(s)})
+    return rows
+
+
 def sweep(scenario: Scenario | str | os.PathLike, param: str, values: Sequence[str] | str, jobs: int | None = None,
           out_dir: str | os.PathLike = "sweep", *, build_dir: str | os.PathLike | None = None,
           sets: Iterable[str] = (), progress: Callable[[str, dict], None] | None = None,
@@ -113,69 +194,13 @@ def sweep(scenario: Scenario | str | os.PathLike, param: str, values: Sequence[s
     string. ``sets``: further overrides applied to every point. ``progress(value_text, summary)`` is
     called in the parent as each point finishes (in value order). ``executor``: ``"local"`` (processes
     here, ``jobs`` at a time) or ``"dask"`` (the cluster at ``scheduler``; ``jobs`` is ignored)."""
-    if executor not in EXECUTORS:
-        raise ScenarioError(f"--executor must be one of {', '.join(EXECUTORS)}, got {executor!r}")
-    if executor == "dask":
-        if not scheduler:
-            raise ScenarioError("--executor dask needs --scheduler ADDRESS (e.g. tcp://127.0.0.1:8786)")
-        try:
-            import distributed  # noqa: F401
-        except ImportError:
-            raise ScenarioError('--executor dask needs the optional extra: pip install "dask[distributed]"') from None
-    elif scheduler:
-        raise ScenarioError("--scheduler is only used with --executor dask")
-
+    _check_executor(executor, scheduler)
     base = load_scenario(scenario, sets)
-    texts = split_values(values) if isinstance(values, str) else [str(v) for v in values]
-    if not texts:
-        raise ScenarioError("--values: give at least one value")
-    if len(set(texts)) != len(texts):
-        raise ScenarioError(f"--values: a value is given twice ({', '.join(texts)})")
-    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
-        raise ScenarioError(f"--jobs must be an integer >= 1, got {jobs!r}")
-    ref = str(base.path) if base.path is not None else base.name
+    texts = _values(values, jobs)
     out = Path(out_dir)
-    points: list[SweepPoint] = []
-    tasks = []
-    scenarios = []
-    for text in texts:  # every value checked before anything is built or run
-        try:
-            value = parse_value(text)
-        except ScenarioError as exc:
-            raise ScenarioError(f"--values: {exc}") from None
-        scenarios.append((text, value, base.with_sets({param: value})))
-    for i, (text, value, sc) in enumerate(scenarios):
-        for part in sc.resolved_variants():  # checks every parameter name against the FMUs, builds them once
-            build_system(part, build_dir)
-        folder = _folder_name(i, param, text)
-        points.append(SweepPoint(i, text, value, folder))
-        tasks.append((ref, list(sets) + [f"{param}={text}"], str(out / "points" / folder),
-                      None if build_dir is None else str(build_dir)))
+    points, tasks = _points(base, param, texts, sets, out, build_dir)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = jobs or min(len(tasks), os.cpu_count() or 1)
-    summaries: list[dict] = []
-    if executor == "dask":
-        summaries = _run_dask(scheduler, points, tasks, progress)
-    elif jobs == 1 or len(tasks) == 1:
-        for p, t in zip(points, tasks):
-            summaries.append(_run_point(t))
-            if progress:
-                progress(p.text, summaries[-1])
-    else:
-        with process_pool(jobs) as pool:
-            for p, s in zip(points, pool.map(_run_point, tasks)):
-                summaries.append(s)
-                if progress:
-                    progress(p.text, s)
-    rows: list[dict[str, Any]] = []
-    for p, s in zip(points, summaries):
-        variants = s.get("variants")
-        if variants:
-            for v in variants:
-                sub = {k: (val.get(v) if isinstance(val, dict) else val) for k, val in s.items()}
-                rows.append({param: p.text, "variant": v, **_flatten(sub)})
-        else:
-            rows.append({param: p.text, **_flatten(s)})
+    rows = _rows(points, _run_points(points, tasks, jobs, executor, scheduler, progress), param)
     _write_csv(rows, out / "sweep.csv")
     _plot(rows, param, base, out / "sweep.png")
     return rows
@@ -220,49 +245,72 @@ def _write_csv(rows: list[dict], path: Path) -> None:
             w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
 
 
-def _plot(rows: list[dict], param: str, scenario: Scenario, path: Path) -> None:
+def _joint_columns(rows: list[dict], base: str) -> list[str]:
+    """``base[1]``, ``base[2]``... present in the rows, in joint order."""
+    return sorted({k for r in rows for k in r if k.startswith(base + "[")}, key=lambda k: int(k.split("[")[1][:-1]))
+
+
+def _numbers(rows: list[dict], col: str) -> np.ndarray:
+    return np.array([np.nan if r.get(col) in (None, "") else float(r[col]) for r in rows])
+
+
+def _x_axis(rows: list[dict], param: str) -> tuple[bool, list[str], Callable[[dict], float]]:
+    """(numeric values?, the distinct value texts, row -> x): numbers where every value is one, else the
+    position of its text."""
     try:
-        xs = [float(r[param]) for r in rows]
-        numeric = all(math.isfinite(x) for x in xs)
+        numeric = all(math.isfinite(float(r[param])) for r in rows)
     except (TypeError, ValueError):
         numeric = False
     labels = list(dict.fromkeys(r[param] for r in rows))
     pos = {lab: i for i, lab in enumerate(labels)}
-    cols = sorted({k for r in rows for k in r if k.startswith("max_tracking_error_deg[")},
-                  key=lambda k: int(k.split("[")[1][:-1]))
+    return numeric, labels, (lambda r: float(r[param])) if numeric else (lambda r: pos[r[param]])
+
+
+def _mark_failures(ax, sel: list[dict], x: np.ndarray) -> None:
+    """A red line labelled with the status at every point that did not end ok."""
+    for i, r in enumerate(sel):
+        if r.get("status") != "ok":
+            ax.axvline(x[i], color="r", ls=":", lw=0.8)
+            ax.annotate(str(r.get("status", "?")), (x[i], 0.98), xycoords=("data", "axes fraction"),
+                        rotation=90, va="top", ha="right", fontsize=7, color="r")
+
+
+def _plot_extra(ax, extra: str, sel: list[dict], x: np.ndarray, tag: str) -> None:
+    """The second panel: the peak voltage over the motors, or the final estimate error."""
+    if extra == "max_voltage_V":
+        ycols = _joint_columns(sel, "max_voltage_V")
+        y = np.column_stack([_numbers(sel, c) for c in ycols]) if ycols else np.zeros((len(sel), 0))
+        ax.plot(x, np.nanmax(y, axis=1) if y.size else x * np.nan, marker="o", ms=4, label=f"{tag}max over motors")
+        ax.set_ylabel("max |voltage| (V)")
+    else:
+        ax.plot(x, _numbers(sel, extra), marker="o", ms=4, label=tag or None)
+        ax.set_ylabel("final |a_hat - a|")
+
+
+def _plot(rows: list[dict], param: str, scenario: Scenario, path: Path) -> None:
+    """sweep.png: max tracking error per joint against the value (diverged points marked), and the peak
+    voltage or the final estimate error below."""
+    numeric, labels, x_of = _x_axis(rows, param)
+    cols = _joint_columns(rows, "max_tracking_error_deg")
     extra = "final_estimate_error_norm" if any(r.get("final_estimate_error_norm") is not None for r in rows) else \
         "max_voltage_V" if any(k.startswith("max_voltage_V[") for r in rows for k in r) else None
     fig, axes = figure(2 if extra else 1, cols=1, size=(6.5, 3.0), sharex=True)
-    variants = list(dict.fromkeys(r.get("variant") for r in rows))
     markers = "os^vD<>"
-    for vi, var in enumerate(variants):
+    for vi, var in enumerate(dict.fromkeys(r.get("variant") for r in rows)):
         sel = [r for r in rows if r.get("variant") == var]
-        x = np.array([float(r[param]) if numeric else pos[r[param]] for r in sel])
+        x = np.array([x_of(r) for r in sel])
         tag = f"{var} " if var else ""
         for c in cols:
-            y = np.array([np.nan if r.get(c) in (None, "") else float(r[c]) for r in sel])
-            j = c.split("[")[1][:-1]
-            axes[0].plot(x, y, marker=markers[vi % len(markers)], ms=4, label=f"{tag}joint {j}")
-        for i, r in enumerate(sel):  # diverged / error points: a red line labelled with the status
-            if r.get("status") != "ok":
-                axes[0].axvline(x[i], color="r", ls=":", lw=0.8)
-                axes[0].annotate(str(r.get("status", "?")), (x[i], 0.98), xycoords=("data", "axes fraction"),
-                                 rotation=90, va="top", ha="right", fontsize=7, color="r")
+            axes[0].plot(x, _numbers(sel, c), marker=markers[vi % len(markers)], ms=4,
+                         label=f"{tag}joint {c.split('[')[1][:-1]}")
+        _mark_failures(axes[0], sel, x)
         if extra:
-            if extra == "max_voltage_V":
-                ycols = sorted({k for r in sel for k in r if k.startswith("max_voltage_V[")},
-                               key=lambda k: int(k.split("[")[1][:-1]))
-                y = np.array([[np.nan if r.get(c) in (None, "") else float(r[c]) for c in ycols] for r in sel])
-                axes[1].plot(x, np.nanmax(y, axis=1) if y.size else x * np.nan, marker="o", ms=4, label=f"{tag}max over motors")
-                axes[1].set_ylabel("max |voltage| (V)")
-            else:
-                y = np.array([np.nan if r.get(extra) in (None, "") else float(r[extra]) for r in sel])
-                axes[1].plot(x, y, marker="o", ms=4, label=tag or None)
-                axes[1].set_ylabel("final |a_hat - a|")
+            _plot_extra(axes[1], extra, sel, x, tag)
     axes[0].set_ylabel("max tracking error (deg)")
-    if all(float(r[c]) > 0 for r in rows for c in cols if r.get(c) not in (None, "")) and cols:
+    if cols and all(float(r[c]) > 0 for r in rows for c in cols if r.get(c) not in (None, "")):
         axes[0].set_yscale("log")
     axes[0].legend(fontsize=6, ncol=2)
+    xs = [x_of(r) for r in rows]
     for ax in axes:
         ax.grid(alpha=0.3)
         if numeric and len(rows) > 2 and min(xs) > 0 and max(xs) / min(xs) > 20:

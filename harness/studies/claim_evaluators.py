@@ -117,7 +117,7 @@ class Diverged(Exception):
 
 
 def continuous_note(runs: Runs, names) -> str:
-    """What the continuous-control reference of the same scenario did (harness.reproduce.continuous_check),
+    """What the continuous-control reference of the same scenario did (harness.studies.reproduce.continuous_check),
     for the runs that have one: tells a divergence of the sampled loop from one of the model."""
     notes = []
     for n in names:
@@ -274,7 +274,7 @@ def improper_ratio(runs, suffix: str = "") -> float:
 def s13(runs):
     r = improper_ratio(runs)
     measured, why_bad = f"RMS tracking error ratio improper P / proper P: {f(r, 6)}", "not drastically worse (threshold 2x)"
-    try:  # the same pair under eq 5.60 (harness.reproduce runs it in the full form)
+    try:  # the same pair under eq 5.60 (harness.studies.reproduce runs it in the full form)
         r0 = improper_ratio(runs, "-eq5.60")
         measured += f"; with eq 5.60 (delta = 0): {f(r0)}"
         why_bad += ("; P acts only through u3, and the damped u3 (delta = 1e5) is close to zero once eta has "

@@ -1,8 +1,8 @@
 """``flexarm reproduce``: run every case of both sources through the FMUs and the master, and write REPORT.md.
 
-:func:`reproduce` runs the scenarios of the harness list (harness.run), the update-rate study
-(harness.update_study), recomputes the design tables (harness.tables), evaluates every claim of the four
-reference notes (harness.claims) and writes ``REPORT.md`` with its figures (``report/*.png``) into the output
+:func:`reproduce` runs the scenarios of the harness list (harness.runs.run), the update-rate study
+(harness.studies.update_study), recomputes the design tables (harness.reference.tables), evaluates every claim of the four
+reference notes (harness.studies.claims) and writes ``REPORT.md`` with its figures (``report/*.png``) into the output
 folder. The measured values in the report are all computed by this run; the source's values appear only in
 the "source" columns.
 
@@ -11,11 +11,11 @@ structural test nodes not re-run, and a reduced update-rate sweep (2 points, 1 s
 """
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import json
 import math
 import os
+import shutil
 import time
 from pathlib import Path
 
@@ -38,7 +38,7 @@ from .claim_tools import nt as n_theta
 from .report_md import key_numbers, md, study_md
 from .update_study import STABLE_ERROR_DEG, reusable, run_many, run_study, status_text
 
-__all__ = ["reproduce", "register", "SECTIONS", "QUICK", "FULL_CAPS"]
+__all__ = ["reproduce", "SECTIONS", "QUICK", "FULL_CAPS"]
 
 SECTIONS = [
     ("ced", "Paper (Mishra 2022): CED modal control vs computed torque on the two-link arm",
@@ -78,7 +78,7 @@ CONTINUOUS_SUFFIX = "continuous-reference"
 
 
 def continuous_check(name: str, runs_dir: Path, reuse: bool = True, h: float = 1e-3) -> dict:
-    """Run the scenario's continuous-control reference (harness.monolithic.reference_run with
+    """Run the scenario's continuous-control reference (harness.reference.monolithic.reference_run with
     ``continuous_with="sdirk2"``); writes and returns ``runs_dir/<name>-continuous-reference/summary.json``
     (status, message, t_end, max |beta| per coordinate, max tracking error per joint in deg, wall s)."""
     out = runs_dir / f"{name}-{CONTINUOUS_SUFFIX}"
@@ -125,80 +125,100 @@ def _plt():
     return plt
 
 
+def _panel_err(ax, s) -> None:
+    e, t = tracking_error(s, n_theta(s)), s.times
+    for j in range(e.shape[1]):
+        ax.plot(t, e[:, j], label=f"joint {j + 1}")
+    ax.set_ylabel("theta - theta_ref (deg)")
+    ax.set_title("tracking error")
+
+
+def _panel_beta(ax, s) -> None:
+    b, t = deflections(s), s.times
+    for i in range(b.shape[1]):
+        ax.plot(t, b[:, i], label=f"beta{i + 1}")
+    ax.set_ylabel("deflection (m or rad)")
+    ax.set_title("deflections")
+
+
+def _panel_volt(ax, s) -> None:
+    key = "controller.voltage" if "controller.voltage[1]" in s else "controller.torque"
+    for j in range(n_theta(s)):
+        if f"{key}[{j + 1}]" in s:
+            ax.plot(s.times, s[f"{key}[{j + 1}]"], label=f"{j + 1}")
+    ax.set_ylabel("voltage (V)" if key.endswith("voltage") else "torque (N m)")
+    ax.set_title("armature voltages" if key.endswith("voltage") else "joint torques")
+
+
+def _panel_est(ax, s) -> None:
+    a = estimates(s)
+    for k in range(10):
+        ax.plot(s.times, a[:, k], label=f"a{k + 1}")
+    ax.set_ylabel("estimate")
+    ax.set_title("payload estimates [m, m r, I]")
+
+
+def _panel_trace(ax, s) -> None:
+    ax.semilogy(s.times, np.maximum(s["controller.trace_R"], 1e-12))
+    ax.set_ylabel("trace R")
+    ax.set_title("trace of R")
+
+
+def _panel_tip(ax, s) -> None:
+    task = task_line("twolink-rigid")  # the paper's task line, the same for both two-link arms
+    d = task.distance(s["plant.tip_position[1]"], s["plant.tip_position[2]"])
+    ax.plot(s.times, np.asarray(d) * 1000)
+    ax.set_ylabel("tip distance from line (mm)")
+    ax.set_title("tip path against the line")
+
+
+PANELS = {"err": _panel_err, "beta": _panel_beta, "volt": _panel_volt, "est": _panel_est, "trace": _panel_trace,
+          "tip": _panel_tip}
+"""The panels of a scenario figure: what the source's figures showed."""
+
+
+def _panels(name: str, s) -> list[str]:
+    """The panels a run's data allow, in order."""
+    adaptive = "controller.trace_R" in s
+    wanted = {"err": True, "beta": n_beta(s) > 0, "volt": True, "est": adaptive, "trace": adaptive,
+              "tip": name.startswith("twolink") and "plant.tip_position[1]" in s}
+    return [p for p in PANELS if wanted[p]]
+
+
+def _figure(s, name: str, v: str | None, fig_dir: Path) -> str:
+    """One run's figure, two panels a row; returns its file name."""
+    plt = _plt()
+    panels = _panels(name, s)
+    nrow = math.ceil(len(panels) / 2)
+    fig, axes = plt.subplots(nrow, 2, figsize=(11, 3.1 * nrow), squeeze=False)
+    for ax, p in zip(axes.flat, panels):
+        PANELS[p](ax, s)
+        ax.set_xlabel("t (s)")
+        ax.grid(alpha=0.3)
+        if p in ("err", "beta", "volt") and ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6, ncol=3)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    fig.suptitle(name + (f" / {v}" if v else ""))
+    fig.tight_layout()
+    fname = f"{name}{'-' + v if v else ''}.png"
+    fig.savefig(fig_dir / fname, dpi=80)
+    plt.close(fig)
+    return fname
+
+
 def _scenario_figure(runs, name: str, fig_dir: Path) -> list[str]:
     """The quantities the source's figures showed, one PNG per run (variant)."""
-    plt = _plt()
     folder = runs.folder(name)
     variants = sorted(p.name for p in folder.iterdir() if (p / "results.csv").exists())
-    parts = [None] if (folder / "results.csv").exists() else variants
     files = []
-    for v in parts:
+    for v in ([None] if (folder / "results.csv").exists() else variants):
         try:
             s = runs.series(name, v)
         except CannotEvaluate:
             continue
-        if len(s) == 0:
-            continue
-        nt, nb = n_theta(s), n_beta(s)
-        adaptive = "controller.trace_R" in s
-        tip = name.startswith("twolink") and "plant.tip_position[1]" in s
-        panels = ["err", "beta" if nb else None, "volt", "est" if adaptive else None, "trace" if adaptive else None,
-                  "tip" if tip else None]
-        panels = [p for p in panels if p]
-        ncol = 2
-        nrow = math.ceil(len(panels) / ncol)
-        fig, axes = plt.subplots(nrow, ncol, figsize=(11, 3.1 * nrow), squeeze=False)
-        t = s.times
-        for ax, p in zip(axes.flat, panels):
-            if p == "err":
-                e = tracking_error(s, nt)
-                for j in range(nt):
-                    ax.plot(t, e[:, j], label=f"joint {j + 1}")
-                ax.set_ylabel("theta - theta_ref (deg)")
-                ax.set_title("tracking error")
-            elif p == "beta":
-                b = deflections(s)
-                for i in range(nb):
-                    ax.plot(t, b[:, i], label=f"beta{i + 1}")
-                ax.set_ylabel("deflection (m or rad)")
-                ax.set_title("deflections")
-            elif p == "volt":
-                key = "controller.voltage" if f"controller.voltage[1]" in s else "controller.torque"
-                for j in range(nt):
-                    if f"{key}[{j + 1}]" in s:
-                        ax.plot(t, s[f"{key}[{j + 1}]"], label=f"{j + 1}")
-                ax.set_ylabel("voltage (V)" if key.endswith("voltage") else "torque (N m)")
-                ax.set_title("armature voltages" if key.endswith("voltage") else "joint torques")
-            elif p == "est":
-                a = estimates(s)
-                for k in range(10):
-                    ax.plot(t, a[:, k], label=f"a{k + 1}")
-                ax.set_ylabel("estimate")
-                ax.set_title("payload estimates [m, m r, I]")
-            elif p == "trace":
-                ax.semilogy(t, np.maximum(s["controller.trace_R"], 1e-12))
-                ax.set_ylabel("trace R")
-                ax.set_title("trace of R")
-            elif p == "tip":
-                x, y = s["plant.tip_position[1]"], s["plant.tip_position[2]"]
-                task = task_line("twolink-rigid")  # the paper's task line, the same for both two-link arms
-                d = task.distance(x, y)
-                ax.plot(t, np.asarray(d) * 1000)
-                ax.set_ylabel("tip distance from line (mm)")
-                ax.set_title("tip path against the line")
-            ax.set_xlabel("t (s)")
-            ax.grid(alpha=0.3)
-            if p in ("err", "beta", "volt") and ax.get_legend_handles_labels()[0]:
-                ax.legend(fontsize=6, ncol=3)
-        for ax in list(axes.flat)[len(panels):]:
-            ax.axis("off")
-        label = name + (f" / {v}" if v else "")
-        fig.suptitle(label)
-        fig.tight_layout()
-        fname = f"{name}{'-' + v if v else ''}.png"
-        fig.savefig(fig_dir / fname, dpi=80)
-        plt.close(fig)
-        files.append(fname)
+        if len(s):
+            files.append(_figure(s, name, v, fig_dir))
     return files
 
 
@@ -277,10 +297,69 @@ def _u3_reading_table(runs) -> list[str]:
 
 
 def _design_tables(key: str) -> list[str]:
-    """The recomputed design tables of a section (harness.tables.render_all split at its headings)."""
+    """The recomputed design tables of a section (harness.reference.tables.render_all split at its headings)."""
     blocks = ["### " + b for b in render_all().split("### ") if b.strip()]
     want = {"ced": ("### CED",), "ch5": ("### Ch. 5",), "ch4": ("### Ch. 4",)}.get(key, ())
     return [b for b in blocks if b.startswith(want)] if want else []
+
+
+def _figures(runs, fig_dir: Path) -> dict[str, list[str]]:
+    """Every scenario's figures (none for a scenario this form did not run)."""
+    out: dict[str, list[str]] = {}
+    for _, _, names in SECTIONS:
+        for n in names:
+            try:
+                out[n] = _scenario_figure(runs, n, fig_dir)
+            except CannotEvaluate:
+                out[n] = []
+    return out
+
+
+def _header(quick: bool, caps: dict, jobs: int, n_tasks: int, run_wall: float, reused: int, seconds: float,
+            results) -> list[str]:
+    """The report's title, what generated it and how, and the claim counts."""
+    counts = {k: sum(1 for _, v in results if v.verdict == k) for k in ("agrees", "differs", "cannot be evaluated")}
+    L = [f"# flexarm reproduction report{' (quick form)' if quick else ''}", "",
+         f"Generated by `flexarm reproduce{' --quick' if quick else ''}` on "
+         f"{_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} in {seconds:.0f} s ({jobs} jobs; the "
+         f"{n_tasks} scenario runs took {run_wall:.0f} s of run time, {reused} of them reused from an earlier "
+         "invocation with the same settings). Every value in "
+         "the *measured* columns is computed by this run (FMUs and the fmpy master for simulations, plant/ and "
+         "controllers/ for the design tables, the unit tests for the structural identities); the *source* columns "
+         "are the report's and the paper's numbers as the reference notes give them (design §5: compared, never "
+         "copied).", "",
+         f"Claims: {len(results)} in all; {counts['agrees']} agree, {counts['differs']} differ, "
+         f"{counts['cannot be evaluated']} cannot be evaluated (each says why).", ""]
+    if quick:
+        L += ["**Quick form**: one scenario per simulated section with shortened durations "
+              f"({', '.join(f'{k} {v} s' for k, v in QUICK.items())}), a 2-point update sweep of 1 s runs, and the "
+              "structural test nodes not re-run; most simulation claims therefore say which run is missing.", ""]
+    elif caps:
+        L += ["Durations capped in this form (reading): " + ", ".join(f"{k} {v} s" for k, v in caps.items()) +
+              " (the flexible arm needs 20 us steps; its claims are measured on the capped runs).", ""]
+    return L
+
+
+def _sections(runs, results, fig_files: dict[str, list[str]], quick: bool) -> list[str]:
+    """One section per source chapter: settings, readings, figures, design tables, claims."""
+    L: list[str] = []
+    for key, title, names in SECTIONS:
+        sec = [(c, v) for c, v in results if c.section == key]
+        L += [f"## {title}", ""]
+        if names:
+            L += ["### Settings used", ""] + _settings_rows(runs, names) + [""]
+            rd = _readings(runs, names)
+            if rd:
+                L += ["Readings chosen where the source is ambiguous (from the presets and FMUs of these runs):", ""]
+                L += rd + [""]
+            figs = [f for n in names for f in fig_files.get(n, [])]
+            if figs:
+                L += ["### Figures", ""] + [f"![{f}](report/{f})" for f in figs] + [""]
+        if key == "ch5" and not quick:
+            L += _u3_reading_table(runs)
+        L += _design_tables(key)
+        L += ["### Claims", ""] + _claims_table(sec) + [""]
+    return L
 
 
 def reproduce(out_dir: str | os.PathLike = "reproduce", quick: bool = False, jobs: int = 2,
@@ -315,75 +394,12 @@ def reproduce(out_dir: str | os.PathLike = "reproduce", quick: bool = False, job
     runs = claims_mod.Runs(runs_dir)
     say("reproduce: claims")
     results = claims_mod.evaluate_all(runs, quick=quick)
-    # figures
-    fig_files: dict[str, list[str]] = {}
-    for _, _, names in SECTIONS:
-        for n in names:
-            try:
-                fig_files[n] = _scenario_figure(runs, n, fig_dir)
-            except claims_mod.CannotEvaluate:
-                fig_files[n] = []
-    import shutil
-
-    study_fig = fig_dir / "update_rate_summary.png"
-    shutil.copyfile(study["figure"], study_fig)
-
-    counts = {k: sum(1 for _, v in results if v.verdict == k) for k in ("agrees", "differs", "cannot be evaluated")}
-    L = [f"# flexarm reproduction report{' (quick form)' if quick else ''}", "",
-         f"Generated by `flexarm reproduce{' --quick' if quick else ''}` on "
-         f"{_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} in {time.time() - t0:.0f} s ({jobs} jobs; the "
-         f"{len(tasks)} scenario runs took {run_wall:.0f} s of run time, {reused} of them reused from an earlier "
-         "invocation with the same settings). Every value in "
-         "the *measured* columns is computed by this run (FMUs and the fmpy master for simulations, plant/ and "
-         "controllers/ for the design tables, the unit tests for the structural identities); the *source* columns "
-         "are the report's and the paper's numbers as the reference notes give them (design §5: compared, never "
-         "copied).", "",
-         f"Claims: {len(results)} in all; {counts['agrees']} agree, {counts['differs']} differ, "
-         f"{counts['cannot be evaluated']} cannot be evaluated (each says why).", ""]
-    if quick:
-        L += ["**Quick form**: one scenario per simulated section with shortened durations "
-              f"({', '.join(f'{k} {v} s' for k, v in QUICK.items())}), a 2-point update sweep of 1 s runs, and the "
-              "structural test nodes not re-run; most simulation claims therefore say which run is missing.", ""]
-    elif caps:
-        L += ["Durations capped in this form (reading): " + ", ".join(f"{k} {v} s" for k, v in caps.items()) +
-              " (the flexible arm needs 20 us steps; its claims are measured on the capped runs).", ""]
-    L += key_numbers(runs) + [""]
-    for key, title, names in SECTIONS:
-        sec = [(c, v) for c, v in results if c.section == key]
-        L += [f"## {title}", ""]
-        if names:
-            L += ["### Settings used", ""] + _settings_rows(runs, names) + [""]
-            rd = _readings(runs, names)
-            if rd:
-                L += ["Readings chosen where the source is ambiguous (from the presets and FMUs of these runs):", ""]
-                L += rd + [""]
-            figs = [f for n in names for f in fig_files.get(n, [])]
-            if figs:
-                L += ["### Figures", ""] + [f"![{f}](report/{f})" for f in figs] + [""]
-        if key == "ch5" and not quick:
-            L += _u3_reading_table(runs)
-        L += _design_tables(key)
-        L += ["### Claims", ""] + _claims_table(sec) + [""]
+    fig_files = _figures(runs, fig_dir)
+    shutil.copyfile(study["figure"], fig_dir / "update_rate_summary.png")
+    header = _header(quick, caps, jobs, len(tasks), run_wall, reused, time.time() - t0, results)
+    L = header + key_numbers(runs) + [""] + _sections(runs, results, fig_files, quick)
     L += study_md(study, "report/update_rate_summary.png", runs, STABLE_ERROR_DEG) + [""]
     report = out / "REPORT.md"
     report.write_text("\n".join(L) + "\n", encoding="utf-8")
     say(f"reproduce: wrote {report} in {time.time() - t0:.0f} s")
     return report
-
-
-# ------------------------------------------------------------------------------------------------ CLI
-def _cmd(args: argparse.Namespace) -> int:
-    reproduce(args.out, quick=args.quick, jobs=args.jobs, runs_dir=args.runs, reuse=not args.fresh)
-    return 0
-
-
-def register(subparsers) -> argparse.ArgumentParser:
-    """Add ``reproduce`` to the ``flexarm`` subcommands (harness/cli.py)."""
-    p = subparsers.add_parser("reproduce", help="run every case of both sources and write REPORT.md")
-    p.add_argument("--out", default="reproduce", metavar="DIR", help="output folder (default: reproduce)")
-    p.add_argument("--quick", action="store_true", help="one short scenario per section, reduced sweep (CI)")
-    p.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel runs (default 2)")
-    p.add_argument("--runs", default=None, metavar="DIR", help="scenario run folder (default: OUT/runs)")
-    p.add_argument("--fresh", action="store_true", help="re-run even when a run folder can be reused")
-    p.set_defaults(func=_cmd)
-    return p

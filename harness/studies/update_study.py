@@ -1,6 +1,6 @@
 """The update-rate study (reference adaptive-ch6.md §5): how the control update interval changes the Ch. 6 runs.
 
-Parts (all on the ch6-6link FMUs, through harness.run with ``--set`` style overrides):
+Parts (all on the ch6-6link FMUs, through harness.runs.run with ``--set`` style overrides):
 
 * reproductions: §6.4.6 continuous update (scenarios ch6-6link-adaptive-zero/-over) and §6.6 100 Hz with its
   remedies (rho = 1e-6, R(0) = 1e4 I, termination when trace R falls by < 0.5 per update; scenarios
@@ -36,7 +36,7 @@ from .claim_tools import Runs
 from .report_md import key_numbers, study_md
 
 __all__ = ["run_many", "ABLATION", "INTERVALS_MS", "MODES", "STABLE_ERROR_DEG", "sweep_tasks", "run_study",
-           "stability_limits", "plot_summary", "ctc_scenario_file", "study", "register", "REPRODUCTIONS"]
+           "stability_limits", "plot_summary", "ctc_scenario_file", "study", "REPRODUCTIONS"]
 
 INTERVALS_MS = (1, 2, 5, 10, 20, 50, 100)
 MODES = ("A", "B", "C")
@@ -258,7 +258,7 @@ STUDY_QUICK_SWEEP = dict(intervals_ms=(1, 10, 100), modes=MODES, controllers=("A
 def run_study(out_dir: str | os.PathLike, quick: bool = False, jobs: int = 2, reuse: bool = True,
               progress=None, sweep: dict | None = None, ablation_duration: float | None = None) -> dict:
     """The sweep and the ablation; returns {"rows", "limits", "ablation", "figure"} (the reproductions and
-    the non-adaptive run are scenarios of the list, run by :mod:`harness.reproduce`). ``sweep``: keywords of
+    the non-adaptive run are scenarios of the list, run by :mod:`harness.studies.reproduce`). ``sweep``: keywords of
     :func:`sweep_tasks` (default: the full sweep, or :data:`QUICK_SWEEP` when ``quick``).
     ``ablation_duration``: shortens the ablation runs (default: full length, 1 s when ``quick``); ``quick``
     also drops the overestimated ablation run."""
@@ -335,19 +335,3 @@ def study(out_dir: str | os.PathLike = "study", quick: bool = False, jobs: int =
         if v != "not applicable"))
     say(f"study: wrote {md} and {res['figure']} (the report: docs/REPORT.md)")
     return md
-
-
-def _cmd(args) -> int:
-    study(args.out, quick=args.quick, jobs=args.jobs, reuse=not args.fresh)
-    return 0
-
-
-def register(subparsers):
-    """Add ``study`` to the ``flexarm`` subcommands (harness/cli.py)."""
-    p = subparsers.add_parser("study", help="the update-rate study alone (report §6.6 and beyond): STUDY.md")
-    p.add_argument("--out", default="study", metavar="DIR", help="output folder (default: study)")
-    p.add_argument("--quick", action="store_true", help="the 100 Hz reproductions, 3 s sweep at 1/10/100 ms")
-    p.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel runs (default 2)")
-    p.add_argument("--fresh", action="store_true", help="re-run even when a run folder can be reused")
-    p.set_defaults(func=_cmd)
-    return p

@@ -51,7 +51,7 @@ def cosim_run(scenario, build_dir):
     prepared = build_system(scenario, build_dir)
     rec = [f"plant.theta[{j + 1}]" for j in range(prepared.n_theta)]
     rec += [f"plant.beta[{i + 1}]" for i in range(prepared.n_beta)]
-    result = simulate(prepared.system, scenario.duration, record=rec, record_record_interval=scenario.record_interval,
+    result = simulate(prepared.system, scenario.duration, record=rec, record_interval=scenario.record_interval,
                       observers=[DivergenceMonitor(prepared)], manipulators=prepared.manipulators)
     result.status, result.message = classify(result)  # ok | diverged | error, as `flexarm run` reports it
     return prepared, result

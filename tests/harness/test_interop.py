@@ -80,7 +80,7 @@ def _fmpy(prep, stop=None):
     from harness.engine import simulate
 
     sc = prep.scenario
-    r = simulate(prep.system, stop or sc.duration, record=prep.record, record_record_interval=sc.record_interval)
+    r = simulate(prep.system, stop or sc.duration, record=prep.record, record_interval=sc.record_interval)
     assert r.status == "ok", r.message
     return r
 
@@ -344,8 +344,8 @@ def test_twolink_libcosim_and_ecos_agree(twolink):
     from harness.interop.thirdparty import simulate_with
 
     sc = twolink.scenario
-    a = simulate_with(twolink.system, "libcosim", sc.duration, record=twolink.record, record_record_interval=sc.record_interval)
-    b = simulate_with(twolink.system, "ecos", sc.duration, record=twolink.record, record_record_interval=sc.record_interval)
+    a = simulate_with(twolink.system, "libcosim", sc.duration, record=twolink.record, record_interval=sc.record_interval)
+    b = simulate_with(twolink.system, "ecos", sc.duration, record=twolink.record, record_interval=sc.record_interval)
     assert a.status == b.status == "ok", (a.message, b.message)
     assert _max_theta_diff(a.series, b.series, _theta(twolink)) <= TOL
 
@@ -356,7 +356,7 @@ def test_twolink_rigid_ctc_matches_fmpy(master, twolink, twolink_fmpy, init_ok):
     from harness.interop.thirdparty import simulate_with
 
     sc = twolink.scenario
-    r = simulate_with(twolink.system, master, sc.duration, record=twolink.record, record_record_interval=sc.record_interval)
+    r = simulate_with(twolink.system, master, sc.duration, record=twolink.record, record_interval=sc.record_interval)
     assert r.status == "ok", r.message
     assert r.series.names == twolink_fmpy.series.names and r.series.units == twolink_fmpy.series.units
     _require_initial_unknowns(init_ok)
@@ -370,7 +370,7 @@ def test_ch6_100hz_mode_b_matches_fmpy(master, ch6_b, ch6_b_fmpy, init_ok):
 
     assert ch6_b.system.instances["controller"].step_multiplier == 10  # mode B: the controller at 100 Hz
     sc = ch6_b.scenario
-    r = simulate_with(ch6_b.system, master, sc.duration, record=ch6_b.record, record_record_interval=sc.record_interval)
+    r = simulate_with(ch6_b.system, master, sc.duration, record=ch6_b.record, record_interval=sc.record_interval)
     assert r.status == "ok", r.message
     assert any("sample_interval = 0.01" in w for w in r.warnings)
     _require_initial_unknowns(init_ok)
@@ -414,7 +414,7 @@ def test_results_files_from_a_libcosim_run(twolink, tmp_path):
     from harness.interop.thirdparty import simulate_with
 
     sc = twolink.scenario
-    r = simulate_with(twolink.system, "libcosim", 0.1, record=twolink.record, record_record_interval=sc.record_interval)
+    r = simulate_with(twolink.system, "libcosim", 0.1, record=twolink.record, record_interval=sc.record_interval)
     status, message = classify(r)
     summary = results.summarize(twolink, r.series, r, status, message)
     r.series.to_csv(tmp_path / "results.csv")
@@ -513,7 +513,7 @@ def test_full_length_runs_match(name, sets, tmp_path):
     ref = _fmpy(prep)
     th = _theta(prep)
     for master in ("libcosim", "ecos"):
-        r = simulate_with(prep.system, master, sc.duration, record=th, record_record_interval=sc.record_interval)
+        r = simulate_with(prep.system, master, sc.duration, record=th, record_interval=sc.record_interval)
         assert r.status == "ok", r.message
         assert _max_theta_diff(r.series, ref.series, th) <= TOL, master
     got = _run_container(build_container(prep.system, tmp_path / "c.fmu", record=th), sc.duration,
