@@ -8,6 +8,7 @@ from typing import Any
 from harness.engine.errors import Interrupted
 from harness.engine.execution import RunResult
 from harness.engine.observers import Observer
+from harness.engine.system import steps_of
 
 from .assembly import Prepared
 
@@ -29,7 +30,7 @@ class DivergenceMonitor(Observer):
         b = prepared.scenario.bounds
         self.bounds = b
         interval = b.check_interval or prepared.scenario.record_interval
-        self.every = max(1, int(round(interval / prepared.system.base_step)))
+        self.every = max(1, steps_of(interval, prepared.system.base_step, "bounds.check_interval"))
         self._pending: Diverged | None = None
 
     def setup(self, execution):

@@ -78,7 +78,7 @@ from typing import Any, Iterable, Mapping
 from harness.engine.errors import did_you_mean
 
 from .overrides import apply_set, mentions, merge, parse_set, parse_value
-from harness.engine.system import ALGORITHMS
+from harness.engine.system import ALGORITHMS, steps_of
 from harness.engine.update_modes import UPDATE_MODES
 
 from .scenario_format import (FIELDS, INSTANCES, PRESET_OPTIONS, Bounds, Checker, ConnectionSpec, Disturbance,
@@ -271,7 +271,7 @@ class Scenario:
 
     @property
     def n_steps(self) -> int:
-        return int(round(self.duration / self.base_step))
+        return steps_of(self.duration, self.base_step, "duration")
 
     def summary_line(self) -> str:
         extra = f", variants {', '.join(v.name for v in self.variants)}" if self.variants else ""
