@@ -20,8 +20,8 @@ from plant.coupling import INTEGRATORS as _INTEGRATORS
 from plant.errors import DescriptionError
 
 __all__ = ["Entry", "KINDS", "CONTROLLERS", "ROBOTS", "ROBOT_PREFIX", "TRAJECTORY_TABLE", "BACKENDS",
-           "INTEGRATORS", "entries", "entry", "kinds_of", "SLAVES_DIR", "RUNTIME_FMUS_FILES", "RobotFacts",
-           "robot_facts", "presets", "preset_notes", "preset_options", "check_preset_options", "DescriptionError",
+           "INTEGRATORS", "entries", "entry", "kinds_of", "SLAVES_DIR", "RUNTIME_FMUS_FILES", "robot_facts",
+           "presets", "preset_notes", "preset_options", "check_preset_options", "DescriptionError",
            "payload_parameters", "task_line"]
 
 SLAVES_DIR = Path(__file__).resolve().parent / "slaves"
@@ -131,25 +131,12 @@ def entries(robot: str = "all") -> list[Entry]:
 # ------------------------------------------------------------------------------------------------ robot facts
 # What a master needs to know about a robot's FMUs without loading them (harness/runs reads these, never
 # plant/ or controllers/ themselves: the contracts in pyproject.toml).
-@dataclass(frozen=True)
-class RobotFacts:
-    """Sizes, units and labels of a preset's FMU variables (``theta[1..n_theta]``, ``beta[1..n_beta]``)."""
-
-    name: str
-    n_theta: int
-    n_beta: int
-    theta_units: tuple[str, ...]
-    beta_units: tuple[str, ...]
-    beta_labels: tuple[str, ...]
-    has_motors: bool
-
-
-def robot_facts(robot: str) -> RobotFacts:
+def robot_facts(robot: str):
+    """Sizes, units and labels of a preset's FMU variables (``theta[1..n_theta]``, ``beta[1..n_beta]``,
+    ``theta_units``, ``beta_units``, ``beta_labels``, ``has_motors``): plant.parameters.RobotInfo."""
     from plant.parameters import robot_info
 
-    info = robot_info(robot)
-    return RobotFacts(robot, info.n_theta, info.n_beta, tuple(info.theta_units), tuple(info.beta_units),
-                      tuple(info.beta_labels), bool(info.has_motors))
+    return robot_info(robot)
 
 
 def presets() -> list[tuple[str, str]]:

@@ -1,6 +1,10 @@
-"""``python -m harness.cli ...`` is ``flexarm ...``."""
-import sys
+"""``python -m harness.cli ...`` is ``flexarm ...``.
 
-from harness.cli.main import main
+Guarded, and importing nothing above the guard: a spawned worker process re-imports this module as its
+``__mp_main__`` (harness/runs/workers.py)."""
+if __name__ == "__main__":
+    import sys
 
-sys.exit(main())
+    from harness.cli.main import main
+
+    sys.exit(main())

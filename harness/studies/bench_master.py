@@ -62,12 +62,25 @@ def hand_loop(fmu: str | os.PathLike, n_steps: int, n_fmus: int, h: float = 1e-3
         shutil.rmtree(unzip, ignore_errors=True)
 
 
-def _master(fmu: Path, n_steps: int, n_fmus: int, h: float, record_all: bool) -> float:
+def _ring(fmu: Path, n_fmus: int, h: float) -> System:
+    """``n_fmus`` instances of ``fmu``, instance i's y feeding instance i+1's u (and the last the first)."""
     s = System("bench", base_step=h)
     for i in range(n_fmus):
         s.add(f"f{i}", fmu)
     for i in range(n_fmus):
         s.connect(f"f{i - 1 if i else n_fmus - 1}.y", f"f{i}.u")
+    return s
+
+
+def _prepared(fmu: Path, n_steps: int, n_fmus: int, h: float, record_all: bool) -> Execution:
+    """An execution of the ring, recording every output or nothing."""
+    ex = Execution(_ring(fmu, n_fmus, h))
+    ex.add_observer(Recorder(None if record_all else []))
+    return ex
+
+
+def _master(fmu: Path, n_steps: int, n_fmus: int, h: float, record_all: bool) -> float:
+    s = _ring(fmu, n_fmus, h)
     t0 = time.perf_counter()
     r = simulate(s, n_steps * h, record=None if record_all else [])
     wall = time.perf_counter() - t0
@@ -77,14 +90,7 @@ def _master(fmu: Path, n_steps: int, n_fmus: int, h: float, record_all: bool) ->
 
 def _master_stepping_only(fmu: Path, n_steps: int, n_fmus: int, h: float, record_all: bool) -> float:
     """Stepping time only (setup and initialization excluded), as for the hand loop."""
-    s = System("bench", base_step=h)
-    for i in range(n_fmus):
-        s.add(f"f{i}", fmu)
-    for i in range(n_fmus):
-        s.connect(f"f{i - 1 if i else n_fmus - 1}.y", f"f{i}.u")
-    ex = Execution(s)
-    ex.add_observer(Recorder(None if record_all else []))
-    with ex:
+    with _prepared(fmu, n_steps, n_fmus, h, record_all) as ex:
         ex.setup(n_steps * h)
         ex.initialize()
         t0 = time.perf_counter()
@@ -95,14 +101,7 @@ def _master_stepping_only(fmu: Path, n_steps: int, n_fmus: int, h: float, record
 def master_bookkeeping(fmu: Path, n_steps: int, n_fmus: int, h: float = 1e-3, record_all: bool = False) -> float:
     """Wall seconds of the master's own work: the same run with doStep/getReal/setReal replaced by no-ops
     after initialization (what is left is ordering, exchange, hold/delay logic and observers)."""
-    s = System("bench", base_step=h)
-    for i in range(n_fmus):
-        s.add(f"f{i}", fmu)
-    for i in range(n_fmus):
-        s.connect(f"f{i - 1 if i else n_fmus - 1}.y", f"f{i}.u")
-    ex = Execution(s)
-    ex.add_observer(Recorder(None if record_all else []))
-    with ex:
+    with _prepared(fmu, n_steps, n_fmus, h, record_all) as ex:
         ex.setup(n_steps * h)
         ex.initialize()
         for sim in ex.simulators.values():

@@ -23,13 +23,28 @@ def _finite(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
+_MARKDOWN: dict[str, str] = {}  # what --markdown wrote in the module's one bench run
+
+
 @pytest.fixture(scope="module")
 def quick_bench(scenario_fmus, tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
     proc = subprocess.run([sys.executable, "-m", "harness.cli", "bench", "--quick", "--quiet", "--out", str(out),
-                           "--build-dir", str(scenario_fmus)], cwd=ROOT, capture_output=True, text=True, timeout=900)
+                           "--build-dir", str(scenario_fmus), "--markdown", str(out / "performance.md")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    _MARKDOWN["text"] = (out / "performance.md").read_text()
     return proc.stdout, json.loads((out / "bench.json").read_text())
+
+
+def test_bench_markdown_is_the_table_and_the_targets(quick_bench):
+    """``flexarm bench --markdown FILE``: docs/performance.md's body from the same run (the table, then one row
+    per target with its measured value)."""
+    _, r = quick_bench
+    text = _MARKDOWN["text"]
+    assert text.startswith("# Performance (`flexarm bench`)") and "## Targets (issue 8)" in text
+    rows = [line for line in text.splitlines() if line.startswith("| ") and not line.startswith("| target")]
+    assert len(rows) == len(r["targets"])
 
 
 def test_bench_prints_a_table_and_writes_every_field(quick_bench):
