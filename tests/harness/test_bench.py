@@ -1,4 +1,4 @@
-"""``flexarm bench --quick`` (harness/bench.py) runs and writes every field of bench.json, each finite; and the
+"""``flexarm bench --quick`` (harness/studies/bench.py) runs and writes every field of bench.json, each finite; and the
 Dask executor of ``flexarm sweep`` gives the table a local sweep gives. No timed assertions (design §5):
 speed is reported by the bench, never asserted here."""
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Co-simulation against the monolithic reference (design §5): a scenario run by the FMPy master on the catalog
-FMUs against ``harness.reference.simulate_reference`` integrating the same equations in one process.
+FMUs against ``harness.reference.monolithic.simulate_reference`` integrating the same equations in one process.
 
 The reference is built from the *run's own parameter values* (the FMUs' start values plus the scenario's
-overrides, read from the prepared system), mirroring what each slave's ``make_controller`` does, so it checks
+overrides, read from the prepared system), with the controller the FMU itself builds (controllers.constructors), so it checks
 the split (plant / motors / controller / trajectory FMUs, the linear torque law of design §3.4, the master's
 ordering and hold) and not a second copy of the defaults.
 

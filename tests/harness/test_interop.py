@@ -9,7 +9,7 @@
   output_delay;
 - our exported .ssp is read by libcosim's and Ecos's own SSP loaders (names, parameter values);
 - libcosim gets time in integer nanoseconds: a 0.01 s base step is 10_000_000 ns, not 0;
-- libcosim's decimation factors and Ecos's step-size hints do what harness/thirdparty.py says (a probe FMU
+- libcosim's decimation factors and Ecos's step-size hints do what harness/interop/thirdparty.py says (a probe FMU
   that reports its doStep arguments).
 
 The tools come from PyPI (libcosimpy, ecospy: needs Debian's libtbb12, fmu-manipulation-toolbox; .ci/run
@@ -407,7 +407,7 @@ def test_mode_c_matches_fmpy(twolink, init_ok):
 
 
 def test_results_files_from_a_libcosim_run(twolink, tmp_path):
-    """results.csv and summary.json written by harness/results.py from a third-party RunResult."""
+    """results.csv and summary.json written by harness/runs/summary.py from a third-party RunResult."""
     _need("libcosim")
     from harness.runs import summary as results
     from harness.runs.monitor import classify

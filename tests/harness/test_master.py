@@ -1,4 +1,4 @@
-"""The fixed-step master (harness/master.py) against hand computations on exact test FMUs.
+"""The fixed-step master (harness/engine/execution.py) against hand computations on exact test FMUs.
 
 The test FMUs (tests/harness/fmu_sources) do one multiply-add per step with dyadic coefficients, so
 every expected value below is computed by redoing that arithmetic and compared with ==.

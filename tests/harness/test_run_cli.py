@@ -1,7 +1,7 @@
-"""``run_scenario`` / ``sweep`` and the CLI commands (harness/run.py, sweep.py, commands.py): short forms of a
+"""``run_scenario`` / ``sweep`` and the CLI commands (harness/runs/run.py, sweep.py, commands.py): short forms of a
 few scenarios write every file and every summary key; forced divergence ends with status diverged and the
 time, not a traceback; the progress bar only on a terminal; every error a user can cause is one line and exit
-code 2 (the CLI run in a subprocess, ``python -m harness.commands``, as a user would)."""
+code 2 (the CLI run in a subprocess, ``python -m harness.cli.commands``, as a user would)."""
 from __future__ import annotations
 
 import io

@@ -1,4 +1,4 @@
-"""Scenario files (harness/scenarios/*.toml, harness/scenarios.py): every seed case exists, loads, validates
+"""Scenario files (harness/runs/scenarios/*.toml, harness/runs/scenarios.py): every seed case exists, loads, validates
 and builds a valid system on the catalog FMUs; ``--set`` parsing and its errors; file validation errors name
 the file and the field.
 

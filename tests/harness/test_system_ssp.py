@@ -1,4 +1,4 @@
-"""System validation (harness/system.py) and the SSP 1.0 round trip (harness/ssp.py)."""
+"""System validation (harness/engine/system.py) and the SSP 1.0 round trip (harness/interop/ssp.py)."""
 from __future__ import annotations
 
 import zipfile

@@ -58,7 +58,7 @@ def cycle_fmu(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, samp
     """``cycles`` x (load, fmi2Instantiate, setupExperiment, initialization, ``steps`` doSteps, fmi2Terminate,
     fmi2FreeInstance + unload) of one FMU in this process; with ``reset``, one load and instantiation, then
     ``cycles`` x (setupExperiment ... fmi2Terminate, fmi2Reset), what a kept instance goes through
-    (harness/pool.py). Returns the samples of ``probe(unzipdir)`` (default: the RSS in KiB) taken every
+    (harness/engine/pool.py). Returns the samples of ``probe(unzipdir)`` (default: the RSS in KiB) taken every
     ``sample_every`` cycles, the first before any cycle."""
     import shutil
 

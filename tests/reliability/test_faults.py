@@ -1,4 +1,4 @@
-"""Issue 9 part 2: faults injected during a run through a manipulator of the master (harness/faults.py): an
+"""Issue 9 part 2: faults injected during a run through a manipulator of the master (harness/engine/faults.py): an
 FMU that raises in fmi2DoStep, returns discard or error, produces non-finite outputs, receives a non-finite
 input; the process interrupted (KeyboardInterrupt in the loop, and a real SIGINT to the CLI).
 

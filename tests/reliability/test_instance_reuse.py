@@ -1,4 +1,4 @@
-"""Instance reuse (harness/pool.py): a run on FMU instances kept from earlier runs (fmi2Reset instead of
+"""Instance reuse (harness/engine/pool.py): a run on FMU instances kept from earlier runs (fmi2Reset instead of
 free + instantiate) gives the same results.csv bytes as a run on fresh instances, whatever ran on them
 before; failed and interrupted instances are never kept; a reset that fails falls back to a fresh instance;
 and runs on kept instances leave no memory behind (issue 9 part 5: the soak is flat)."""

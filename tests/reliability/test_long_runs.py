@@ -99,7 +99,7 @@ instantiation leftovers. Measured over cycles 100-1000: 0.3-0.5 for the CI kinds
 
 @pytest.mark.parametrize("fmu", ["TwoLinkRigidPlant", "TwoLinkRigidCTC", "Ch66LinkAdaptive"])
 def test_400_reset_cycles_leave_nothing(scenario_fmus, fmu):
-    """The cycle harness/pool.py puts a kept instance through, 400 times: level after a 100-cycle warm-up
+    """The cycle harness/engine/pool.py puts a kept instance through, 400 times: level after a 100-cycle warm-up
     (the first instantiation's caches fill), where a fresh instantiation leaves 37-49 blocks per cycle."""
     r = probe_cycles(scenario_fmus / f"{fmu}.fmu", 400, reset=True, warmup=100)
     warm, end = r["warm"], r["end"]

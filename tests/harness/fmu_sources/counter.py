@@ -1,4 +1,4 @@
-"""Harness test FMU (plain pythonfmu, no fmus.base): an Integer output, for type-mismatch checks."""
+"""Harness test FMU (plain pythonfmu, no fmus.fmi): an Integer output, for type-mismatch checks."""
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 
 

@@ -1,4 +1,4 @@
-"""Harness test FMU: a first-order system whose step raises once t >= t_fail (fmus.base turns the
+"""Harness test FMU: a first-order system whose step raises once t >= t_fail (fmus.fmi turns the
 exception into a logged error and fmi2Discard)."""
 from fmus.fmi import FlexarmSlave
 
