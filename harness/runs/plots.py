@@ -59,6 +59,14 @@ def save(fig, path: str | os.PathLike) -> str:
     return Path(path).name
 
 
+def _finish(fig, axes, suptitle: str, path: Path) -> str:
+    """Time axes labelled on the bottom row, the title, the PNG written; returns its name."""
+    for ax in axes[-2:]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(suptitle, fontsize=9)
+    return save(fig, path)
+
+
 def _title(prepared) -> str:
     sc = prepared.scenario
     return sc.name if sc.variant is None else f"{sc.name} ({sc.label})"
@@ -102,10 +110,7 @@ def _plot_tracking(prepared, s, out: Path, title: str) -> list[str]:
                 ax.plot(t, s[f"plant.theta[{j + 1}]"] * k)
                 ax.set_ylabel(f"joint {j + 1} (deg)")
             ax.grid(alpha=0.3)
-    for ax in axes[-2:]:
-        ax.set_xlabel("time (s)")
-    fig.suptitle(f"{title}: tracking (theta - theta_ref)", fontsize=9)
-    files.append(save(fig, out / "tracking.png"))
+    files.append(_finish(fig, axes, f"{title}: tracking (theta - theta_ref)", out / "tracking.png"))
     return files
 
 
@@ -124,10 +129,7 @@ def _plot_deflections(prepared, s, out: Path, title: str) -> list[str]:
         axes[i].set_ylabel(f"beta {i + 1} ({unit})")
         axes[i].set_title(label, fontsize=7)
         axes[i].grid(alpha=0.3)
-    for ax in axes[-2:]:
-        ax.set_xlabel("time (s)")
-    fig.suptitle(f"{title}: deflections", fontsize=9)
-    files.append(save(fig, out / "deflection.png"))
+    files.append(_finish(fig, axes, f"{title}: deflections", out / "deflection.png"))
     return files
 
 
@@ -145,10 +147,7 @@ def _plot_commands(prepared, s, out: Path, title: str) -> list[str]:
             axes[j].plot(t, s[names[j]], color="C1")
             axes[j].set_ylabel(f"{base} {j + 1} ({unit})")
             axes[j].grid(alpha=0.3)
-        for ax in axes[-2:]:
-            ax.set_xlabel("time (s)")
-        fig.suptitle(f"{title}: controller {base}", fontsize=9)
-        files.append(save(fig, out / fname))
+        files.append(_finish(fig, axes, f"{title}: controller {base}", out / fname))
     return files
 
 

@@ -27,6 +27,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from harness.engine.update_modes import UPDATE_MODES
 from harness.runs.assembly import build_system
 from harness.runs.run import run_scenario
 from harness.runs.scenarios import load_scenario
@@ -39,7 +40,7 @@ __all__ = ["run_many", "ABLATION", "INTERVALS_MS", "MODES", "STABLE_ERROR_DEG", 
            "stability_limits", "plot_summary", "ctc_scenario_file", "study", "REPRODUCTIONS"]
 
 INTERVALS_MS = (1, 2, 5, 10, 20, 50, 100)
-MODES = ("A", "B", "C")
+MODES = UPDATE_MODES
 STABLE_ERROR_DEG = 45.0
 """A run counts as stable when it ends with status ok (every error inside the scenario's divergence bounds, 90 deg
 and 0.1 m, over the whole run) and every joint's final tracking error is below this (deg, half the bound). It is

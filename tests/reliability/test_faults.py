@@ -104,7 +104,7 @@ def test_interrupt_in_the_loop_frees_every_fmu(scenario_fmus):
     """The master catches the KeyboardInterrupt like an FMU fault: status interrupted, every FMU
     terminated and freed, the rows up to it kept; ``raise_for_status`` re-raises it as a KeyboardInterrupt."""
     fault = FaultAt(T_FAULT, "plant", "interrupt")
-    r = simulate(prepared(scenario_fmus).system, 0.2, manipulators=[fault], interval=0.01)
+    r = simulate(prepared(scenario_fmus).system, 0.2, manipulators=[fault], record_interval=0.01)
     assert r.status == "interrupted" and isinstance(r.error, Interrupted), (r.status, r.message)
     assert "interrupted at t = 0.105" in r.message and "injected interrupt" in r.message, r.message
     assert r.t_end == pytest.approx(T_FAULT) and len(r.series) == 11  # t = 0, 0.01, ..., 0.10
@@ -119,7 +119,7 @@ def test_a_stop_request_ends_the_run_between_steps(scenario_fmus):
     stop = StopRequest()
     hook = TransferHook(lambda c, k, t, v: (stop.set("test") if k == 105 else None) or v, ["plant.torque[1]"])
     spy = FaultAt(1.0, "plant", "raise")  # never fires in 0.2 s: only watches the life cycle
-    r = simulate(prepared(scenario_fmus).system, 0.2, manipulators=[hook, spy], interval=0.01, stop=stop)
+    r = simulate(prepared(scenario_fmus).system, 0.2, manipulators=[hook, spy], record_interval=0.01, stop=stop)
     assert r.status == "interrupted" and r.steps == 106 and "t = 0.106 s (step 106): test" in r.message, r.message
     assert spy.all_freed() and all(c == ["fmi2Terminate", "fmi2FreeInstance"] for c in spy.calls.values())
 
