@@ -1,6 +1,6 @@
 """harness.cli: the ``flexarm`` command (the console script ``flexarm = harness.cli:main``; also
-``python -m harness.cli``). ``main`` builds the parser, ``commands`` holds one handler of a few lines and one
-``register_*`` per verb, ``errors`` the one-line error rules (UsageError, exit code 2).
+``python -m harness.cli``). ``flexarm`` builds the parser and runs a verb, ``commands`` holds one handler of
+a few lines and one ``register_*`` per verb, ``errors`` the one-line error rules (UsageError, exit code 2).
 
 May import: every other room of harness/ (it is the top floor: each verb calls one function of
 harness/runs, harness/studies or fmus), and from fmus the catalog and the builder. Not plant/ or
@@ -16,7 +16,7 @@ __all__ = ["main"]
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The ``flexarm`` command (harness/cli/main.py)."""
-    from .main import main as run
+    """The ``flexarm`` command (harness/cli/flexarm.py)."""
+    from .flexarm import main as run
 
     return run(argv)

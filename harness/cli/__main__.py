@@ -5,6 +5,6 @@ Guarded, and importing nothing above the guard: a spawned worker process re-impo
 if __name__ == "__main__":
     import sys
 
-    from harness.cli.main import main
+    from harness.cli.flexarm import main
 
     sys.exit(main())

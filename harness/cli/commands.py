@@ -1,6 +1,6 @@
 """The verbs of the ``flexarm`` command (design §3.6): a handler of a few lines each, calling one function of
 harness/runs, harness/studies or fmus, and the ``register_*`` functions that add them to the parser
-(harness/cli/main.py).
+(harness/cli/flexarm.py).
 
 ::
 
