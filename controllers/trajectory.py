@@ -19,6 +19,7 @@ the data can be checked against the sources line by line.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,6 +87,12 @@ class Quintic:
             arr = arr.copy()
             arr.setflags(write=False)  # frozen dataclass: keep the arrays immutable as well
             object.__setattr__(self, name, arr)
+        # Constants of the scalar-time path (:meth:`_at`): t_f^2 per joint, and the common t_f when every
+        # joint shares it (all the printed tables), so that tau and the three polynomials are Python floats.
+        tf2 = self.tf**2
+        tf2.setflags(write=False)
+        object.__setattr__(self, "_tf2", tf2)
+        object.__setattr__(self, "_tf_common", float(self.tf[0]) if np.all(self.tf == self.tf[0]) else None)
 
     @classmethod
     def from_deltas(cls, theta_r0, delta, tf) -> "Quintic":
@@ -123,6 +130,8 @@ class Quintic:
 
         Scalar t gives three arrays of shape (n_joints,); a 1-D array of m times gives (m, n_joints).
         """
+        if type(t) is float or type(t) is np.float64 or type(t) is int:
+            return self._at(float(t))
         t_arr = np.asarray(t, dtype=float)
         scalar = t_arr.ndim == 0
         if t_arr.ndim > 1:
@@ -138,10 +147,43 @@ class Quintic:
         ddf = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau)  # = 120 tau^3 - 180 tau^2 + 60 tau
         pos = self.theta_r0 + self.delta * f
         vel = self.delta * df / self.tf
-        acc = self.delta * ddf / self.tf**2
+        acc = self.delta * ddf / self._tf2
         if scalar:
             return pos[0], vel[0], acc[0]
         return pos, vel, acc
+
+    def _at(self, t: float):
+        """:meth:`evaluate` at one time, the same operations in the same order (so the same numbers): with a
+        common t_f, tau and f, f', f'' are Python floats and only the three per-joint products are array
+        operations; otherwise one Python pass per joint. A samplers' and integrators' path (one call per
+        step), where numpy's per-call cost on 1 x n arrays was most of the work."""
+        if not math.isfinite(t):
+            raise ValueError("t: times must be finite")
+        tf = self._tf_common
+        if tf is None:
+            fs, dfs, ddfs = [], [], []
+            for tfj in self.tf.tolist():
+                f, df, ddf = _normalised_quintic(t / tfj)
+                fs.append(f)
+                dfs.append(df)
+                ddfs.append(ddf)
+            f, df, ddf = np.array(fs), np.array(dfs), np.array(ddfs)
+        else:
+            f, df, ddf = _normalised_quintic(t / tf)
+        delta = self.delta
+        return self.theta_r0 + delta * f, delta * df / self.tf, delta * ddf / self._tf2
+
+
+def _normalised_quintic(tau: float) -> tuple[float, float, float]:
+    """f, df/dtau, d2f/dtau2 of eq 5.70 at one normalised time, clipped to [0, 1] like ``np.clip`` (the hold
+    outside [0, t_f]); the expressions of :meth:`Quintic.evaluate`, evaluated in the same order."""
+    tau = tau if tau > 0.0 else 0.0
+    tau = tau if tau < 1.0 else 1.0
+    s = 1.0 - tau
+    f = tau**3 * (10.0 + tau * (-15.0 + 6.0 * tau))
+    df = 30.0 * (tau * tau) * (s * s)  # numpy's x**2 is x * x
+    ddf = 60.0 * tau * s * (1.0 - 2.0 * tau)
+    return f, df, ddf
 
 
 # Printed values, in degrees and seconds. ``theta0`` is the actual initial joint angle of the plant

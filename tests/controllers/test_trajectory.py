@@ -216,3 +216,33 @@ def test_task_line_and_joint_space_tip_path():
     assert 0.060 < d[k] < 0.070
     assert 9.5 < t[k] < 10.5
     assert np.hypot(task.Q[0] - task.P[0], task.Q[1] - task.P[1]) == pytest.approx(0.4659, abs=1e-4)
+
+
+# --- the scalar-time path (speed, issue 17) ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("tf", [[10.0, 10.0, 10.0], [4.0, 2.5, 7.0]], ids=["common-tf", "per-joint-tf"])
+def test_scalar_time_path_equals_the_vectorised_formula_bitwise(tf):
+    # evaluate(float) takes the scalar path (Python floats for tau and the polynomials); evaluate(1-D array)
+    # the vectorised numpy formula. They must give the same numbers, not just close ones, inside the motion,
+    # in the holds before and after, at the joint end times and for every scalar type a sampler passes.
+    q = Quintic.from_deltas([0.2, -1.0, 0.3], [1.3, 0.7, -2.0], tf)
+    rng = np.random.default_rng(17)
+    times = np.r_[rng.uniform(-2.0, 12.0, 2000), 0.0, -0.0, 2.5, 4.0, 7.0, 10.0]
+    pos, vel, acc = q.evaluate(times)
+    for k, t in enumerate(times):
+        for scalar in (float(t), np.float64(t)):
+            p, v, a = q.evaluate(scalar)
+            assert p.shape == v.shape == a.shape == (3,)
+            np.testing.assert_array_equal(p, pos[k])
+            np.testing.assert_array_equal(v, vel[k])
+            np.testing.assert_array_equal(a, acc[k])
+    p, v, a = q.evaluate(3)  # an int time
+    np.testing.assert_array_equal(p, q.evaluate(np.array([3.0]))[0][0])
+
+
+def test_scalar_time_path_rejects_non_finite_time():
+    q, _ = table_trajectory("ch6-6link")
+    for bad in (float("nan"), float("inf"), np.float64("-inf")):
+        with pytest.raises(ValueError, match="finite"):
+            q.evaluate(bad)
