@@ -94,8 +94,10 @@ class Dynamics:
         self.backend = backend
         self.backend_name = name = resolve_backend(model, backend)
         self.nt, self.nb, self.nq = nt, nb, nq = model.n_theta, model.n_beta, model.nq
-        self._fd_torque = self._fd_voltage = None
+        self._fd_torque = self._fd_voltage = self._sd_torque = self._sd_voltage = None
         self._input_shape = (nt,)
+        self._state_shape = (2 * nq,)
+        self._coord_shape = (nq,)
         if name == "lagrange":
             self._m = lambda q: lagrange.mass_matrix(model, self.data, q)
             self._f = lambda q, qd: lagrange.nonlinear_effects(model, self.data, q, qd)
@@ -128,8 +130,15 @@ class Dynamics:
             A_voltage[:nt, nt:2 * nt] = -np.diag(model.Kc)
             A_voltage[:nt, nt + nq:nt + nq + nt] = -np.diag(model.Dm)
             self._fd_torque = kern.linear_forward_dynamics(A_torque)
-            self._A_torque_state = A_torque[:, nt:].copy()  # the state columns: force = [u; 0] + this @ x
             self._fd_voltage = kern.linear_forward_dynamics(A_voltage)
+            self._sd_torque = kern.linear_state_derivative(A_torque)
+            self._sd_voltage = kern.linear_state_derivative(A_voltage)
+            self._A_torque_state = A_torque[:, nt:].copy()  # the state columns: force = [u; 0] + this @ x
+            # torque_law_derivative's template: the state columns with their rows in Pinocchio's order, and
+            # where the per-joint gains of a linear torque law land in it
+            self._Ap_torque_state = np.ascontiguousarray(self._A_torque_state[kern.perm])
+            self._law_rows = np.asarray(kern.pos[:nt], dtype=int)
+            self._law_theta, self._law_theta_dot = np.arange(nt), nq + np.arange(nt)
             self._zero_input = np.zeros(nt)
             self.kernel = kern
         else:
@@ -206,6 +215,8 @@ class Dynamics:
                 q = np.asarray(q, dtype=float)
             if not (type(qd) is _NDARRAY and qd.dtype is _F64):
                 qd = np.asarray(qd, dtype=float)
+            if q.shape != self._coord_shape or qd.shape != self._coord_shape:
+                raise ValueError(f"q and qd must have shape ({self.nq},), got {q.shape} and {qd.shape}")
             return fd(q, qd, u)
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
@@ -250,14 +261,15 @@ class Dynamics:
         """
         if self._fd_torque is None:
             return None
-        nt, nq = self.nt, self.nq
-        A = self._A_torque_state.copy()
-        j = np.arange(nt)
-        A[j, j] += np.asarray(dtau_dtheta, dtype=float)
-        A[j, nq + j] += np.asarray(dtau_dtheta_dot, dtype=float)
-        b = np.zeros(nq)
-        b[:nt] = tau0
-        return self.kernel.affine_state_derivative(A, b)
+        # the affine map with its rows in Pinocchio's order straight from a template: the same entries as
+        # A = A_state + the gains on the theta columns and b = [tau0; 0], permuted
+        A = self._Ap_torque_state.copy()
+        rows = self._law_rows
+        A[rows, self._law_theta] += np.asarray(dtau_dtheta, dtype=float)
+        A[rows, self._law_theta_dot] += np.asarray(dtau_dtheta_dot, dtype=float)
+        b = np.zeros(self.nq)
+        b[rows] = tau0
+        return self.kernel.pinocchio_rows_affine_state_derivative(A, b)
 
     def inverse_dynamics(self, q, qd, qdd, motors: bool = False) -> np.ndarray:
         """Generalized force on every coordinate producing qdd (its beta part is 0 for feasible qdd)."""
@@ -269,6 +281,19 @@ class Dynamics:
 
     def state_derivative(self, x, tau=None, voltage=None, tau_ext=None) -> np.ndarray:
         """x = [q; qd] -> [qd; qdd] for the integrators."""
+        sd = self._sd_torque
+        if sd is not None and tau_ext is None and (tau is None or voltage is None) and type(x) is _NDARRAY \
+                and x.dtype is _F64 and x.shape == self._state_shape:
+            # the lean path of forward_dynamics, with [qd; qdd] assembled by the kernel
+            if voltage is None:
+                u = self._zero_input if tau is None else tau
+            else:
+                sd, u = self._sd_voltage, voltage
+            if not (type(u) is _NDARRAY and u.dtype is _F64 and u.shape == self._input_shape):
+                u = np.asarray(u, dtype=float)
+                if u.shape != (self.nt,):
+                    u = np.broadcast_to(u, (self.nt,))
+            return sd(x, u)
         q, qd = x[: self.nq], x[self.nq:]
         return np.concatenate([qd, self.forward_dynamics(q, qd, tau, voltage, tau_ext)])
 

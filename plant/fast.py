@@ -160,6 +160,11 @@ class PinocchioKernel:
         self.pos = np.argsort(perm)  # ours = pin[pos]
         self.identity = bool(np.array_equal(perm, np.arange(model.nq)))
         self._ix = np.ix_(self.pos, self.pos)
+        # gathers of x = [q; qd] into Pinocchio's order and of a result back (identity too: a gather copies,
+        # so the closures below return fresh arrays either way)
+        self._gather_q = np.arange(model.nq) if self.identity else perm
+        self._gather_v = model.nq + self._gather_q
+        self._scatter = np.argsort(self._gather_q)
         self.pin_model_armature = _pin.Model(self.pin_model)  # ABA sees the rotor inertia as armature
         self._set_armature(np.asarray(model.armature, dtype=float))
         self.pin_data_armature = self.pin_model_armature.createData()
@@ -222,97 +227,118 @@ class PinocchioKernel:
         p = self.perm
         return self._aba(m, d, q[p], qd[p], tau_full[p])[self.pos]
 
+    def _aba_result_is_fresh(self) -> bool:
+        """Whether ``pinocchio.aba`` returns a new array (not a view of its Data) in this Pinocchio build."""
+        m, d = self.pin_model_armature, self.pin_data_armature
+        z = np.zeros(self.nq)
+        first = self._aba(m, d, z, z, z)
+        before = first.copy()
+        self._aba(m, d, z, z, np.ones(self.nq))
+        return bool(np.array_equal(first, before))
+
+    def _linear_map(self, A: np.ndarray) -> tuple[np.ndarray, int]:
+        """(A with its rows in Pinocchio's order, C-contiguous; input width m) for a map of width m + 2 nq."""
+        A = np.asarray(A, dtype=float)
+        nq = self.nq
+        if A.ndim != 2 or A.shape[0] != nq or A.shape[1] < 2 * nq:
+            raise ValueError(f"A must be {nq} x (m + {2 * nq}), got shape {A.shape}")
+        return np.ascontiguousarray(A if self.identity else A[self.perm]), A.shape[1] - 2 * nq
+
+    # The closures below are the hot path of the plant (one call per integrator stage). At nq = 9 raw ABA from
+    # Python costs ~4 us, nearly all of it the binding; so what they add is counted in numpy calls (~0.2-1 us
+    # each): gathers into Pinocchio's order (fresh, aligned arrays: a misaligned view costs the binding a
+    # copy), the generalized force as one np.dot on a filled work vector (cheaper than np.concatenate and
+    # ``@``), ABA, one gather back. Not reentrant: one work vector and one Pinocchio Data per kernel.
     def linear_forward_dynamics(self, A: np.ndarray):
         """A closure ``fd(q, qd, u) -> qdd`` for a generalized force linear in (u, q, qd).
 
         Solves (I* + diag(armature)) qdd = A @ [u; q; qd] - c - g by ABA, where ``A`` (nq x (m + 2 nq), rows
         and q/qd columns in our coordinate order) is the facade's constant map: input selection or gain,
-        -K on beta, structural and motor damping, shaft stiffness. The rows are permuted once here, so a call
-        is one small matmul, three gathers and ABA: the lean path of ``Dynamics.forward_dynamics`` on this
-        backend (arguments must already be float arrays).
+        -K on beta, structural and motor damping, shaft stiffness. The lean path of
+        ``Dynamics.forward_dynamics`` on this backend (arguments must already be float64 arrays of the right
+        lengths).
         """
-        A = np.asarray(A, dtype=float)
+        Ap, m = self._linear_map(A)
         nq = self.nq
-        if A.ndim != 2 or A.shape[0] != nq or A.shape[1] < 2 * nq:
-            raise ValueError(f"A must be {nq} x (m + {2 * nq}), got shape {A.shape}")
-        Ap = np.ascontiguousarray(A if self.identity else A[self.perm])
-        aba, cat = self._aba, np.concatenate
-        m, d = self.pin_model_armature, self.pin_data_armature
-        split = self._split_map(A)
-        if split is not None:
-            return self._split_forward_dynamics(*split)
+        z = np.empty(m + 2 * nq)
+        aba, dot = self._aba, np.dot
+        pm, pd = self.pin_model_armature, self.pin_data_armature
+        i_q = m + nq
         if self.identity:
+            copy = not self._aba_result_is_fresh()
+
             def fd(q, qd, u):
-                return aba(m, d, q, qd, Ap @ cat((u, q, qd))).copy()
+                z[:m] = u
+                z[m:i_q] = q
+                z[i_q:] = qd
+                a = aba(pm, pd, q, qd, dot(Ap, z))
+                return a.copy() if copy else a
         else:
             perm, pos = self.perm, self.pos
 
             def fd(q, qd, u):
-                return aba(m, d, q[perm], qd[perm], Ap @ cat((u, q, qd)))[pos]
+                z[:m] = u
+                z[m:i_q] = q
+                z[i_q:] = qd
+                return aba(pm, pd, q[perm], qd[perm], dot(Ap, z))[pos]
         return fd
 
-    def _split_map(self, A: np.ndarray):
-        """(gain, spring diagonal) when A = [[diag(gain), 0, 0, 0, 0], [0, 0, diag(-k), 0, 0]] in the blocks
-        [u | theta | beta | theta_dot | beta_dot] (a joint-side input with lumped springs and no damping:
-        what the facade's torque map is for the lumped presets), else None."""
-        nt, nq = self.model.n_theta, self.nq
-        if A.shape[1] != nt + 2 * nq:
-            return None
-        gain = np.diag(A[:nt, :nt]).copy()
-        k = np.diag(A[nt:, 2 * nt:nt + nq]).copy()
-        rest = A.copy()
-        rest[:nt, :nt] -= np.diag(gain)
-        rest[nt:, 2 * nt:nt + nq] -= np.diag(k)
-        if np.any(rest != 0.0):
-            return None
-        return gain, k
+    def linear_state_derivative(self, A: np.ndarray):
+        """A closure ``f(x, u) -> [qd; qdd]`` (x = [q; qd], our order) for the generalized force A @ [u; x]
+        of :meth:`linear_forward_dynamics`: what an integrator of the arm with a held input calls (the same
+        numbers as ``[qd; fd(q, qd, u)]``)."""
+        Ap, m = self._linear_map(A)
+        nq = self.nq
+        z = np.empty(m + 2 * nq)
+        aba, dot, empty = self._aba, np.dot, np.empty
+        pm, pd = self.pin_model_armature, self.pin_data_armature
+        perm, perm_v, pos = self._gather_q, self._gather_v, self._scatter
+        n2 = 2 * nq
 
-    def _split_forward_dynamics(self, gain: np.ndarray, k: np.ndarray):
-        """``linear_forward_dynamics`` for a map of ``_split_map``'s form: the generalized force is
-        [gain u; k beta] (products with the map's zeros dropped: the same numbers as the matmul), so a call is
-        a product, a concatenation, the gathers and ABA."""
-        nt = self.model.n_theta
-        aba, cat = self._aba, np.concatenate
-        m, d = self.pin_model_armature, self.pin_data_armature
-        unit = bool(np.all(gain == 1.0))
-        perm, pos, identity = self.perm, self.pos, self.identity
-        if identity:
-            def fd(q, qd, u):
-                return aba(m, d, q, qd, cat((u if unit else gain * u, k * q[nt:]))).copy()
-        else:
-            def fd(q, qd, u):
-                return aba(m, d, q[perm], qd[perm], cat((u if unit else gain * u, k * q[nt:]))[perm])[pos]
-        return fd
+        def f(x, u):
+            z[:m] = u
+            z[m:] = x
+            out = empty(n2)
+            out[:nq] = x[nq:]
+            out[nq:] = aba(pm, pd, x[perm], x[perm_v], dot(Ap, z))[pos]
+            return out
+        return f
 
     def affine_state_derivative(self, A: np.ndarray, b: np.ndarray):
         """A closure ``f(x) -> [qd; qdd]`` for x = [q; qd] (our order) under a generalized force A @ x + b.
 
         ``A`` (nq x 2 nq) and ``b`` (nq) are in our coordinate order and constant over the closure's life
         (an integrator step with a linear torque law: the input, springs and dissipation folded into one
-        affine map). A call is one gather of x into Pinocchio's order, one small matmul and ABA: the state
-        derivative without the facade's argument handling, for the plant's fixed-step integrator.
+        affine map). A call is two gathers of x into Pinocchio's order, one small product and sum, ABA and
+        one gather back: the state derivative without the facade's argument handling, for the plant's
+        fixed-step integrator.
         """
         A = np.asarray(A, dtype=float)
         b = np.asarray(b, dtype=float)
         nq = self.nq
         if A.shape != (nq, 2 * nq) or b.shape != (nq,):
             raise ValueError(f"A must be {nq} x {2 * nq} and b of length {nq}, got {A.shape} and {b.shape}")
-        aba, cat = self._aba, np.concatenate
-        m, d = self.pin_model_armature, self.pin_data_armature
         if self.identity:
-            Ap, bp = np.ascontiguousarray(A), b.copy()
+            return self.pinocchio_rows_affine_state_derivative(np.ascontiguousarray(A), b.copy())
+        return self.pinocchio_rows_affine_state_derivative(np.ascontiguousarray(A[self.perm]), b[self.perm])
 
-            def f(x):
-                q, qd = x[:nq], x[nq:]
-                return cat((qd, aba(m, d, q, qd, Ap @ x + bp)))
-        else:
-            perm, pos = self.perm, self.pos
-            Ap, bp = np.ascontiguousarray(A[perm]), b[perm]
-            perm2 = np.concatenate((perm, nq + perm))
+    def pinocchio_rows_affine_state_derivative(self, Ap: np.ndarray, bp: np.ndarray):
+        """:meth:`affine_state_derivative` from the map with its rows already in Pinocchio's order: ``Ap``
+        (nq x 2 nq, C-contiguous, columns in our order) and ``bp`` (nq); used as given (not copied), for
+        callers that build them from a template."""
+        nq = self.nq
+        aba, dot, empty = self._aba, np.dot, np.empty
+        pm, pd = self.pin_model_armature, self.pin_data_armature
+        perm, perm_v, pos = self._gather_q, self._gather_v, self._scatter
+        n2 = 2 * nq
 
-            def f(x):
-                xp = x[perm2]
-                return cat((x[nq:], aba(m, d, xp[:nq], xp[nq:], Ap @ x + bp)[pos]))
+        def f(x):
+            tau = dot(Ap, x)
+            tau += bp
+            out = empty(n2)
+            out[:nq] = x[nq:]
+            out[nq:] = aba(pm, pd, x[perm], x[perm_v], tau)[pos]
+            return out
         return f
 
     def tool_kinematics(self, segment: int, point) -> "callable":

@@ -304,3 +304,62 @@ def test_tool_kinematics_equals_the_numpy_tip(name):
         scale = 1.0 + np.max(np.abs(p_ref))
         assert np.max(np.abs(p - p_ref)) < 1e-12 * scale
         assert np.max(np.abs(v - v_ref)) < 1e-12 * (1.0 + np.max(np.abs(v_ref)))
+
+
+# --- the lean closures against the straightforward forms (speed, issue 17) -----------------------------
+LEAN_RTOL = 1e-13  # the same ABA; only the generalized force's sums may be formed in another order
+
+
+@pytest.mark.parametrize("chain", CHAINS[::3], ids=chain_id)
+def test_lean_closures_equal_aba_on_the_explicit_force(chain):
+    # linear_forward_dynamics / linear_state_derivative / affine_state_derivative against ABA on the
+    # generalized force formed the plain way (A @ [u; q; qd] in our order, then PinocchioKernel.forward_dynamics)
+    seed, n, springs = chain
+    model = Model(random_chain(seed, n, springs=springs, motors=True))
+    kern = fast.PinocchioKernel(model)
+    nt, nq = model.n_theta, model.nq
+    rng = np.random.default_rng(seed + 1)
+    for A in _linear_maps(model):
+        fd, sd = kern.linear_forward_dynamics(A), kern.linear_state_derivative(A)
+        for q, qd in states(model, seed):
+            u = rng.normal(size=nt)
+            plain = kern.forward_dynamics(q, qd, A @ np.concatenate((u, q, qd)))
+            assert rel(fd(q, qd, u), plain) < LEAN_RTOL
+            x = np.concatenate((q, qd))
+            got = sd(x, u)
+            np.testing.assert_array_equal(got, np.concatenate((qd, fd(q, qd, u))))
+            assert got is not sd(x, u)  # fresh arrays
+    Ax, b = rng.normal(size=(nq, 2 * nq)), rng.normal(size=nq)
+    f = kern.affine_state_derivative(Ax, b)
+    for q, qd in states(model, seed):
+        x = np.concatenate((q, qd))
+        plain = np.concatenate((qd, kern.forward_dynamics(q, qd, Ax @ x + b)))
+        assert rel(f(x), plain) < LEAN_RTOL
+    with pytest.raises(ValueError, match="A must be"):
+        kern.affine_state_derivative(np.zeros((nq, nq)), b)
+
+
+@pytest.mark.parametrize("name", LUMPED_PRESETS)
+def test_facade_lean_paths_equal_its_assemble_and_solve_path(name):
+    # Dynamics[pinocchio]: the lean state derivative (voltage and torque input) and the linear torque law's
+    # closure against the facade's general path (a zero tau_ext forces I* and f from CRBA/NLE and a solve)
+    from plant.presets import preset
+
+    dyn = Dynamics(preset(name), backend="pinocchio")
+    nt, nq = dyn.nt, dyn.nq
+    rng = np.random.default_rng(23)
+    zero = np.zeros(nq)
+    for _ in range(10):
+        q = rng.uniform(-2, 2, nq)
+        q[nt:] *= 1e-3
+        qd = rng.normal(size=nq)
+        x = np.concatenate((q, qd))
+        u = rng.normal(size=nt) * 10
+        for kw in (dict(voltage=u), dict(tau=u), {}):
+            assert rel(dyn.state_derivative(x, **kw), dyn.state_derivative(x, tau_ext=zero, **kw)) < 1e-12, kw
+        tau0, dthd, dth = rng.normal(size=nt) * 100, -rng.uniform(0, 50, nt), -rng.uniform(0, 1e3, nt)
+        law = dyn.torque_law_derivative(tau0, dthd, dth)
+        tau = tau0 + dthd * qd[:nt] + dth * q[:nt]
+        assert rel(law(x), dyn.state_derivative(x, tau=tau, tau_ext=zero)) < 1e-12
+    with pytest.raises(ValueError, match="shape"):
+        dyn.forward_dynamics(q[:1], qd[:1], tau=u)
