@@ -58,7 +58,7 @@ from plant.presets import CH6_PAYLOAD_TRUE, preset
 
 from .base import ControlOutput, Controller, Measurement, Parameter, Reference
 from .design import diag_gains
-from .estimation import InformationLS, TerminationRule, _inv_f64, _solve1_f64
+from .estimation import InformationLS, TerminationRule, lapack_inv, lapack_solve
 from .regressor import _B_MAP, N_PARAMS, ArmTerms, IntegratedRegressor, spatial_inertia  # noqa: F401
 
 __all__ = ["CH6_INITIAL", "Evaluation", "AdaptiveController", "ch6_controller", "ch6_defaults"]
@@ -121,7 +121,7 @@ class _Prepared:
     the output and the four RK4 stages of ``Controller.step``, or an output/derivative pair."""
 
     __slots__ = ("key", "q", "qd", "q_ref", "qd_ref", "dq", "qdd_d", "e0", "passive", "pbn", "fresh", "S",
-                 "Z1", "h0", "E", "KTs", "W", "dx0", "dx0_frozen")
+                 "Z1", "h0", "E", "KTs", "W", "dx0", "dx0_frozen", "dx0_held", "held_for")
 
 
 def _vector(value, n: int, field_name: str) -> np.ndarray:
@@ -216,6 +216,7 @@ class AdaptiveController(Controller):
         self._i_flag0 = sl["flags"].start
         self._c_alpha = self.alpha1 / self.rho
         self._sl_ie, self._sl_Xi, self._sl_xi = sl["ie"], sl["Xi"], sl["xi"]
+        self._sl_est = sl["est"]
         self._sl_xit = slice(sl["xi"].start, sl["xi"].start + nt)
         self._zeros_b = np.zeros(nb)
         self._last_lam = None
@@ -261,8 +262,9 @@ class AdaptiveController(Controller):
     def _drop_prepared(self) -> None:
         self._prep_last: _Prepared | None = None  # value-keyed (see _prepared)
         self._prep_step: _Prepared | None = None  # the one of the step in progress
-        self._const_cache: tuple | None = None  # (terms, [Jbd; -Mdot/2], BK, KTs, Mdot qd - f)
+        self._const_cache: tuple | None = None  # (terms, [Jbd; -Mdot/2], BK, KTs, Mdot qd - f, -KTs/2)
         self._hold_products: tuple | None = None  # (hold, Z0, U, Z0'Z0, Z0'U)
+        self._frozen: list | None = None  # [estimator state bytes, Lam, a_hat, trace R or None]: stopped
 
     def prepare(self, m: Measurement | None, r: Reference | None) -> None:
         """Within ``step`` the measurement and reference are held: everything computed from them (targets,
@@ -282,13 +284,30 @@ class AdaptiveController(Controller):
             return self._evaluate(t, xc, self._prepared(m, r), True, full=False)
         return self.evaluate(t, xc, m, r, with_derivative=True).derivative
 
+    def advance_states(self, t: float, h: float, x: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
+        """Controller.advance_states (RK4 with m, r held), with one shortcut: once estimation has stopped the
+        derivative does not depend on the state (only int(q - q_r) moves, at the held q - q_r; a_hat, R and
+        the Z0/U integrals are frozen), so the four stages are the same vector and are not evaluated again;
+        the combination is the same arithmetic with k1 = k2 = k3 = k4."""
+        if x[self._i_flag0]:
+            return super().advance_states(t, h, x, m, r)
+        k = self.derivative(t, x, m, r)
+        return x + h / 6 * (k + 2 * k + 2 * k + k)
+
     def output(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> ControlOutput:
         # with the derivative: the RK4 stage k1 of ``step`` (or a monolithic integrator's derivative call at
         # the same point) is then served by the evaluation cache
         self._last_lam = None
         ev = self.evaluate(t, xc, m, r, with_derivative=True)
         Lam = self._last_lam  # InformationLS.unpack of this xc when evaluated just now
-        trace_R = self.trace_R(xc) if Lam is None else float(_inv_f64(Lam).trace())  # InformationLS.trace_R
+        frozen = self._frozen
+        if Lam is not None and frozen is not None and frozen[1] is Lam:
+            # estimation stopped: Lam is the frozen one, and so is its trace (computed once)
+            if frozen[3] is None:
+                frozen[3] = float(lapack_inv(Lam).trace())
+            trace_R = frozen[3]
+        else:
+            trace_R = self.trace_R(xc) if Lam is None else float(lapack_inv(Lam).trace())  # InformationLS.trace_R
         return ControlOutput(u=ev.u, voltage=ev.voltage, info={
             "guard_active": ev.guard_active, "estimating": ev.estimating, "a_hat": ev.a_hat,
             "trace_R": trace_R, "e": ev.e})
@@ -384,16 +403,16 @@ class AdaptiveController(Controller):
             zb = self._zeros_b
             if thr.shape != (nt,) or thdr.shape != (nt,) or thddr.shape != (nt,):  # scalars: broadcast
                 thr, thdr, thddr = (np.broadcast_to(x, (nt,)) for x in (thr, thdr, thddr))
-            q_ref = np.concatenate((thr, zb))  # beta_r = 0
-            qd_ref = np.concatenate((thdr, zb))
-            qdd_ref = np.concatenate((thddr, zb))
-            dq, dqd = p.q - q_ref, p.qd - qd_ref
+            ref = np.concatenate((thr, zb, thdr, zb, thddr, zb))  # [q_r; qd_r; qdd_r], beta_r = 0
+            q_ref, qd_ref, qdd_ref = ref[:n], ref[n:2 * n], ref[2 * n:]
+            dqq = qq - ref[:2 * n]
+            dq, dqd = dqq[:n], dqq[n:]
             p.q_ref, p.qd_ref, p.dq = q_ref, qd_ref, dq
             p.qdd_d = qdd_ref - self.kp * dqd - self.ki * dq  # 6.71-6.72
             p.e0 = dqd + self.kp * dq  # 6.73 without KI int(q - q_r)
             p.passive = self.ireg.passive_map @ qq  # fresh: D theta_d + Kc theta, K beta (+ D_s beta_d)
             p.pbn = -p.passive[nt:]
-            p.fresh = p.S = None
+            p.fresh = p.S = p.dx0_frozen = p.held_for = None
             self._prep_last = p
         if m is self._step_m and r is self._step_r:
             self._prep_step = p
@@ -408,35 +427,54 @@ class AdaptiveController(Controller):
             # [B(Jb e); B(Jbd e)] (12 x 10) = reshape(BK e), B(v) = [PHI_i v]: Phi(a) v = B(v) a
             BK = (_B_MAP @ K.reshape(2, 6, n)).reshape(12 * N_PARAMS, n)
             KTs = np.ascontiguousarray(np.concatenate((kin.Jbd, kin.Jb)).T)  # [Jbd' Jb']
-            c = self._const_cache = (S, np.concatenate((kin.Jbd, -0.5 * S.Mdot)), BK, KTs, S.Mdot_qd - S.f)
+            c = self._const_cache = (S, np.concatenate((kin.Jbd, -0.5 * S.Mdot)), BK, KTs, S.Mdot_qd - S.f,
+                                     -0.5 * KTs)
         return c
 
     def _attach(self, p: _Prepared, S: ArmTerms) -> None:
         nt = self.n_theta
-        _, KM, BK, KTs, mdq_f = self._terms_constants(S)
+        _, KM, BK, KTs, _, KTs_half = self._terms_constants(S)
         Z1 = S.Y0 + self.reg.acceleration_matrix(S.kin, p.qdd_d)  # 6.80: Y(q, qd, qdd_d)
         h0 = S.M @ p.qdd_d + S.f
         h0[:nt] += p.passive[:nt]
         p.E = np.concatenate((KM, Z1.T, BK))  # E e = [Jbd e; -Mdot_k e/2; Z1' e; vec B(Jb e); vec B(Jbd e)]
-        p.W = np.concatenate((Z1, -0.5 * KTs), axis=1)  # W [a; Phi Jb e; Phi Jbd e] = Z1 a - Mdot_u e / 2
+        p.W = np.concatenate((Z1, KTs_half), axis=1)  # W [a; Phi Jb e; Phi Jbd e] = Z1 a - Mdot_u e / 2
         p.Z1, p.h0, p.KTs, p.S = Z1, h0, KTs, S
-        # derivative templates: [ie' = q - q_r; eta' (per stage); Lam' (per stage); Xi' (the integrand,
-        # possibly held); xi' = [u; 0] + c0 (6.135), u per stage; flags and termination: 0]
-        dx0 = np.zeros(self._n_states)
-        dx0[self._sl_ie] = p.dq
-        p.dx0_frozen = None  # not estimating: only the integral of the error moves (made when needed)
-        dx0[self._sl_Xi] = S.integrand.ravel()
-        dx0[self._sl_xi] = mdq_f - p.passive
-        p.dx0 = dx0
+        p.dx0 = p.held_for = None  # the derivative templates, made when an estimating derivative needs them
+
+    def _template(self, p: _Prepared) -> np.ndarray:
+        """The estimating derivative's template at (m, r) and the model terms attached: [ie' = q - q_r;
+        eta' (per stage); Lam' (per stage); Xi' (the integrand, possibly held); xi' = [u; 0] + c0 (6.135),
+        u per stage; flags and termination: 0]."""
+        dx0 = p.dx0
+        if dx0 is None:
+            S = p.S
+            dx0 = p.dx0 = np.zeros(self._n_states)
+            dx0[self._sl_ie] = p.dq
+            dx0[self._sl_Xi] = S.integrand.ravel()
+            dx0[self._sl_xi] = self._terms_constants(S)[4] - p.passive
+        return dx0
 
     def _evaluate(self, t, xc, p: _Prepared, with_derivative, full: bool = True):
         """The law at (t, xc) on the prepared (m, r): an Evaluation, or (``full=False``, only together with
         ``with_derivative``) just the state derivative, from fewer intermediates (the same law, round-off
         apart). Arrays that depend on (m, r) only (q, qdd_d, Z1, passive...) are shared by the evaluations at
-        the same (m, r), as the model terms always were: treat them as read-only."""
+        the same (m, r), as the model terms always were: treat them as read-only.
+
+        Cost is counted in numpy calls (~0.3-1 us each at these sizes, far above their arithmetic): the
+        derivative alone skips everything it does not use (after the estimation stopped only the error
+        integral moves; the voltage only matters when it is clipped), and the solve goes to LAPACK directly.
+        """
+        estimating = bool(xc[self._i_flag0])
+        if not full and not estimating:
+            # not estimating: the derivative is the frozen template (only int(q - q_r) moves), whatever u is
+            dx = p.dx0_frozen
+            if dx is None:
+                dx = p.dx0_frozen = np.zeros(self._n_states)
+                dx[self._sl_ie] = p.dq
+            return dx.copy()
         n, nt = self.nq, self.n_theta
         e = p.e0 + self.ki * xc[self._sl_ie]  # 6.73
-        estimating = bool(xc[self._i_flag0])
         held = self.model_update_interval > 0
         if held:
             if self._hold is None:  # output before any on_sample: hold the present state
@@ -448,11 +486,21 @@ class AdaptiveController(Controller):
                 S = p.fresh = self._fresh_terms(p.q, p.qd)
         if p.S is not S:
             self._attach(p, S)
-        Lam = xc[self._sl_lam].reshape(N_PARAMS, N_PARAMS)
-        Lam = 0.5 * (Lam + Lam.T)  # InformationLS.unpack
-        self._last_lam = Lam
         eta = xc[self._sl_eta]
-        a_hat = _solve1_f64(Lam, eta)  # InformationLS.estimate (np.linalg.solve, bitwise)
+        if estimating:
+            Lam = xc[self._sl_lam].reshape(N_PARAMS, N_PARAMS)
+            Lam = 0.5 * (Lam + Lam.T)  # InformationLS.unpack
+            a_hat = lapack_solve(Lam, eta)  # InformationLS.estimate (np.linalg.solve's dgesv)
+        else:
+            # a_hat and R are frozen after a stop (F4): the same numbers for the rest of the run, found by value
+            key = xc[self._sl_est].tobytes()
+            frozen = self._frozen
+            if frozen is None or frozen[0] != key:
+                Lam = xc[self._sl_lam].reshape(N_PARAMS, N_PARAMS)
+                Lam = 0.5 * (Lam + Lam.T)
+                frozen = self._frozen = [key, Lam, lapack_solve(Lam, eta), None]
+            Lam, a_hat = frozen[1], frozen[2].copy()  # a fresh a_hat per evaluation, as before
+        self._last_lam = Lam
         le = p.E @ e  # [Jbd e; -Mdot_k e/2; Z1' e; vec B(Jb e); vec B(Jbd e)]
         o = 16 + n
         BB = le[o:].reshape(12, N_PARAMS)
@@ -470,12 +518,14 @@ class AdaptiveController(Controller):
             u3 = np.zeros(nt) if guard else (-gamma1 / ee) * e_t  # 6.105 with the divide-by-zero guard
             u2 = u3 - 0.5 * Md_e[:nt]  # 6.94
             u = u1 + u2
+            voltage = self.to_voltage(u)
+            u_applied = u if (voltage is None or self.voltage_limit is None) else self.Kt * voltage
         else:  # u1 + u2 = q1_theta + u3, S1 - S2 = q1_beta with q1 = h - Md_e / 2
             q1 = p.h0 + le[6:6 + n] + p.W @ np.concatenate((a_hat, pv))
             gamma1 = float(e_b @ (p.pbn - q1[nt:])) + self._c_alpha * float(e @ e)
             u = q1[:nt] if guard else q1[:nt] + (-gamma1 / ee) * e_t
-        voltage = self.to_voltage(u)
-        u_applied = u if (voltage is None or self.voltage_limit is None) else self.Kt * voltage
+            # the voltage only changes what is applied when it is clipped (the output reports it)
+            u_applied = u if (self.Kt is None or self.voltage_limit is None) else self.Kt * self.to_voltage(u)
         if held:
             hold = self._hold
             Z0, U = hold.Z0, hold.U
@@ -487,22 +537,31 @@ class AdaptiveController(Controller):
             if estimating:
                 hZ2 = le[:6] @ BB[:6]  # Z2 / 2 = (Jbd e)' [PHI_i Jb e] (6.89)
                 extra = self.rho * (hZ2 - le[6 + n:o])  # the rho terms of 6.98
-                dx = p.dx0.copy()
-                deta = dx[self._sl_eta]
-                dLam = dx[self._sl_lam].reshape(N_PARAMS, N_PARAMS)
                 if held:
+                    # Lam' = Z0'Z0 is constant over a hold: it sits in the step's template (per hold)
                     hp = self._hold_products
                     if hp is None or hp[0] is not hold or hp[1] is not Z0 or hp[2] is not U:
                         hp = self._hold_products = (hold, Z0, U, Z0.T @ Z0, Z0.T @ U)
-                    dLam[:] = hp[3]
+                    if p.held_for is not hp:
+                        p.dx0_held = self._template(p).copy()
+                        p.dx0_held[self._sl_lam] = hp[3].ravel()
+                        p.held_for = hp
+                    dx = p.dx0_held.copy()
+                    deta = dx[self._sl_eta]
                     np.add(hp[4], extra, out=deta)
+                    if self.sigma:
+                        dx[self._sl_lam] -= self.sigma * Lam.ravel()
+                        deta -= self.sigma * eta
                 else:
+                    dx = self._template(p).copy()
+                    deta = dx[self._sl_eta]
+                    dLam = dx[self._sl_lam].reshape(N_PARAMS, N_PARAMS)
                     np.matmul(Z0.T, Z0, out=dLam)  # Lam' = Z0'Z0 - sigma Lam (InformationLS.rates)
                     np.matmul(Z0.T, U, out=deta)
                     deta += extra
-                if self.sigma:
-                    dLam -= self.sigma * Lam
-                    deta -= self.sigma * eta
+                    if self.sigma:
+                        dLam -= self.sigma * Lam
+                        deta -= self.sigma * eta
                 dxi = dx[self._sl_xit]
                 dxi += u_applied  # xi' = [u; 0] + c0
             else:

@@ -128,16 +128,20 @@ class Controller:
             self.xc = self.on_sample(t, self.xc, m, r)
             out = self.output(t, self.xc, m, r)
             if self.n_states:
-                f = lambda tt, x: self.derivative(tt, x, m, r)  # noqa: E731
-                x = self.xc
-                k1 = f(t, x)
-                k2 = f(t + h / 2, x + h / 2 * k1)
-                k3 = f(t + h / 2, x + h / 2 * k2)
-                k4 = f(t + h, x + h * k3)
-                self.xc = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                self.xc = self.advance_states(t, h, self.xc, m, r)
         finally:
             self.prepare(None, None)
         return out
+
+    def advance_states(self, t: float, h: float, x: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
+        """The states at t + h from x at t with m and r held: one classical RK4 step of ``derivative``
+        (called by :meth:`step` after the output; a law may override it where it knows a stage's result)."""
+        f = lambda tt, xx: self.derivative(tt, xx, m, r)  # noqa: E731
+        k1 = f(t, x)
+        k2 = f(t + h / 2, x + h / 2 * k1)
+        k3 = f(t + h / 2, x + h / 2 * k2)
+        k4 = f(t + h, x + h * k3)
+        return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
     def get_state(self) -> dict:
         """Everything needed to restore this controller bitwise (FMU state save/restore)."""

@@ -37,6 +37,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgesv as _dgesv
 
 __all__ = [
     "riccati_rate",
@@ -88,6 +89,36 @@ def _solve1_f64(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.linalg.solve(a, b)
     with np.errstate(call=_raise_singular, invalid="call", over="ignore", divide="ignore", under="ignore"):
         return _GU_SOLVE1(a, b, signature="dd->d")
+
+
+# The adaptive controller's per-evaluation solve a_hat = Lam^-1 eta and its trace(R) = trace(Lam^-1): LAPACK's
+# dgesv called through scipy's wrapper, without numpy's error-state context manager (~1 us of the ~3 us of
+# _solve1_f64 at 10 x 10). dgesv is what numpy's solve and inv run (LU with partial pivoting; inv solves against
+# the identity), so where numpy and scipy load the same LAPACK build the numbers are bitwise numpy's (checked
+# in tests/controllers/test_adaptive.py), elsewhere equal to round-off. Float64 arrays only; a singular
+# matrix raises LinAlgError like numpy.
+_EYES: dict[int, np.ndarray] = {}
+
+
+def lapack_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.linalg.solve(a, b)`` for a float64 square matrix and vector, by LAPACK dgesv directly."""
+    _, _, x, info = _dgesv(a, b)
+    if info:
+        raise np.linalg.LinAlgError("Singular matrix" if info > 0 else f"dgesv: illegal argument {-info}")
+    return x
+
+
+def lapack_inv(a: np.ndarray) -> np.ndarray:
+    """``np.linalg.inv(a)`` for a float64 square matrix, by LAPACK dgesv against the identity."""
+    n = a.shape[0]
+    eye = _EYES.get(n)
+    if eye is None:
+        eye = _EYES[n] = np.eye(n)
+        eye.setflags(write=False)  # dgesv copies its right-hand side; the identity is shared
+    _, _, x, info = _dgesv(a, eye)
+    if info:
+        raise np.linalg.LinAlgError("Singular matrix" if info > 0 else f"dgesv: illegal argument {-info}")
+    return x
 
 
 def fast_inv(a: np.ndarray) -> np.ndarray:
