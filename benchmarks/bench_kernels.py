@@ -123,42 +123,56 @@ def numpy_fns(impls: dict, robot: str) -> dict:
     return fns
 
 
-def _recorded_cases(impl, steps: int = 60, h: float = 1e-3):
-    """(t, xc, m, r) of a short closed loop of the 100 Hz study (plant on the current tree's dynamics)."""
+def _recorded_cases(t_end: float = 2.0, h: float = 1e-3, keep: int = 60):
+    """(t, xc, m, r) of the 100 Hz study's closed loop (current tree): the first ``keep`` steps (estimating)
+    and ``keep`` steps after t_end (estimation stopped at t = 1.79 s: the frozen regime of the rest of the
+    run); or None for the second set if the estimation has not stopped by then."""
+    from controllers.adaptive import ch6_controller
     from controllers.base import Measurement, Reference
+    from controllers.trajectory import table_trajectory
     from plant.dynamics import Dynamics
     from plant.integrators import rk4_advance
     from plant.presets import preset
 
     plant = Dynamics(preset("ch6-6link"))
-    ctrl = impl.adaptive.ch6_controller("ch6-6link", model_update_interval=0.01)
-    quintic, theta0 = impl.trajectory.table_trajectory("ch6-6link")
+    ctrl = ch6_controller("ch6-6link", model_update_interval=0.01)
+    quintic, theta0 = table_trajectory("ch6-6link")
     nt, nb, n = plant.nt, plant.nb, plant.nq
     x = np.r_[theta0, np.zeros(nb), np.zeros(n)]
-    cases = []
-    for k in range(steps):
+    early, late = [], []
+    k_end = int(round(t_end / h))
+    for k in range(k_end + keep):
         t = k * h
         m, r = Measurement.from_state(x, nt, nb), Reference(*quintic.evaluate(t))
-        cases.append((t, ctrl.xc.copy(), m, r))
+        if k < keep:
+            early.append((t, ctrl.xc.copy(), m, r))
+        elif k >= k_end:
+            late.append((t, ctrl.xc.copy(), m, r, ctrl._hold))
         v = ctrl.step(t, h, m, r).voltage
         x = rk4_advance(lambda z: plant.state_derivative(z, voltage=v), t, x, h, h / 2)
-    return cases
+    return early, (late if not ctrl.estimating() else None)
 
 
 def adaptive_fns(impls: dict) -> dict:
-    cases = _recorded_cases(impls["new"])
+    early, late = _recorded_cases()
     fns = {}
     for name, impl in impls.items():
-        for label, opts in (("held 100 Hz", dict(model_update_interval=0.01)), ("continuous", {})):
+        sets = [("estimating, held 100 Hz", dict(model_update_interval=0.01), early),
+                ("estimating, continuous", {}, early)]
+        if late is not None:
+            sets.append(("stopped, held 100 Hz", dict(model_update_interval=0.01), late))
+        for label, opts, cases in sets:
             ctrl = impl.adaptive.ch6_controller("ch6-6link", **opts)
             it = {"i": 0}
 
-            def step(c=ctrl, it=it):
+            def step(c=ctrl, it=it, cases=cases):
                 # consecutive recorded samples: one hold refresh per 10 steps, as in the study
                 i = it["i"] = (it["i"] + 1) % len(cases)
-                t, xc, m, r = cases[i]
+                t, xc, m, r = cases[i][:4]
                 if i == 0:
                     c.reset()
+                    if len(cases[i]) > 4:  # mid-run: the hold the run had (its model terms are the same)
+                        c._hold = cases[i][4]
                 c.xc = xc.copy()
                 c.step(t, 1e-3, m, r)
             fns[f"{name}: step ({label})"] = step

@@ -265,6 +265,7 @@ class AdaptiveController(Controller):
         self._const_cache: tuple | None = None  # (terms, [Jbd; -Mdot/2], BK, KTs, Mdot qd - f, -KTs/2)
         self._hold_products: tuple | None = None  # (hold, Z0, U, Z0'Z0, Z0'U)
         self._frozen: list | None = None  # [estimator state bytes, Lam, a_hat, trace R or None]: stopped
+        self._frozen_terms: tuple | None = None  # (S, frozen, M, f, Mdot) of _frozen_model
 
     def prepare(self, m: Measurement | None, r: Reference | None) -> None:
         """Within ``step`` the measurement and reference are held: everything computed from them (targets,
@@ -297,20 +298,81 @@ class AdaptiveController(Controller):
     def output(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> ControlOutput:
         # with the derivative: the RK4 stage k1 of ``step`` (or a monolithic integrator's derivative call at
         # the same point) is then served by the evaluation cache
+        if m is self._step_m and r is self._step_r and m is not None and not xc[self._i_flag0]:
+            return self._frozen_output(t, xc, self._prepared(m, r))  # inside step, estimation stopped
         self._last_lam = None
         ev = self.evaluate(t, xc, m, r, with_derivative=True)
         Lam = self._last_lam  # InformationLS.unpack of this xc when evaluated just now
         frozen = self._frozen
         if Lam is not None and frozen is not None and frozen[1] is Lam:
-            # estimation stopped: Lam is the frozen one, and so is its trace (computed once)
-            if frozen[3] is None:
-                frozen[3] = float(lapack_inv(Lam).trace())
-            trace_R = frozen[3]
+            trace_R = self._frozen_trace(frozen)
         else:
             trace_R = self.trace_R(xc) if Lam is None else float(lapack_inv(Lam).trace())  # InformationLS.trace_R
         return ControlOutput(u=ev.u, voltage=ev.voltage, info={
             "guard_active": ev.guard_active, "estimating": ev.estimating, "a_hat": ev.a_hat,
             "trace_R": trace_R, "e": ev.e})
+
+    # Once estimation has stopped (F4), a_hat and R are constants of the rest of the run, and in step the law
+    # needs no payload regressor: with the model terms S in use (held or fresh) and a the frozen estimate,
+    #     M = M_k + M_u(a) = M_k + Jb' Phi(a) Jb       (6.64)      f = f_k + Y0 a = f_k + [(f)_i] a
+    #     Mdot = Mdot_k + Mdot_u(a) = Mdot_k + Jbd' Phi Jb + Jb' Phi Jbd   (6.92)
+    # are formed once per (S, a), and a step is h = M qdd_d + f (+ passive on theta), Md_e = Mdot e and the
+    # rest of the law as in _evaluate. The same law as _evaluate's Z1 a_hat and B(v) a_hat forms (M_u(a) qdd
+    # = [I_i* qdd] a by linearity in a): the same numbers up to the order of the sums.
+    def _frozen_estimate(self, xc: np.ndarray) -> list:
+        """[estimator state bytes, Lam, a_hat, trace R or None] of a stopped estimation, found by value."""
+        key = xc[self._sl_est].tobytes()
+        frozen = self._frozen
+        if frozen is None or frozen[0] != key:
+            Lam = xc[self._sl_lam].reshape(N_PARAMS, N_PARAMS)
+            Lam = 0.5 * (Lam + Lam.T)  # InformationLS.unpack
+            frozen = self._frozen = [key, Lam, lapack_solve(Lam, xc[self._sl_eta]), None]
+        return frozen
+
+    @staticmethod
+    def _frozen_trace(frozen: list) -> float:
+        if frozen[3] is None:
+            frozen[3] = float(lapack_inv(frozen[1]).trace())  # InformationLS.trace_R
+        return frozen[3]
+
+    def _frozen_model(self, S: ArmTerms, frozen: list) -> tuple:
+        """(M, f, Mdot) of the known arm plus the payload at the frozen estimate, for the model terms S."""
+        c = self._frozen_terms
+        if c is None or c[0] is not S or c[1] is not frozen:
+            kin, a = S.kin, frozen[2]
+            Phi = spatial_inertia(a)
+            PJ = Phi @ kin.Jb
+            X = kin.Jbd.T @ PJ
+            c = self._frozen_terms = (S, frozen, S.M + kin.Jb.T @ PJ, S.f + S.Y0 @ a, S.Mdot + (X + X.T))
+        return c[2:]
+
+    def _frozen_output(self, t: float, xc: np.ndarray, p: _Prepared) -> ControlOutput:
+        """output() inside step once estimation has stopped: the law from _frozen_model's terms."""
+        nt = self.n_theta
+        e = p.e0 + self.ki * xc[self._sl_ie]  # 6.73
+        if self.model_update_interval > 0:
+            if self._hold is None:  # output before any on_sample: hold the present state
+                self._refresh_hold(t, xc, p.q, p.qd)
+            S = self._hold.terms
+        else:
+            S = p.fresh
+            if S is None:
+                S = p.fresh = self._fresh_terms(p.q, p.qd)
+        frozen = self._frozen_estimate(xc)
+        M, f, Mdot = self._frozen_model(S, frozen)
+        h = M @ p.qdd_d + f  # (M_k + M_u) qdd_d + f_k + f_u: u1 and S1 (6.79-6.81)
+        h[:nt] += p.passive[:nt]
+        Md_e = Mdot @ e
+        e_t, e_b = e[:nt], e[nt:]
+        ee = float(e_t @ e_t)
+        guard = ee <= self.u3_guard
+        S2 = 0.5 * Md_e[nt:]
+        gamma1 = float(e_b @ (p.pbn - h[nt:] + S2)) + self._c_alpha * float(e @ e)  # 6.103
+        u3 = np.zeros(nt) if guard else (-gamma1 / ee) * e_t  # 6.105
+        u = h[:nt] + (u3 - 0.5 * Md_e[:nt])  # u1 + u2 (6.94, 6.78)
+        return ControlOutput(u=u, voltage=self.to_voltage(u), info={
+            "guard_active": guard, "estimating": False, "a_hat": frozen[2].copy(),
+            "trace_R": self._frozen_trace(frozen), "e": e})
 
     def on_sample(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
         """Discrete events at a sample: initial momentum (first sample), parameter-hold refresh (every
@@ -491,14 +553,8 @@ class AdaptiveController(Controller):
             Lam = xc[self._sl_lam].reshape(N_PARAMS, N_PARAMS)
             Lam = 0.5 * (Lam + Lam.T)  # InformationLS.unpack
             a_hat = lapack_solve(Lam, eta)  # InformationLS.estimate (np.linalg.solve's dgesv)
-        else:
-            # a_hat and R are frozen after a stop (F4): the same numbers for the rest of the run, found by value
-            key = xc[self._sl_est].tobytes()
-            frozen = self._frozen
-            if frozen is None or frozen[0] != key:
-                Lam = xc[self._sl_lam].reshape(N_PARAMS, N_PARAMS)
-                Lam = 0.5 * (Lam + Lam.T)
-                frozen = self._frozen = [key, Lam, lapack_solve(Lam, eta), None]
+        else:  # a_hat and R are frozen after a stop (F4): the same numbers for the rest of the run
+            frozen = self._frozen_estimate(xc)
             Lam, a_hat = frozen[1], frozen[2].copy()  # a fresh a_hat per evaluation, as before
         self._last_lam = Lam
         le = p.E @ e  # [Jbd e; -Mdot_k e/2; Z1' e; vec B(Jb e); vec B(Jbd e)]

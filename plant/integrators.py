@@ -139,6 +139,7 @@ class _NewtonSolver:
 
 
 _STEPS = {"rk4": rk4_step, "sdirk2": sdirk2_step}
+_isfinite, _total = math.isfinite, np.add.reduce
 _IMPLICIT = {"sdirk2"}
 
 
@@ -189,7 +190,9 @@ class Stepper:
 
     def _checked_step(self, t: float, x: np.ndarray, h: float) -> np.ndarray:
         x_next = self._step(t, x, h)
-        if not np.all(np.isfinite(x_next)):
+        # one reduction: NaN or inf make the sum non-finite (an overflowing finite sum is checked in full);
+        # np.all(np.isfinite(.)) costs ~3 us per step in numpy's reduction wrappers
+        if not _isfinite(_total(x_next)) and not np.all(np.isfinite(x_next)):
             bad = np.flatnonzero(~np.isfinite(x_next)).tolist()
             raise IntegrationError(f"{self.method} step from t={t:.12g} to t={t + h:.12g}: "
                                    f"non-finite state (components {bad})")
