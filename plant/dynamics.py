@@ -98,10 +98,30 @@ class Dynamics:
         self._input_shape = (nt,)
         self._state_shape = (2 * nq,)
         self._coord_shape = (nq,)
+        # The generalized force is linear in [u; q; qd] (eq 3.59): torque input [v; -K beta - Ds beta_d],
+        # voltage input (motors folded) [Kt u' - Dm theta_d - Kc theta; -K beta - Ds beta_d]; the lean paths of
+        # forward_dynamics / state_derivative form it as one product A @ [u; q; qd].
+        beta = np.zeros((nb, nt + 2 * nq))
+        beta[:, 2 * nt:nt + nq] = -model.K
+        beta[:, nt + nq + nt:] = -model.structural_damping
+        A_torque = np.zeros((nq, nt + 2 * nq))
+        A_torque[:nt, :nt] = np.eye(nt)
+        A_torque[nt:] = beta
+        A_voltage = A_torque.copy()
+        A_voltage[:nt, :nt] = np.diag(model.Kt)
+        A_voltage[:nt, nt:2 * nt] = -np.diag(model.Kc)
+        A_voltage[:nt, nt + nq:nt + nq + nt] = -np.diag(model.Dm)
+        self._zero_input = np.zeros(nt)
+        arm = np.zeros(nq)
+        arm[:nt] = model.armature
+        self._armature = arm
+        self._armature_diag = np.diag(arm)
         if name == "lagrange":
             self._m = lambda q: lagrange.mass_matrix(model, self.data, q)
             self._f = lambda q, qd: lagrange.nonlinear_effects(model, self.data, q, qd)
             self._mf = lambda q, qd: lagrange.mass_and_nle(model, self.data, q, qd)
+            self._fd_torque, self._sd_torque = self._numpy_linear(A_torque)
+            self._fd_voltage, self._sd_voltage = self._numpy_linear(A_voltage)
         elif name == "rnea":
             from . import rnea
 
@@ -116,19 +136,7 @@ class Dynamics:
 
             kern = fast.PinocchioKernel(model)
             self._m, self._f, self._mf = kern.mass_matrix, kern.nonlinear_effects, kern.mass_and_nle
-            # Lean forward dynamics: the generalized force is linear in [u; q; qd] (eq 3.59), so ABA takes
-            # A @ [u; q; qd] directly. Torque input: [v; -K beta - Ds beta_d]; voltage input (motors folded):
-            # [Kt u' - Dm theta_d - Kc theta; -K beta - Ds beta_d].
-            beta = np.zeros((nb, nt + 2 * nq))
-            beta[:, 2 * nt:nt + nq] = -model.K
-            beta[:, nt + nq + nt:] = -model.structural_damping
-            A_torque = np.zeros((nq, nt + 2 * nq))
-            A_torque[:nt, :nt] = np.eye(nt)
-            A_torque[nt:] = beta
-            A_voltage = A_torque.copy()
-            A_voltage[:nt, :nt] = np.diag(model.Kt)
-            A_voltage[:nt, nt:2 * nt] = -np.diag(model.Kc)
-            A_voltage[:nt, nt + nq:nt + nq + nt] = -np.diag(model.Dm)
+            # ABA takes the generalized force A @ [u; q; qd] directly
             self._fd_torque = kern.linear_forward_dynamics(A_torque)
             self._fd_voltage = kern.linear_forward_dynamics(A_voltage)
             self._sd_torque = kern.linear_state_derivative(A_torque)
@@ -139,18 +147,48 @@ class Dynamics:
             self._Ap_torque_state = np.ascontiguousarray(self._A_torque_state[kern.perm])
             self._law_rows = np.asarray(kern.pos[:nt], dtype=int)
             self._law_theta, self._law_theta_dot = np.arange(nt), nq + np.arange(nt)
-            self._zero_input = np.zeros(nt)
             self.kernel = kern
         else:
             raise ValueError(f"unknown dynamics backend {backend!r}; available: {available_backends()} or 'auto'")
         # Kernels whose I* and f are fresh arrays the facade may change in place (plant.rnea may cache).
         self._fresh = name in ("lagrange", "pinocchio")
-        arm = np.zeros(nq)
-        arm[:nt] = model.armature
-        self._armature = arm
-        self._armature_diag = np.diag(arm)
         self._has_structural_damping = bool(np.any(model.structural_damping))
         self._pe_data = None  # work data of potential_energy (kept apart from the kernel's)
+
+    def _numpy_linear(self, A: np.ndarray):
+        """(fd(q, qd, u), sd(x, u)) for the generalized force A @ [u; q; qd] on a numpy kernel whose I* and f
+        are fresh arrays: one work vector, one product for the force, I* with the rotor inertia added in place
+        and Cholesky in place (dposv; the general path's LU fallback when I* is not numerically positive
+        definite). The same equations as the general path of forward_dynamics, its force sums in another
+        order."""
+        m_in, nq = A.shape[1] - 2 * self.nq, self.nq
+        A = np.ascontiguousarray(A)
+        z = np.empty(m_in + 2 * nq)
+        i_q = m_in + nq
+        mf, arm, dot, posv, empty = self._mf, self._armature_diag, np.dot, _dposv, np.empty
+
+        def fd(q, qd, u):
+            z[:m_in] = u
+            z[m_in:i_q] = q
+            z[i_q:] = qd
+            M, f = mf(q, qd)
+            rhs = dot(A, z)
+            rhs -= f
+            M += arm  # rotor inertia on theta (eq 3.58)
+            # M.T: the same symmetric matrix in Fortran order, so LAPACK factors it in place without a copy
+            _, x, info = posv(M.T, rhs, lower=0, overwrite_a=1, overwrite_b=1)
+            if info == 0:
+                return x
+            # not numerically positive definite: LU on a fresh I* (dposv overwrote it), raising when singular
+            M, f = mf(q, qd)
+            return np.linalg.solve(M + arm, dot(A, z) - f)
+
+        def sd(x, u):
+            out = empty(2 * nq)
+            out[:nq] = x[nq:]
+            out[nq:] = fd(x[:nq], x[nq:], u)
+            return out
+        return fd, sd
 
     def _with_armature(self, M: np.ndarray) -> np.ndarray:
         if self._fresh:

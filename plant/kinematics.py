@@ -80,13 +80,33 @@ def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[:, _I1] * b[:, _I2] - a[:, _I2] * b[:, _I1]
 
 
+def _skew_generator() -> np.ndarray:
+    """G (3, 9) with skew(p).ravel() = p @ G, skew(p) = [[0, -p2, p1], [p2, 0, -p0], [-p1, p0, 0]]."""
+    g = np.zeros((3, 3, 3))
+    for k in range(3):
+        g[k] = _skew(np.eye(3)[k])
+    return g.reshape(3, 9)
+
+
+_SKEW_G = _skew_generator()
+# vee as one product: vee(C) = C.reshape(b, 9) @ _VEE (entries +-1 and 0: the same differences, exactly)
+_VEE = np.zeros((9, 3))
+_VEE[3 * _I1 + _I2, np.arange(3)] = 1.0
+_VEE[3 * _I2 + _I1, np.arange(3)] = -1.0
+
+
+def _skews(p: np.ndarray) -> np.ndarray:
+    """Batched skew(p) (n, 3, 3) of rows p (n, 3), by one product with the generator."""
+    return (p @ _SKEW_G).reshape(-1, 3, 3)
+
+
 def _vee(C: np.ndarray) -> np.ndarray:
     """For a stack C (b, 3, 3) the vector (b, 3) with vee(C)_j = C[I1_j, I2_j] - C[I2_j, I1_j].
 
     With C = A B' for A, B (b, 3, n): vee(C) = sum_i A[:, :, i] x B[:, :, i], the sum of column cross
     products in one batched matmul.
     """
-    return C[:, _I1, _I2] - C[:, _I2, _I1]
+    return C.reshape(-1, 9) @ _VEE
 
 
 def forward_kinematics(model: Model, data: Data, q: np.ndarray) -> Data:
@@ -94,54 +114,54 @@ def forward_kinematics(model: Model, data: Data, q: np.ndarray) -> Data:
 
     Batched (design §3.2): the local transforms of all segments at once (Rodrigues on vectors of sin/cos,
     constants of :meth:`plant.model.Model._precompute_kinematics`), one 4 x 4 product per segment in the
-    frame recursion, then the world screws of all entries and the body poses at once.
+    frame recursion, then the world screws of all entries and the body poses at once. Counted in numpy calls
+    (each ~0.3-1 us, far above its arithmetic at these sizes): the Rodrigues coefficients are written into
+    Data's work array by ufuncs with ``out=``, the local transforms by one product into Data.Tl.
     """
     q = np.asarray(q, dtype=float)
     Tw, Tl = data.Tw, data.Tl
     ss = model.screw_segment
-    if len(ss):
-        qs = q[model.screw_coord]
-        th = qs * model.screw_nw
-        sn = np.sin(th)
-        coef = np.empty((len(ss), 1, 5))
-        coef[:, 0, 0] = 1.0
-        coef[:, 0, 1] = sn
-        coef[:, 0, 2] = 1.0 - np.cos(th)
-        coef[:, 0, 3] = qs
-        coef[:, 0, 4] = th - sn
-        local = (coef @ model.screw_local_basis).reshape(-1, 3, 4)
+    S = len(ss)
+    if S:
+        coef, th = data.fk_coef, data.fk_theta  # coef[:, 0] = (1, sin th, 1 - cos th, q, th - sin th)
+        qs, sn, omc = coef[:, 0, 3], coef[:, 0, 1], coef[:, 0, 2]
+        np.take(q, model.screw_coord, out=qs, mode="clip")  # the indices are valid: no bounds buffer
+        np.multiply(qs, model.screw_nw, out=th)
+        np.sin(th, out=sn)
+        np.cos(th, out=omc)
+        np.subtract(1.0, omc, out=omc)
+        np.subtract(th, sn, out=coef[:, 0, 4])
         if model.all_screws:
-            Tl[:, :3, :] = local
+            np.matmul(coef, model.screw_local_basis16, out=Tl.reshape(S, 1, 16))
         else:
-            Tl[ss, :3, :] = local
+            Tl[ss] = (coef @ model.screw_local_basis16).reshape(S, 4, 4)
     ps = model.points_segment
     if len(ps):  # translation p0 + R0 T q of the quadrature points
         Tl[ps, :3, 3] = model.points_p0 + (model.points_R0T @ q[model.points_coords][:, :, None])[:, :, 0]
-    matmul = np.matmul
+    dot = np.dot  # 2-D products with out=: np.dot's fixed cost is ~0.6 us below np.matmul's (same BLAS call)
     for parent, local, out in data.fk_steps:
-        matmul(parent, local, out=out)
+        dot(parent, local, out=out)
     lp = model.leaf_points
     if len(lp):
         Tw[lp] = Tw[model.leaf_points_parent_slot] @ Tl[lp]
 
     ew, ev = data.entry_w, data.entry_v0
-    if len(ss):  # world screw of each screw entry from its segment's frame: w = R w, v0 = R u - w x p
-        Ts = Tw[: len(ss)] if model.all_screws else Tw[ss]
+    if S:  # world screw of each screw entry from its segment's frame: w = R w, v0 = R u - w x p = R u + [p x] w
+        Ts = Tw[:S] if model.all_screws else Tw[ss]
         X = Ts[:, :3, :3] @ model.screw_wu
-        wv = X[:, :, 0]
-        v0 = X[:, :, 1] - _cross_rows(wv, Ts[:, :3, 3])
+        v0 = X[:, :, 1] + (_skews(Ts[:, :3, 3]) @ X[:, :, :1])[:, :, 0]
         if model.all_screws:
-            ew[: len(ss)] = wv
-            ev[: len(ss)] = v0
+            ew[:S] = X[:, :, 0]
+            ev[:S] = v0
         else:
-            ew[model.screw_entry] = wv
+            ew[model.screw_entry] = X[:, :, 0]
             ev[model.screw_entry] = v0
     if len(model.points_entry):  # points entries translate only: w = 0, v0 = Rp R0 T[:, col]
         Rp = Tw[model.points_entry_parent_slot, :3, :3]
         ev[model.points_entry] = (Rp @ model.points_entry_R0T)[:, :, 0]
     Tb = Tw[model.body_segment]
     data.body_R = Tb[:, :3, :3]
-    data.body_x = Tb[:, :3, 3] + (data.body_R @ model.body_com[:, :, None])[:, :, 0]
+    data.body_x = (Tb @ model.body_com_h)[:, :3, 0]  # R c + p in one homogeneous product
     data.q = q
     return data
 
@@ -149,22 +169,15 @@ def forward_kinematics(model: Model, data: Data, q: np.ndarray) -> Data:
 def g_functions(model: Model, data: Data) -> Data:
     """First-order influence coefficients of every body CoM (Tables 2.1-2.2), shape (bodies, 3, nq).
 
-    One gather of the entry screws per (body, coordinate), the extra zero row standing for coordinates that
-    do not move the body; TG = v0 + w x x is formed in (b, nq, 3) layout as v0 + w skew(x) (rows times a
-    3 x 3) and exposed transposed.
+    One gather of the entry screws per (body, axis, coordinate) straight into the (b, 3, nq) layout (the
+    extra zero row standing for coordinates that do not move the body): RG = w, and TG = v0 + w x x
+    = v0 + skew(-x) w, one batched product. Both are C-contiguous, so the dynamics reshape them for free.
     """
-    idx = model.body_entry_or_zero
-    w = data.entry_w[idx]  # (b, nq, 3)
-    v0 = data.entry_v0[idx]
-    x = data.body_x
-    S = np.empty((len(x), 3, 3))  # skew(x): row w @ skew(x) = w x x
-    S[:, 0, 0] = S[:, 1, 1] = S[:, 2, 2] = 0.0
-    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -x[:, 2], x[:, 1], -x[:, 0]
-    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = x[:, 2], -x[:, 1], x[:, 0]
-    tg = w @ S
-    tg += v0
-    data.RG = np.transpose(w, (0, 2, 1))
-    data.TG = np.transpose(tg, (0, 2, 1))
+    idx = model.g_flat_index
+    RG = data.entry_w.reshape(-1)[idx]  # (b, 3, nq)
+    TG = _skews(-data.body_x) @ RG
+    TG += data.entry_v0.reshape(-1)[idx]
+    data.RG, data.TG = RG, TG
     return data
 
 
@@ -203,7 +216,11 @@ def bias_accelerations(model: Model, data: Data, qd: np.ndarray) -> tuple[np.nda
     """
     TG, RG = data.TG, data.RG
     RGqd = RG * qd  # (b, 3, k): w_k qd_k
-    W = RGqd @ model.proximal_f  # (b, 3, i): sum over k proximal to i
+    U = model.chain_proximal
+    if U is None:
+        W = RGqd @ model.proximal_f  # (b, 3, i): sum over k proximal to i
+    else:  # a chain: one proximal matrix for every body (plant.model), one 2-D product
+        W = np.dot(RGqd.reshape(-1, U.shape[0]), U).reshape(RGqd.shape)
     # sum_i qd_i A_i x B_i = vee((A qd) B') as one batched (3 x nq)(nq x 3) product per body
     A = 2.0 * W
     A += RGqd

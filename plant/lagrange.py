@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import _I1, _I2, bias_accelerations, kinematics
+from .kinematics import _skews, bias_accelerations, kinematics
 from .model import Data, Model
 
 
@@ -39,9 +39,9 @@ def _mass_matrix(model: Model, data: Data) -> np.ndarray:
     TG2 = TG.reshape(-1, nq)
     RG2 = RG.reshape(-1, nq)
     mTG = TG * model.body_mass[:, None, None]
-    M = mTG.reshape(-1, nq).T @ TG2
+    M = np.dot(mTG.reshape(-1, nq).T, TG2)  # 2-D products by np.dot: less fixed cost than @
     data.IgRG = IgRG = Ig @ RG  # kept for the nonlinear effects at the same configuration
-    M += RG2.T @ IgRG.reshape(-1, nq)
+    M += np.dot(RG2.T, IgRG.reshape(-1, nq))
     data.TG2, data.RG2 = TG2, RG2
     return M
 
@@ -60,13 +60,12 @@ def _nonlinear_effects(model: Model, data: Data, qd: np.ndarray) -> np.ndarray:
     """Needs data.Ig, data.IgRG = Ig RG and the (3B x nq) forms data.TG2, data.RG2 of this configuration."""
     RG, Ig, m = data.RG, data.Ig, model.body_mass
     aT, aR = bias_accelerations(model, data, qd)
-    w = RG @ qd
-    Iw = data.IgRG @ qd  # Ig w
-    torque = (Ig @ aR[:, :, None])[:, :, 0]
-    torque += w[:, _I1] * Iw[:, _I2] - w[:, _I2] * Iw[:, _I1]  # w x Ig w
+    w = np.dot(data.RG2, qd).reshape(-1, 3)  # RG qd per body (RG, Ig RG are C-contiguous (b, 3, nq))
+    Iw = np.dot(data.IgRG.reshape(-1, RG.shape[2]), qd).reshape(-1, 3, 1)  # Ig w
+    torque = (Ig @ aR[:, :, None] + _skews(w) @ Iw)[:, :, 0]  # Ig aR + w x Ig w
     aT -= model.gravity
     aT *= m[:, None]  # force m (a - g)
-    return aT.reshape(-1) @ data.TG2 + torque.reshape(-1) @ data.RG2
+    return np.dot(aT.reshape(-1), data.TG2) + np.dot(torque.reshape(-1), data.RG2)
 
 
 def mass_and_nle(model: Model, data: Data, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -244,6 +244,18 @@ class Model:
         di = depth[:, None, :]
         self.proximal = (dk >= 0) & (di >= 0) & (dk < di)
         self.proximal_f = self.proximal.astype(float)  # for batched matmul in the bias accelerations
+        # For a chain (every body's path a prefix of one order of the coordinates) "proximal" is one matrix for
+        # all bodies: U[k, i] = coordinate k is more proximal than i. Entries off a body's path then multiply
+        # zero G columns, so W = (RG qd) U holds for every body at once (one 2-D product); None for trees.
+        self.chain_proximal = None
+        if nq:
+            first = np.full(nq, len(self.segments))
+            for s_, c_, _ in entries:
+                first[c_] = min(first[c_], s_)
+            U = (first[:, None] < first[None, :]).astype(float)
+            on = self.body_mask.astype(float)
+            if np.array_equal(self.proximal_f, U[None] * on[:, :, None] * on[:, None, :]):
+                self.chain_proximal = U
         self.body_mass = np.array([b.mass for b in self.bodies])
         self.body_com = np.array([b.com for b in self.bodies]).reshape(nb, 3)
         self.body_inertia = np.array([b.inertia for b in self.bodies]).reshape(nb, 3, 3)
@@ -304,6 +316,12 @@ class Model:
             B[a, 4, :, 3] = R0 @ (seg.k2 @ u) * inv_nw[a]
             wu[a] = np.stack([w, u], axis=1)
         self.screw_local_basis = B.reshape(S, 5, 12)
+        # the same with the homogeneous last row [0 0 0 1] (carried by the coefficient 1): the product is the
+        # whole 4 x 4 local transform, written straight into Data.Tl
+        B16 = np.zeros((S, 5, 16))
+        B16[:, :, :12] = self.screw_local_basis
+        B16[:, 0, 15] = 1.0
+        self.screw_local_basis16 = B16
         self.screw_wu = wu
         # lumped models: every segment a screw and entry e = segment e (slices instead of gathers)
         self.all_screws = bool(S == ns and np.array_equal(self.screw_entry, np.arange(S)))
@@ -335,6 +353,10 @@ class Model:
         self.points_entry_R0T = np.array(p_R0T, dtype=float).reshape(len(p_entry), 3, 1)
         # G-function gather: the entry moving body b through coordinate c, or the zero row ``ne``
         self.body_entry_or_zero = np.where(self.body_mask, self.body_entry, len(self.entries))
+        # ... and as flat indices into entry_w / entry_v0 (rows of 3) giving the (bodies, 3, nq) layout of TG and
+        # RG directly: index [b, k, c] -> 3 * entry + k
+        self.g_flat_index = 3 * self.body_entry_or_zero[:, None, :] + np.arange(3)[None, :, None]
+        self.body_com_h = np.concatenate((self.body_com, np.ones((len(self.bodies), 1))), axis=1)[:, :, None]
 
     # --------------------------------------------------------------------------------------- helpers
     def create_data(self) -> "Data":
@@ -366,6 +388,10 @@ class Data:
         self.Tw[ns] = np.eye(4)
         self.Tl = np.zeros((ns, 4, 4))  # local transforms A0 exp(q [w; u])
         self.Tl[:, 3, 3] = 1.0
+        S = len(model.screw_segment)
+        self.fk_coef = np.zeros((S, 1, 5))  # Rodrigues coefficients (1, sin th, 1 - cos th, q, th - sin th)
+        self.fk_coef[:, 0, 0] = 1.0
+        self.fk_theta = np.zeros(S)
         self.Tl[model.points_segment, :3, :3] = model.points_R0  # points segments do not rotate
         rows_w = [self.Tw[i] for i in range(ns + 1)]
         rows_l = [self.Tl[i] for i in range(ns)]
