@@ -125,7 +125,7 @@ def forward_kinematics(model: Model, data: Data, q: np.ndarray) -> Data:
     if S:
         coef, th = data.fk_coef, data.fk_theta  # coef[:, 0] = (1, sin th, 1 - cos th, q, th - sin th)
         qs, sn, omc = coef[:, 0, 3], coef[:, 0, 1], coef[:, 0, 2]
-        np.take(q, model.screw_coord, out=qs, mode="clip")  # the indices are valid: no bounds buffer
+        q.take(model.screw_coord, out=qs, mode="clip")  # valid indices: no bounds buffer (method: no wrapper)
         np.multiply(qs, model.screw_nw, out=th)
         np.sin(th, out=sn)
         np.cos(th, out=omc)
@@ -225,9 +225,9 @@ def bias_accelerations(model: Model, data: Data, qd: np.ndarray) -> tuple[np.nda
     A = 2.0 * W
     A += RGqd
     A *= qd
-    aT = _vee(A @ np.transpose(TG, (0, 2, 1)))
+    aT = _vee(A @ TG.transpose(0, 2, 1))  # methods, not np.transpose: no Python wrapper per call
     W *= qd
-    aR = _vee(W @ np.transpose(RG, (0, 2, 1)))
+    aR = _vee(W @ RG.transpose(0, 2, 1))
     return aT, aR
 
 

@@ -22,7 +22,7 @@ from .model import Data, Model
 
 def _world_inertia(model: Model, data: Data) -> np.ndarray:
     R = data.body_R
-    return R @ model.body_inertia @ np.transpose(R, (0, 2, 1))
+    return R @ model.body_inertia @ R.transpose(0, 2, 1)
 
 
 def mass_matrix(model: Model, data: Data, q: np.ndarray) -> np.ndarray:
