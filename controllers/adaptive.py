@@ -472,7 +472,7 @@ class AdaptiveController(Controller):
             p.q_ref, p.qd_ref, p.dq = q_ref, qd_ref, dq
             p.qdd_d = qdd_ref - self.kp * dqd - self.ki * dq  # 6.71-6.72
             p.e0 = dqd + self.kp * dq  # 6.73 without KI int(q - q_r)
-            p.passive = self.ireg.passive_map @ qq  # fresh: D theta_d + Kc theta, K beta (+ D_s beta_d)
+            p.passive = np.dot(self.ireg.passive_map, qq)  # D theta_d + Kc theta, K beta (+ D_s beta_d)
             p.pbn = -p.passive[nt:]
             p.fresh = p.S = p.dx0_frozen = p.held_for = None
             self._prep_last = p

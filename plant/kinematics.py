@@ -15,6 +15,8 @@ Arrays are batched over bodies (einsum), per design §3.2; the only Python loop 
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 
 import numpy as np
 
@@ -255,14 +257,29 @@ def tool_jacobian(model: Model, data: Data) -> tuple[np.ndarray, np.ndarray]:
     return JT, JR
 
 
+_WORK = threading.local()
+
+
+def _work_data(model: Model) -> Data:
+    """A Data of ``model`` for the convenience functions below, one per thread and model (creating one per
+    call cost as much as the forward kinematics itself)."""
+    cache = getattr(_WORK, "data", None)
+    if cache is None:
+        cache = _WORK.data = weakref.WeakKeyDictionary()
+    data = cache.get(model)
+    if data is None:
+        data = cache[model] = model.create_data()
+    return data
+
+
 def tip_position(model: Model, q: np.ndarray, data: Data | None = None) -> np.ndarray:
-    data = data or model.create_data()
+    data = data or _work_data(model)
     forward_kinematics(model, data, q)
     return tool_pose(model, data)[0]
 
 
 def tip_velocity(model: Model, q: np.ndarray, qd: np.ndarray, data: Data | None = None) -> np.ndarray:
-    data = data or model.create_data()
+    data = data or _work_data(model)
     forward_kinematics(model, data, q)
     JT, _ = tool_jacobian(model, data)
     return JT @ np.asarray(qd, dtype=float)
