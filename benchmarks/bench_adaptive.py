@@ -1,8 +1,9 @@
 """Microseconds per update of the Ch. 6 adaptive controller on ch6-6link (design §5 "Speed").
 
 The 6-link study integrates 10 s at 1 ms (report L4270): 10,000 plant steps, so one controller update must
-cost well under 1 ms. Figures, each the median over ``--blocks`` blocks of the mean per call, garbage
-collection off, on states taken from a short closed-loop run (so the estimator is mid-convergence):
+cost well under 1 ms. Figures, each the median (and the 10th percentile) over ``--blocks`` blocks of the mean
+per call, garbage collection off, on states taken from a short closed-loop run (so the estimator is
+mid-convergence):
 
 * ``continuous``: one full evaluation with fresh model terms (what the monolithic reference does at every
   RK stage of the §6.4.6 baseline): output and derivative (one shared evaluation);
@@ -39,7 +40,7 @@ from controllers.trajectory import table_trajectory  # noqa: E402
 from plant.dynamics import Dynamics  # noqa: E402
 from plant.integrators import rk4_step  # noqa: E402
 from plant.presets import preset  # noqa: E402
-from benchmarks.timing import load_baseline as _load_baseline, per_call_us, per_call_us_interleaved  # noqa: E402
+from benchmarks.timing import load_baseline as _load_baseline, per_call_stats_interleaved  # noqa: E402
 
 ROBOT = "ch6-6link"
 
@@ -149,22 +150,26 @@ def bench(blocks: int, block_ms: float, baseline=None, backend: str = "auto") ->
         plant.forward_dynamics(q, qd, voltage=volt)
 
     results = {name: {} for name in impls}
+    p10 = {name: {} for name in impls}
     for key in impls["current"]:
-        timed = per_call_us_interleaved({name: figs[key] for name, figs in impls.items()}, blocks, block_ms)
-        for name, us in timed.items():
-            results[name][key] = us
-    pf = per_call_us(f_plant, blocks, block_ms)
+        timed = per_call_stats_interleaved({name: figs[key] for name, figs in impls.items()}, blocks, block_ms)
+        for name, st in timed.items():
+            results[name][key] = st["median"]
+            p10[name][key] = st["p10"]
+    pf_stats = per_call_stats_interleaved({"plant": f_plant}, blocks, block_ms)["plant"]
+    pf = pf_stats["median"]
     out = {"robot": ROBOT, "python": platform.python_version(), "numpy": np.__version__,
            "machine": platform.machine(), "backend": backend}
     for name, figures in results.items():
         figures["plant_forward_dynamics"] = pf
+        p10[name]["plant_forward_dynamics"] = pf_stats["p10"]
         # One 10 s study at 1 ms with RK4: 4 controller evaluations per step, continuous or held.
         study = {
             "continuous_10s_controller_s": 4e4 * figures["continuous"] * 1e-6,
             "held_100Hz_10s_controller_s": (4e4 * figures["held_step"] + 1e3 * figures["hold_refresh"]) * 1e-6,
         }
-        block = {"us_per_call": figures, "ratio_to_plant": {k: v / pf for k, v in figures.items()},
-                 "study_estimates": study}
+        block = {"us_per_call": figures, "us_per_call_p10": p10[name],
+                 "ratio_to_plant": {k: v / pf for k, v in figures.items()}, "study_estimates": study}
         if name == "current":
             out.update(block)
         else:
@@ -188,15 +193,15 @@ TARGETS = {"continuous": 300.0, "sampled_step": 250.0}
 
 def print_table(res: dict) -> None:
     base = res.get("baseline")
-    print(f"adaptive controller on {res['robot']}: microseconds per call (median of blocks; model terms: "
-          f"backend {res['backend']!r})")
-    head = f"  {'':<42s} {'current':>10s}"
+    print(f"adaptive controller on {res['robot']}: microseconds per call (median of blocks, p10 in brackets; "
+          f"model terms: backend {res['backend']!r})")
+    head = f"  {'':<42s} {'current':>10s} {'(p10)':>9s}"
     if base:
         head += f" {'baseline':>10s} {'ratio':>7s}"
     print(head + f" {'x plant':>8s} {'target':>7s}")
     for key, label in LABELS.items():
         us = res["us_per_call"][key]
-        row = f"  {label:<42s} {us:7.1f} us"
+        row = f"  {label:<42s} {us:7.1f} us ({res['us_per_call_p10'][key]:6.1f})"
         if base:
             b = base["us_per_call"][key]
             row += f" {b:7.1f} us {us / b:7.2f}" if key != "plant_forward_dynamics" else f" {'':>10s} {'':>7s}"

@@ -11,8 +11,10 @@ For ``t3776-case2`` (13 coordinates) and ``ch6-6link`` (9 coordinates) this time
   (the floor of the facade's M-then-solve path);
 
 and prints each figure with its ratio to raw ABA measured in the same run (speed is reported as ratios, never
-asserted in tests). Timing: the median over ``--blocks`` blocks of the mean per call within a block, each
-block long enough (``--block-ms``) to swamp ``time.perf_counter`` resolution, garbage collection off.
+asserted in tests). Timing: all paths of a robot in interleaved blocks (A B C ... A B C: a change of machine
+load hits every path alike), each block long enough (``--block-ms``) to swamp ``time.perf_counter``
+resolution, garbage collection off; per path the median (``us``) and the 10th percentile (``p10``, the better
+estimate of the cost itself on a shared machine) over ``--blocks`` blocks of the mean per call in a block.
 
 The robots come from :mod:`plant.presets` when it exists; otherwise from stand-ins below with the same
 coordinates (joint and link springs where the reference notes put them, geometry and masses after Tables
@@ -42,7 +44,7 @@ from plant.description import Body, Link, RobotDescription, Spring, rot_x  # noq
 from plant.dynamics import Dynamics, available_backends  # noqa: E402
 from plant.model import Model  # noqa: E402
 from plant.motors import DCMotor  # noqa: E402
-from benchmarks.timing import per_call_us  # noqa: E402,F401  (harness/bench.py uses it from here)
+from benchmarks.timing import per_call_stats_interleaved, per_call_us  # noqa: E402,F401  (harness/bench.py uses per_call_us)
 
 ROBOTS = ("t3776-case2", "ch6-6link")
 
@@ -122,7 +124,8 @@ def bench_robot(name: str, blocks: int, block_ms: float) -> dict:
     desc, source = robot(name)
     model = Model(desc)
     q, qd, tau = state(model)
-    rows: list[tuple[str, float]] = []
+    fns: dict = {}  # path -> timed function (all timed together, interleaved)
+    unavailable: list[str] = []
     backends = available_backends()
     dyns = {}
     for backend in ("lagrange", "rnea", "pinocchio"):
@@ -132,11 +135,10 @@ def bench_robot(name: str, blocks: int, block_ms: float) -> dict:
             dyn = Dynamics(model, backend=backend)
             dyn.forward_dynamics(q, qd, tau=tau)
         except (ImportError, ValueError, NotImplementedError) as exc:
-            rows.append((f"Dynamics[{backend}] (unavailable: {exc})", float("nan")))
+            unavailable.append(f"Dynamics[{backend}] (unavailable: {exc})")
             continue
         dyns[backend] = dyn
-        rows.append((f"Dynamics[{backend}].forward_dynamics",
-                     per_call_us(lambda d=dyn: d.forward_dynamics(q, qd, tau=tau), blocks, block_ms)))
+        fns[f"Dynamics[{backend}].forward_dynamics"] = lambda d=dyn: d.forward_dynamics(q, qd, tau=tau)
     agreement = {}
     ref = dyns["lagrange"].forward_dynamics(q, qd, tau=tau)
     for backend, dyn in dyns.items():
@@ -155,8 +157,7 @@ def bench_robot(name: str, blocks: int, block_ms: float) -> dict:
         tau_full = lag.generalized_input(tau=tau) - lag.passive_forces(q, qd)
         agreement["fast.PinocchioKernel.forward_dynamics"] = float(
             np.linalg.norm(kern.forward_dynamics(q, qd, tau_full) - ref) / np.linalg.norm(ref))
-        rows.append(("fast.PinocchioKernel.forward_dynamics (ABA)",
-                     per_call_us(lambda: kern.forward_dynamics(q, qd, tau_full), blocks, block_ms)))
+        fns["fast.PinocchioKernel.forward_dynamics (ABA)"] = lambda: kern.forward_dynamics(q, qd, tau_full)
         # the lean path proposed for Dynamics[pinocchio]: generalized force as one linear map, then ABA
         nt, nq = model.n_theta, model.nq
         A = np.zeros((nq, nt + 2 * nq))
@@ -166,24 +167,26 @@ def bench_robot(name: str, blocks: int, block_ms: float) -> dict:
         fd = kern.linear_forward_dynamics(A)
         agreement["fast.PinocchioKernel.linear_forward_dynamics"] = float(
             np.linalg.norm(fd(q, qd, tau) - ref) / np.linalg.norm(ref))
-        rows.append(("fast.PinocchioKernel.linear_forward_dynamics",
-                     per_call_us(lambda: fd(q, qd, tau), blocks, block_ms)))
+        fns["fast.PinocchioKernel.linear_forward_dynamics"] = lambda: fd(q, qd, tau)
         pm, pd = kern.pin_model_armature, kern.pin_data_armature
         qp, vp, tp = (np.ascontiguousarray(x[kern.perm]) for x in (q, qd, tau_full))
         aba = pin.aba
-        raw_aba = per_call_us(lambda: aba(pm, pd, qp, vp, tp), blocks, block_ms)
-        rows.append(("raw pinocchio.aba from Python", raw_aba))
+        fns["raw pinocchio.aba from Python"] = lambda: aba(pm, pd, qp, vp, tp)
         pm0, pd0 = kern.pin_model, kern.pin_data
         crba, nle = pin.crba, pin.nonLinearEffects
-        rows.append(("raw pinocchio.crba + nonLinearEffects",
-                     per_call_us(lambda: (crba(pm0, pd0, qp), nle(pm0, pd0, qp, vp)), blocks, block_ms)))
+        fns["raw pinocchio.crba + nonLinearEffects"] = lambda: (crba(pm0, pd0, qp), nle(pm0, pd0, qp, vp))
         permuted = not kern.identity
     else:
         permuted = None
+    stats = per_call_stats_interleaved(fns, blocks, block_ms)
+    raw = stats.get("raw pinocchio.aba from Python")
+    raw_aba, raw_p10 = (raw["median"], raw["p10"]) if raw else (None, None)
+    rows = [dict(path=p, us=st["median"], p10=st["p10"], x_raw_aba=(st["median"] / raw_aba if raw_aba else None),
+                 x_raw_aba_p10=(st["p10"] / raw_p10 if raw_p10 else None)) for p, st in stats.items()]
+    rows += [dict(path=p, us=float("nan"), p10=float("nan"), x_raw_aba=None, x_raw_aba_p10=None) for p in unavailable]
     return dict(robot=name, source=source, nq=model.nq, n_theta=model.n_theta, n_beta=model.n_beta,
-                bodies=len(model.bodies), permuted=permuted,
-                rows=[dict(path=p, us=us, x_raw_aba=(us / raw_aba if raw_aba else None)) for p, us in rows],
-                raw_aba_us=raw_aba, agreement_vs_lagrange=agreement)
+                bodies=len(model.bodies), permuted=permuted, rows=rows,
+                raw_aba_us=raw_aba, raw_aba_p10_us=raw_p10, agreement_vs_lagrange=agreement)
 
 
 def print_table(results: list[dict]) -> None:
@@ -191,10 +194,10 @@ def print_table(results: list[dict]) -> None:
         print(f"\n{r['robot']}: nq = {r['nq']} ({r['n_theta']} theta + {r['n_beta']} beta), {r['bodies']} bodies, "
               f"source: {r['source']}" + ("" if r["permuted"] is None else
                                            f", coordinate permutation {'on' if r['permuted'] else 'identity'}"))
-        print(f"  {'path':<50} {'us/call':>10} {'x raw ABA':>10}")
+        print(f"  {'path':<50} {'p10 us':>9} {'median':>9} {'x raw ABA (p10)':>16}")
         for row in r["rows"]:
-            ratio = "" if row["x_raw_aba"] is None else f"{row['x_raw_aba']:10.2f}"
-            print(f"  {row['path']:<50} {row['us']:10.2f} {ratio:>10}")
+            ratio = "" if row["x_raw_aba_p10"] is None else f"{row['x_raw_aba_p10']:16.2f}"
+            print(f"  {row['path']:<50} {row['p10']:9.2f} {row['us']:9.2f} {ratio:>16}")
         agree = ", ".join(f"{k}: {v:.1e}" for k, v in r["agreement_vs_lagrange"].items() if k != "lagrange")
         if agree:
             print(f"  relative difference of qdd vs lagrange: {agree}")
