@@ -121,3 +121,37 @@ def test_lapack_helpers_equal_numpy_linalg():
     with pytest.raises(np.linalg.LinAlgError, match="Singular"):
         lapack_inv(np.ones((4, 4)))
     print("bitwise equal to numpy.linalg:", bitwise)
+
+
+@pytest.mark.parametrize("backend", ["auto", "lagrange"])
+def test_short_ch6_reference_run_equals_a_slow_straightforward_run(backend):
+    # The monolithic reference of the ch6 100 Hz study (harness.reference: mode A, RK4 with two substeps per
+    # 1 ms step, voltage held) on the fast kernels, against the same run built from the slow forms: the
+    # slow controller step above, the plant's general assemble-and-solve path (a zero tau_ext) and the
+    # trajectory's vectorised formula. The estimation stops at 0.07 s, so both regimes are covered.
+    from harness.reference import simulate_reference
+    from plant.integrators import rk4_step
+
+    h, t_end = 1e-3, 0.3
+    dyn = Dynamics(preset("ch6-6link"), backend=backend)
+    quintic, theta0 = table_trajectory("ch6-6link")
+    opts = dict(model_update_interval=0.01, terminate=2000.0, backend=backend)
+    x0 = np.r_[theta0, np.zeros(3), np.zeros(9)]
+    fast = simulate_reference(dyn, ch6_controller("ch6-6link", **opts), quintic, x0, t_end, h, mode="A",
+                              substeps=2)
+    ctrl = ch6_controller("ch6-6link", **opts)
+    zero = np.zeros(dyn.nq)
+    x, qs, stopped = x0.copy(), [], False
+    for k in range(int(round(t_end / h)) + 1):
+        t = k * h
+        pos, vel, acc = quintic.evaluate(np.array([t]))
+        m, r = Measurement.from_state(x, 6, 3), Reference(pos[0], vel[0], acc[0])
+        _, v, _, _ = slow_step(ctrl, t, h, m, r)
+        stopped |= not ctrl.estimating()
+        qs.append(x[:dyn.nq].copy())
+        for j in range(2):
+            x = rk4_step(lambda tt, z: dyn.state_derivative(z, voltage=v, tau_ext=zero), t + j * h / 2, x, h / 2)
+    assert fast.status == "ok" and stopped
+    diff = float(np.max(np.abs(fast.q - np.array(qs))))
+    print(f"max |q_fast - q_slow| = {diff:.1e} rad")
+    assert diff < 1e-12, diff
