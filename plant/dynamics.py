@@ -208,7 +208,7 @@ class Dynamics:
     def mass_and_nonlinear_effects(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """I*(q) (with rotor inertia) and [f1'; f2] from one kinematics pass: what model-based controllers need."""
         M, f = self._mf(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
-        return M + np.diag(self._armature), f
+        return M + self._armature_diag, f
 
     def passive_forces(self, q, qd, motors: bool = False) -> np.ndarray:
         """[D theta_d + Kc theta (motors folded); K beta + D_s beta_d]: springs and dissipation."""
