@@ -17,9 +17,12 @@ numpy paths (``lagrange`` and ``rnea``) are the oracle that the Pinocchio path i
 that compares paths must name its backends explicitly.
 
 Spring forces K beta, optional structural damping, motor damping and rotor inertia are added here, once, so
-every kernel sees the same physics. On the Pinocchio backend, forward dynamics with a torque or a voltage
-input (and no ``tau_ext``) goes straight to ABA through the constant linear map of the generalized force
-(:meth:`plant.fast.PinocchioKernel.linear_forward_dynamics`); the other calls assemble I* and solve it.
+every kernel sees the same physics. Forward dynamics and the state derivative with a torque or a voltage
+input (and no ``tau_ext``) take a lean path: the generalized force is one constant linear map of [u; q; qd]
+formed by one product; on the Pinocchio backend it goes straight to ABA
+(:meth:`plant.fast.PinocchioKernel.linear_forward_dynamics`), on ``lagrange`` I* is factored in place. The
+other calls (``tau_ext``, both inputs, ``rnea``) assemble the force term by term and solve: the general
+path, equal to the lean one to round-off (tests/plant/test_fast.py, test_kernels.py).
 """
 from __future__ import annotations
 
