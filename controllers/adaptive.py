@@ -350,14 +350,7 @@ class AdaptiveController(Controller):
         """output() inside step once estimation has stopped: the law from _frozen_model's terms."""
         nt = self.n_theta
         e = p.e0 + self.ki * xc[self._sl_ie]  # 6.73
-        if self.model_update_interval > 0:
-            if self._hold is None:  # output before any on_sample: hold the present state
-                self._refresh_hold(t, xc, p.q, p.qd)
-            S = self._hold.terms
-        else:
-            S = p.fresh
-            if S is None:
-                S = p.fresh = self._fresh_terms(p.q, p.qd)
+        S = self._terms_in_use(t, xc, p)
         frozen = self._frozen_estimate(xc)
         M, f, Mdot = self._frozen_model(S, frozen)
         h = M @ p.qdd_d + f  # (M_k + M_u) qdd_d + f_k + f_u: u1 and S1 (6.79-6.81)
@@ -480,6 +473,17 @@ class AdaptiveController(Controller):
             self._prep_step = p
         return p
 
+    def _terms_in_use(self, t: float, xc: np.ndarray, p: _Prepared) -> ArmTerms:
+        """The model terms the law uses at (m, r): the hold's (parameter hold, §6.5) or fresh ones at m."""
+        if self.model_update_interval > 0:
+            if self._hold is None:  # output before any on_sample: hold the present state
+                self._refresh_hold(t, xc, p.q, p.qd)
+            return self._hold.terms
+        S = p.fresh
+        if S is None:
+            S = p.fresh = self._fresh_terms(p.q, p.qd)
+        return S
+
     def _terms_constants(self, S: ArmTerms) -> tuple:
         c = self._const_cache
         if c is None or c[0] is not S:
@@ -538,14 +542,7 @@ class AdaptiveController(Controller):
         n, nt = self.nq, self.n_theta
         e = p.e0 + self.ki * xc[self._sl_ie]  # 6.73
         held = self.model_update_interval > 0
-        if held:
-            if self._hold is None:  # output before any on_sample: hold the present state
-                self._refresh_hold(t, xc, p.q, p.qd)
-            S = self._hold.terms
-        else:
-            S = p.fresh
-            if S is None:
-                S = p.fresh = self._fresh_terms(p.q, p.qd)
+        S = self._terms_in_use(t, xc, p)
         if p.S is not S:
             self._attach(p, S)
         eta = xc[self._sl_eta]

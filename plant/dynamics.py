@@ -235,6 +235,16 @@ class Dynamics:
         return out
 
     # --------------------------------------------------------------------------- forward / inverse
+    def _lean_input(self, tau, voltage) -> np.ndarray:
+        """The input of the lean paths (one of tau, voltage, or zero) as a float64 vector of n_theta entries
+        (scalars broadcast); float64 vectors of the right length pass through untouched."""
+        u = (self._zero_input if tau is None else tau) if voltage is None else voltage
+        if not (type(u) is _NDARRAY and u.dtype is _F64 and u.shape == self._input_shape):
+            u = np.asarray(u, dtype=float)
+            if u.shape != (self.nt,):
+                u = np.broadcast_to(u, (self.nt,))
+        return u
+
     def forward_dynamics(self, q, qd, tau=None, voltage=None, tau_ext=None) -> np.ndarray:
         """q_dd from I* q_dd = [v; 0] + tau_ext - f - passive.
 
@@ -243,15 +253,9 @@ class Dynamics:
         """
         fd = self._fd_torque
         if fd is not None and tau_ext is None and (tau is None or voltage is None):
-            if voltage is None:
-                u = self._zero_input if tau is None else tau
-            else:
-                fd, u = self._fd_voltage, voltage
-            # the lean path wants float64 vectors of the right length: pass those through untouched
-            if not (type(u) is _NDARRAY and u.dtype is _F64 and u.shape == self._input_shape):
-                u = np.asarray(u, dtype=float)
-                if u.shape != (self.nt,):
-                    u = np.broadcast_to(u, (self.nt,))
+            if voltage is not None:
+                fd = self._fd_voltage
+            u = self._lean_input(tau, voltage)
             if not (type(q) is _NDARRAY and q.dtype is _F64):
                 q = np.asarray(q, dtype=float)
             if not (type(qd) is _NDARRAY and qd.dtype is _F64):
@@ -326,15 +330,9 @@ class Dynamics:
         if sd is not None and tau_ext is None and (tau is None or voltage is None) and type(x) is _NDARRAY \
                 and x.dtype is _F64 and x.shape == self._state_shape:
             # the lean path of forward_dynamics, with [qd; qdd] assembled by the kernel
-            if voltage is None:
-                u = self._zero_input if tau is None else tau
-            else:
-                sd, u = self._sd_voltage, voltage
-            if not (type(u) is _NDARRAY and u.dtype is _F64 and u.shape == self._input_shape):
-                u = np.asarray(u, dtype=float)
-                if u.shape != (self.nt,):
-                    u = np.broadcast_to(u, (self.nt,))
-            return sd(x, u)
+            if voltage is not None:
+                sd = self._sd_voltage
+            return sd(x, self._lean_input(tau, voltage))
         q, qd = x[: self.nq], x[self.nq:]
         return np.concatenate([qd, self.forward_dynamics(q, qd, tau, voltage, tau_ext)])
 
