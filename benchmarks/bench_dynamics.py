@@ -11,8 +11,10 @@ For ``t3776-case2`` (13 coordinates) and ``ch6-6link`` (9 coordinates) this time
   (the floor of the facade's M-then-solve path);
 
 and prints each figure with its ratio to raw ABA measured in the same run (speed is reported as ratios, never
-asserted in tests). Timing: the median over ``--blocks`` blocks of the mean per call within a block, each
-block long enough (``--block-ms``) to swamp ``time.perf_counter`` resolution, garbage collection off.
+asserted in tests). Timing: all paths of a robot in interleaved blocks (A B C ... A B C: a change of machine
+load hits every path alike), each block long enough (``--block-ms``) to swamp ``time.perf_counter``
+resolution, garbage collection off; per path the median (``us``) and the 10th percentile (``p10``, the better
+estimate of the cost itself on a shared machine) over ``--blocks`` blocks of the mean per call in a block.
 
 The robots, the timing and the per-robot table are those of ``flexarm bench`` (harness/reference/kernels.py:
 presets, or stand-in chains with the same coordinates where a preset is missing); this script adds the
@@ -46,10 +48,10 @@ def print_table(results: list[dict]) -> None:
         print(f"\n{r['robot']}: nq = {r['nq']} ({r['n_theta']} theta + {r['n_beta']} beta), {r['bodies']} bodies, "
               f"source: {r['source']}" + ("" if r["permuted"] is None else
                                            f", coordinate permutation {'on' if r['permuted'] else 'identity'}"))
-        print(f"  {'path':<50} {'us/call':>10} {'x raw ABA':>10}")
+        print(f"  {'path':<50} {'p10 us':>9} {'median':>9} {'x raw ABA (p10)':>16}")
         for row in r["rows"]:
-            ratio = "" if row["x_raw_aba"] is None else f"{row['x_raw_aba']:10.2f}"
-            print(f"  {row['path']:<50} {row['us']:10.2f} {ratio:>10}")
+            ratio = "" if row["x_raw_aba_p10"] is None else f"{row['x_raw_aba_p10']:16.2f}"
+            print(f"  {row['path']:<50} {row['p10']:9.2f} {row['us']:9.2f} {ratio:>16}")
         agree = ", ".join(f"{k}: {v:.1e}" for k, v in r["agreement_vs_lagrange"].items() if k != "lagrange")
         if agree:
             print(f"  relative difference of qdd vs lagrange: {agree}")

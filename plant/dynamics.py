@@ -17,9 +17,12 @@ numpy paths (``lagrange`` and ``rnea``) are the oracle that the Pinocchio path i
 that compares paths must name its backends explicitly.
 
 Spring forces K beta, optional structural damping, motor damping and rotor inertia are added here, once, so
-every kernel sees the same physics. On the Pinocchio backend, forward dynamics with a torque or a voltage
-input (and no ``tau_ext``) goes straight to ABA through the constant linear map of the generalized force
-(:meth:`plant.fast.PinocchioKernel.linear_forward_dynamics`); the other calls assemble I* and solve it.
+every kernel sees the same physics. Forward dynamics and the state derivative with a torque or a voltage
+input (and no ``tau_ext``) take a lean path: the generalized force is one constant linear map of [u; q; qd]
+formed by one product; on the Pinocchio backend it goes straight to ABA
+(:meth:`plant.fast.PinocchioKernel.linear_forward_dynamics`), on ``lagrange`` I* is factored in place. The
+other calls (``tau_ext``, both inputs, ``rnea``) assemble the force term by term and solve: the general
+path, equal to the lean one to round-off (tests/plant/test_fast.py, test_kernels.py).
 """
 from __future__ import annotations
 
@@ -94,12 +97,34 @@ class Dynamics:
         self.backend = backend
         self.backend_name = name = resolve_backend(model, backend)
         self.nt, self.nb, self.nq = nt, nb, nq = model.n_theta, model.n_beta, model.nq
-        self._fd_torque = self._fd_voltage = None
+        self._fd_torque = self._fd_voltage = self._sd_torque = self._sd_voltage = None
         self._input_shape = (nt,)
+        self._state_shape = (2 * nq,)
+        self._coord_shape = (nq,)
+        # The generalized force is linear in [u; q; qd] (eq 3.59): torque input [v; -K beta - Ds beta_d],
+        # voltage input (motors folded) [Kt u' - Dm theta_d - Kc theta; -K beta - Ds beta_d]; the lean paths of
+        # forward_dynamics / state_derivative form it as one product A @ [u; q; qd].
+        beta = np.zeros((nb, nt + 2 * nq))
+        beta[:, 2 * nt:nt + nq] = -model.K
+        beta[:, nt + nq + nt:] = -model.structural_damping
+        A_torque = np.zeros((nq, nt + 2 * nq))
+        A_torque[:nt, :nt] = np.eye(nt)
+        A_torque[nt:] = beta
+        A_voltage = A_torque.copy()
+        A_voltage[:nt, :nt] = np.diag(model.Kt)
+        A_voltage[:nt, nt:2 * nt] = -np.diag(model.Kc)
+        A_voltage[:nt, nt + nq:nt + nq + nt] = -np.diag(model.Dm)
+        self._zero_input = np.zeros(nt)
+        arm = np.zeros(nq)
+        arm[:nt] = model.armature
+        self._armature = arm
+        self._armature_diag = np.diag(arm)
         if name == "lagrange":
             self._m = lambda q: lagrange.mass_matrix(model, self.data, q)
             self._f = lambda q, qd: lagrange.nonlinear_effects(model, self.data, q, qd)
             self._mf = lambda q, qd: lagrange.mass_and_nle(model, self.data, q, qd)
+            self._fd_torque, self._sd_torque = self._numpy_linear(A_torque)
+            self._fd_voltage, self._sd_voltage = self._numpy_linear(A_voltage)
         elif name == "rnea":
             from . import rnea
 
@@ -114,34 +139,59 @@ class Dynamics:
 
             kern = fast.PinocchioKernel(model)
             self._m, self._f, self._mf = kern.mass_matrix, kern.nonlinear_effects, kern.mass_and_nle
-            # Lean forward dynamics: the generalized force is linear in [u; q; qd] (eq 3.59), so ABA takes
-            # A @ [u; q; qd] directly. Torque input: [v; -K beta - Ds beta_d]; voltage input (motors folded):
-            # [Kt u' - Dm theta_d - Kc theta; -K beta - Ds beta_d].
-            beta = np.zeros((nb, nt + 2 * nq))
-            beta[:, 2 * nt:nt + nq] = -model.K
-            beta[:, nt + nq + nt:] = -model.structural_damping
-            A_torque = np.zeros((nq, nt + 2 * nq))
-            A_torque[:nt, :nt] = np.eye(nt)
-            A_torque[nt:] = beta
-            A_voltage = A_torque.copy()
-            A_voltage[:nt, :nt] = np.diag(model.Kt)
-            A_voltage[:nt, nt:2 * nt] = -np.diag(model.Kc)
-            A_voltage[:nt, nt + nq:nt + nq + nt] = -np.diag(model.Dm)
+            # ABA takes the generalized force A @ [u; q; qd] directly
             self._fd_torque = kern.linear_forward_dynamics(A_torque)
-            self._A_torque_state = A_torque[:, nt:].copy()  # the state columns: force = [u; 0] + this @ x
             self._fd_voltage = kern.linear_forward_dynamics(A_voltage)
-            self._zero_input = np.zeros(nt)
+            self._sd_torque = kern.linear_state_derivative(A_torque)
+            self._sd_voltage = kern.linear_state_derivative(A_voltage)
+            self._A_torque_state = A_torque[:, nt:].copy()  # the state columns: force = [u; 0] + this @ x
+            # torque_law_derivative's template: the state columns with their rows in Pinocchio's order, and
+            # where the per-joint gains of a linear torque law land in it
+            self._Ap_torque_state = np.ascontiguousarray(self._A_torque_state[kern.perm])
+            self._law_rows = np.asarray(kern.pos[:nt], dtype=int)
+            self._law_theta, self._law_theta_dot = np.arange(nt), nq + np.arange(nt)
             self.kernel = kern
         else:
             raise ValueError(f"unknown dynamics backend {backend!r}; available: {available_backends()} or 'auto'")
         # Kernels whose I* and f are fresh arrays the facade may change in place (plant.rnea may cache).
         self._fresh = name in ("lagrange", "pinocchio")
-        arm = np.zeros(nq)
-        arm[:nt] = model.armature
-        self._armature = arm
-        self._armature_diag = np.diag(arm)
         self._has_structural_damping = bool(np.any(model.structural_damping))
         self._pe_data = None  # work data of potential_energy (kept apart from the kernel's)
+
+    def _numpy_linear(self, A: np.ndarray):
+        """(fd(q, qd, u), sd(x, u)) for the generalized force A @ [u; q; qd] on a numpy kernel whose I* and f
+        are fresh arrays: one work vector, one product for the force, I* with the rotor inertia added in place
+        and Cholesky in place (dposv; the general path's LU fallback when I* is not numerically positive
+        definite). The same equations as the general path of forward_dynamics, its force sums in another
+        order."""
+        m_in, nq = A.shape[1] - 2 * self.nq, self.nq
+        A = np.ascontiguousarray(A)
+        z = np.empty(m_in + 2 * nq)
+        i_q = m_in + nq
+        mf, arm, dot, posv, empty = self._mf, self._armature_diag, np.dot, _dposv, np.empty
+
+        def fd(q, qd, u):
+            z[:m_in] = u
+            z[m_in:i_q] = q
+            z[i_q:] = qd
+            M, f = mf(q, qd)
+            rhs = dot(A, z)
+            rhs -= f
+            M += arm  # rotor inertia on theta (eq 3.58)
+            # M.T: the same symmetric matrix in Fortran order, so LAPACK factors it in place without a copy
+            _, x, info = posv(M.T, rhs, lower=0, overwrite_a=1, overwrite_b=1)
+            if info == 0:
+                return x
+            # not numerically positive definite: LU on a fresh I* (dposv overwrote it), raising when singular
+            M, f = mf(q, qd)
+            return np.linalg.solve(M + arm, dot(A, z) - f)
+
+        def sd(x, u):
+            out = empty(2 * nq)
+            out[:nq] = x[nq:]
+            out[nq:] = fd(x[:nq], x[nq:], u)
+            return out
+        return fd, sd
 
     def _with_armature(self, M: np.ndarray) -> np.ndarray:
         if self._fresh:
@@ -161,7 +211,7 @@ class Dynamics:
     def mass_and_nonlinear_effects(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """I*(q) (with rotor inertia) and [f1'; f2] from one kinematics pass: what model-based controllers need."""
         M, f = self._mf(np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
-        return M + np.diag(self._armature), f
+        return M + self._armature_diag, f
 
     def passive_forces(self, q, qd, motors: bool = False) -> np.ndarray:
         """[D theta_d + Kc theta (motors folded); K beta + D_s beta_d]: springs and dissipation."""
@@ -185,6 +235,16 @@ class Dynamics:
         return out
 
     # --------------------------------------------------------------------------- forward / inverse
+    def _lean_input(self, tau, voltage) -> np.ndarray:
+        """The input of the lean paths (one of tau, voltage, or zero) as a float64 vector of n_theta entries
+        (scalars broadcast); float64 vectors of the right length pass through untouched."""
+        u = (self._zero_input if tau is None else tau) if voltage is None else voltage
+        if not (type(u) is _NDARRAY and u.dtype is _F64 and u.shape == self._input_shape):
+            u = np.asarray(u, dtype=float)
+            if u.shape != (self.nt,):
+                u = np.broadcast_to(u, (self.nt,))
+        return u
+
     def forward_dynamics(self, q, qd, tau=None, voltage=None, tau_ext=None) -> np.ndarray:
         """q_dd from I* q_dd = [v; 0] + tau_ext - f - passive.
 
@@ -193,19 +253,15 @@ class Dynamics:
         """
         fd = self._fd_torque
         if fd is not None and tau_ext is None and (tau is None or voltage is None):
-            if voltage is None:
-                u = self._zero_input if tau is None else tau
-            else:
-                fd, u = self._fd_voltage, voltage
-            # the lean path wants float64 vectors of the right length: pass those through untouched
-            if not (type(u) is _NDARRAY and u.dtype is _F64 and u.shape == self._input_shape):
-                u = np.asarray(u, dtype=float)
-                if u.shape != (self.nt,):
-                    u = np.broadcast_to(u, (self.nt,))
+            if voltage is not None:
+                fd = self._fd_voltage
+            u = self._lean_input(tau, voltage)
             if not (type(q) is _NDARRAY and q.dtype is _F64):
                 q = np.asarray(q, dtype=float)
             if not (type(qd) is _NDARRAY and qd.dtype is _F64):
                 qd = np.asarray(qd, dtype=float)
+            if q.shape != self._coord_shape or qd.shape != self._coord_shape:
+                raise ValueError(f"q and qd must have shape ({self.nq},), got {q.shape} and {qd.shape}")
             return fd(q, qd, u)
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
@@ -250,14 +306,15 @@ class Dynamics:
         """
         if self._fd_torque is None:
             return None
-        nt, nq = self.nt, self.nq
-        A = self._A_torque_state.copy()
-        j = np.arange(nt)
-        A[j, j] += np.asarray(dtau_dtheta, dtype=float)
-        A[j, nq + j] += np.asarray(dtau_dtheta_dot, dtype=float)
-        b = np.zeros(nq)
-        b[:nt] = tau0
-        return self.kernel.affine_state_derivative(A, b)
+        # the affine map with its rows in Pinocchio's order straight from a template: the same entries as
+        # A = A_state + the gains on the theta columns and b = [tau0; 0], permuted
+        A = self._Ap_torque_state.copy()
+        rows = self._law_rows
+        A[rows, self._law_theta] += np.asarray(dtau_dtheta, dtype=float)
+        A[rows, self._law_theta_dot] += np.asarray(dtau_dtheta_dot, dtype=float)
+        b = np.zeros(self.nq)
+        b[rows] = tau0
+        return self.kernel.pinocchio_rows_affine_state_derivative(A, b)
 
     def inverse_dynamics(self, q, qd, qdd, motors: bool = False) -> np.ndarray:
         """Generalized force on every coordinate producing qdd (its beta part is 0 for feasible qdd)."""
@@ -269,6 +326,13 @@ class Dynamics:
 
     def state_derivative(self, x, tau=None, voltage=None, tau_ext=None) -> np.ndarray:
         """x = [q; qd] -> [qd; qdd] for the integrators."""
+        sd = self._sd_torque
+        if sd is not None and tau_ext is None and (tau is None or voltage is None) and type(x) is _NDARRAY \
+                and x.dtype is _F64 and x.shape == self._state_shape:
+            # the lean path of forward_dynamics, with [qd; qdd] assembled by the kernel
+            if voltage is not None:
+                sd = self._sd_voltage
+            return sd(x, self._lean_input(tau, voltage))
         q, qd = x[: self.nq], x[self.nq:]
         return np.concatenate([qd, self.forward_dynamics(q, qd, tau, voltage, tau_ext)])
 

@@ -22,7 +22,8 @@ from plant.dynamics import Dynamics, available_backends
 from plant.model import Model
 from plant.motors import DCMotor
 
-__all__ = ["per_call_us", "per_call_us_interleaved", "calls_per_block", "ROBOTS", "robot", "stand_in", "state",
+__all__ = ["per_call_us", "per_call_us_interleaved", "per_call_stats_interleaved", "per_call_samples_interleaved",
+           "percentile", "calls_per_block", "ROBOTS", "robot", "stand_in", "state",
            "bench_robot", "chain", "dynamics_table", "scaling_dynamics", "fit_exponent"]
 
 ROBOTS = ("t3776-case2", "ch6-6link")
@@ -45,8 +46,9 @@ def calls_per_block(fn, block_ms: float) -> int:
     return max(1, int(n * (block_ms * 1e-3) / max(dt, 1e-9)))
 
 
-def per_call_us_interleaved(fns: dict, blocks: int = 15, block_ms: float = 40.0) -> dict:
-    """Median over blocks of the mean microseconds per call of each function, their blocks alternating."""
+def per_call_samples_interleaved(fns: dict, blocks: int = 15, block_ms: float = 40.0) -> dict:
+    """Per function, the mean microseconds per call of each block, the functions' blocks alternating
+    (A B C A B C ...), so that a change of machine load hits every function alike."""
     ns = {k: calls_per_block(f, block_ms) for k, f in fns.items()}
     samples: dict = {k: [] for k in fns}
     gc_was = gc.isenabled()
@@ -62,6 +64,29 @@ def per_call_us_interleaved(fns: dict, blocks: int = 15, block_ms: float = 40.0)
     finally:
         if gc_was:
             gc.enable()
+    return samples
+
+
+def percentile(values, p: float) -> float:
+    """The p-th percentile (0..100) of ``values`` by linear interpolation between order statistics."""
+    v = sorted(values)
+    if not v:
+        raise ValueError("percentile of no values")
+    x = (len(v) - 1) * p / 100.0
+    lo = int(x)
+    hi = min(lo + 1, len(v) - 1)
+    return v[lo] + (v[hi] - v[lo]) * (x - lo)
+
+
+def per_call_stats_interleaved(fns: dict, blocks: int = 15, block_ms: float = 40.0) -> dict:
+    """{name: {"p10": us, "median": us}} per call over interleaved blocks (see per_call_samples_interleaved)."""
+    samples = per_call_samples_interleaved(fns, blocks, block_ms)
+    return {k: {"p10": percentile(v, 10.0), "median": statistics.median(v)} for k, v in samples.items()}
+
+
+def per_call_us_interleaved(fns: dict, blocks: int = 15, block_ms: float = 40.0) -> dict:
+    """Median over blocks of the mean microseconds per call of each function, their blocks alternating."""
+    samples = per_call_samples_interleaved(fns, blocks, block_ms)
     return {k: statistics.median(v) for k, v in samples.items()}
 
 
@@ -146,7 +171,8 @@ def bench_robot(name: str, blocks: int, block_ms: float) -> dict:
     desc, source = robot(name)
     model = Model(desc)
     q, qd, tau = state(model)
-    rows: list[tuple[str, float]] = []
+    fns: dict = {}  # path -> timed function (all timed together, interleaved)
+    unavailable: list[str] = []
     backends = available_backends()
     dyns = {}
     for backend in ("lagrange", "rnea", "pinocchio"):
@@ -156,11 +182,10 @@ def bench_robot(name: str, blocks: int, block_ms: float) -> dict:
             dyn = Dynamics(model, backend=backend)
             dyn.forward_dynamics(q, qd, tau=tau)
         except (ImportError, ValueError, NotImplementedError) as exc:
-            rows.append((f"Dynamics[{backend}] (unavailable: {exc})", float("nan")))
+            unavailable.append(f"Dynamics[{backend}] (unavailable: {exc})")
             continue
         dyns[backend] = dyn
-        rows.append((f"Dynamics[{backend}].forward_dynamics",
-                     per_call_us(lambda d=dyn: d.forward_dynamics(q, qd, tau=tau), blocks, block_ms)))
+        fns[f"Dynamics[{backend}].forward_dynamics"] = lambda d=dyn: d.forward_dynamics(q, qd, tau=tau)
     agreement = {}
     ref = dyns["lagrange"].forward_dynamics(q, qd, tau=tau)
     for backend, dyn in dyns.items():
@@ -179,8 +204,7 @@ def bench_robot(name: str, blocks: int, block_ms: float) -> dict:
         tau_full = lag.generalized_input(tau=tau) - lag.passive_forces(q, qd)
         agreement["fast.PinocchioKernel.forward_dynamics"] = float(
             np.linalg.norm(kern.forward_dynamics(q, qd, tau_full) - ref) / np.linalg.norm(ref))
-        rows.append(("fast.PinocchioKernel.forward_dynamics (ABA)",
-                     per_call_us(lambda: kern.forward_dynamics(q, qd, tau_full), blocks, block_ms)))
+        fns["fast.PinocchioKernel.forward_dynamics (ABA)"] = lambda: kern.forward_dynamics(q, qd, tau_full)
         # the lean path proposed for Dynamics[pinocchio]: generalized force as one linear map, then ABA
         nt, nq = model.n_theta, model.nq
         A = np.zeros((nq, nt + 2 * nq))
@@ -190,25 +214,26 @@ def bench_robot(name: str, blocks: int, block_ms: float) -> dict:
         fd = kern.linear_forward_dynamics(A)
         agreement["fast.PinocchioKernel.linear_forward_dynamics"] = float(
             np.linalg.norm(fd(q, qd, tau) - ref) / np.linalg.norm(ref))
-        rows.append(("fast.PinocchioKernel.linear_forward_dynamics",
-                     per_call_us(lambda: fd(q, qd, tau), blocks, block_ms)))
+        fns["fast.PinocchioKernel.linear_forward_dynamics"] = lambda: fd(q, qd, tau)
         pm, pd = kern.pin_model_armature, kern.pin_data_armature
         qp, vp, tp = (np.ascontiguousarray(x[kern.perm]) for x in (q, qd, tau_full))
         aba = pin.aba
-        raw_aba = per_call_us(lambda: aba(pm, pd, qp, vp, tp), blocks, block_ms)
-        rows.append(("raw pinocchio.aba from Python", raw_aba))
+        fns["raw pinocchio.aba from Python"] = lambda: aba(pm, pd, qp, vp, tp)
         pm0, pd0 = kern.pin_model, kern.pin_data
         crba, nle = pin.crba, pin.nonLinearEffects
-        rows.append(("raw pinocchio.crba + nonLinearEffects",
-                     per_call_us(lambda: (crba(pm0, pd0, qp), nle(pm0, pd0, qp, vp)), blocks, block_ms)))
+        fns["raw pinocchio.crba + nonLinearEffects"] = lambda: (crba(pm0, pd0, qp), nle(pm0, pd0, qp, vp))
         permuted = not kern.identity
     else:
         permuted = None
+    stats = per_call_stats_interleaved(fns, blocks, block_ms)
+    raw = stats.get("raw pinocchio.aba from Python")
+    raw_aba, raw_p10 = (raw["median"], raw["p10"]) if raw else (None, None)
+    rows = [dict(path=p, us=st["median"], p10=st["p10"], x_raw_aba=(st["median"] / raw_aba if raw_aba else None),
+                 x_raw_aba_p10=(st["p10"] / raw_p10 if raw_p10 else None)) for p, st in stats.items()]
+    rows += [dict(path=p, us=float("nan"), p10=float("nan"), x_raw_aba=None, x_raw_aba_p10=None) for p in unavailable]
     return dict(robot=name, source=source, nq=model.nq, n_theta=model.n_theta, n_beta=model.n_beta,
-                bodies=len(model.bodies), permuted=permuted,
-                rows=[dict(path=p, us=us, x_raw_aba=(us / raw_aba if raw_aba else None)) for p, us in rows],
-                raw_aba_us=raw_aba, agreement_vs_lagrange=agreement)
-
+                bodies=len(model.bodies), permuted=permuted, rows=rows,
+                raw_aba_us=raw_aba, raw_aba_p10_us=raw_p10, agreement_vs_lagrange=agreement)
 
 
 # ------------------------------------------------------------------------------------------ flexarm bench
