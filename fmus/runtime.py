@@ -17,9 +17,12 @@ because :class:`fmus.fmi.FlexarmSlave` declares Real variables only; each descri
 
 Error statuses of every catalog FMU (docs/pythonfmu-quirks.md Q1): pythonfmu cannot return fmi2Error, so
 **fmi2Discard is our error status**: a NaN or infinite input, a failed integration or an exception in a
-law makes ``doStep`` log a message naming the variable (or the reason) and the time, roll the instance
-back to the start of the step and return fmi2Discard; the host keeps running and may retry. An invalid
-parameter fails ``exitInitializationMode`` (fmi2Fatal) with a message naming the parameter.
+law makes ``doStep`` log a message naming the variable (or the reason) and the time and return
+fmi2Discard; the host keeps running. A refused input leaves the state as it was; after a failure inside the
+model the state is as the failed step left it (FMI 2.0 4.2.3: a host that retries restores a state it saved
+with fmi2GetFMUstate, bitwise here; the build setting ``rollback_on_discard`` makes the FMU roll itself
+back, docs/pythonfmu-quirks.md Q1). An invalid parameter fails ``exitInitializationMode`` (fmi2Fatal) with a
+message naming the parameter.
 """
 from __future__ import annotations
 
@@ -165,8 +168,13 @@ class ControllerSlave(FlexarmSlave):
 
     Subclasses implement ``declare_parameters`` (gains, payload assumption...), ``check_parameters`` (raise
     ParameterError naming a parameter when its value is invalid) and, optionally,
-    ``declare_diagnostics``/``set_diagnostics`` for extra outputs. The controller itself comes from the
-    parameter values through controllers.constructors (the constructor the monolithic reference uses).
+    ``declare_diagnostics``/``set_diagnostics`` for extra outputs (declared ``derived``: computed from the
+    controller's state when read, not at every step). The controller itself comes from the parameter values
+    through controllers.constructors (the constructor the monolithic reference uses).
+
+    The controller object holds its state between steps; the declared ``_c_*`` states are its copy for an FMU
+    state (taken when a state is saved or a rollback snapshot is taken, pushed back into the controller at
+    the next step or read after a restore), so a step copies nothing it does not need.
     """
 
     kind: ClassVar[str] = "controller"
@@ -217,7 +225,7 @@ class ControllerSlave(FlexarmSlave):
         self.add_constant("_ctrl", None)  # rebuilt from the parameters at initialization
         for key, value in controller_state_defaults().items():
             self.add_state(f"_c_{key}", value)
-        self.add_state("_c_dirty", False)  # the FMU state was restored: push it into the controller
+        self.add_state("_c_dirty", False)  # the _c_* states were restored: push them into the controller
         self.add_state("_samples", 0)  # samples taken since initialization
         self.add_state("_t0", 0.0)  # start time: samples fall on t0 + k sample_interval
         self.add_state("_cmd", np.zeros(2 * nt))  # [u; u'] held on the outputs
@@ -245,21 +253,28 @@ class ControllerSlave(FlexarmSlave):
         return controller_from_parameters(self.model_kind(), self._info.name, self.parameter_values())
 
     def declare_diagnostics(self) -> None:
-        """Declare extra outputs (guard counters, estimates...)."""
+        """Declare extra outputs (guard counters, estimates...), with ``derived=True``."""
 
-    def set_diagnostics(self, ctrl, out) -> None:
-        """Set the extra outputs after a sample."""
+    def set_diagnostics(self, ctrl) -> None:
+        """Set the extra outputs from the controller's state (when read after a step, and at initialization)."""
 
     # ------------------------------------------------------------------ helpers
     def measurement(self):
+        """The measurement and reference the inputs hold now: slices of one copy of the inputs (the
+        controller may keep them, e.g. in its parameter hold; the next setReal does not touch them)."""
         Measurement, Reference = _measurement_types()
-        d = self.__dict__
-        if self._info.n_beta:
-            beta, beta_dot = d["beta"].copy(), d["beta_dot"].copy()
+        nt, nb = self._info.n_theta, self._info.n_beta
+        hot = self.__dict__.get("_hot")  # (built at the first step; not yet in initialization mode)
+        # theta, theta_dot, [beta, beta_dot,] theta_ref, theta_ref_dot, theta_ref_ddot: the inputs in order
+        x = hot.inputs.copy() if hot is not None else np.concatenate([getattr(self, n) for n in self._names("input")])
+        a = 2 * nt
+        if nb:
+            beta, beta_dot = x[a:a + nb], x[a + nb:a + 2 * nb]
+            a += 2 * nb
         else:
-            beta, beta_dot = np.zeros(0), np.zeros(0)
-        m = Measurement(d["theta"].copy(), d["theta_dot"].copy(), beta, beta_dot)
-        r = Reference(d["theta_ref"].copy(), d["theta_ref_dot"].copy(), d["theta_ref_ddot"].copy())
+            beta = beta_dot = x[a:a]
+        m = Measurement(x[:nt], x[nt:2 * nt], beta, beta_dot)
+        r = Reference(x[a:a + nt], x[a + nt:a + 2 * nt], x[a + 2 * nt:a + 3 * nt])
         return m, r
 
     # ------------------------------------------------------------------ hooks
@@ -284,7 +299,7 @@ class ControllerSlave(FlexarmSlave):
             xc = ctrl.on_sample(t0, ctrl.xc, m, r)
             out = ctrl.output(t0, xc, m, r)
             self._set_command(out)
-            self.set_diagnostics(ctrl, out)
+            self.set_diagnostics(ctrl)
         finally:
             restore_controller(ctrl, saved)
         self._pending[:] = self._cmd
@@ -293,10 +308,34 @@ class ControllerSlave(FlexarmSlave):
         super()._restore(state)
         self._c_dirty = True
 
+    def _capture(self):
+        self._pull_if_current()
+        return super()._capture()
+
+    def _snapshot(self, hot):
+        self._pull_if_current()
+        return super()._snapshot(hot)
+
+    def _pull_if_current(self) -> None:
+        """Copy the controller's state into the _c_* states unless those hold a restored state that is
+        still to be pushed into the controller."""
+        if self._ctrl is not None and not self._c_dirty:
+            self._pull(self._ctrl)
+
+    def _push_if_restored(self, ctrl) -> None:
+        if self._c_dirty:
+            restore_controller(ctrl, {k: getattr(self, f"_c_{k}") for k in _CTRL_STATE})
+            self._c_dirty = False
+
+    def update_derived_outputs(self):
+        ctrl = self._ctrl
+        self._push_if_restored(ctrl)
+        self.set_diagnostics(ctrl)
+
     def _checked_after_step(self):
         # The controller's own state may hold NaN markers (the adaptive controller's "not yet" times);
-        # what must be finite is what leaves the FMU.
-        return self._names("output", "local")
+        # what must be finite is what leaves the FMU (derived outputs: when they are computed).
+        return [n for n in self._names("output", "local") if not self._groups[n].derived]
 
     def _set_command(self, out) -> None:
         nt = self._info.n_theta
@@ -318,8 +357,7 @@ class ControllerSlave(FlexarmSlave):
     def step(self, t, h):
         ctrl = self._ctrl
         if self._c_dirty:
-            restore_controller(ctrl, {k: getattr(self, f"_c_{k}") for k in _CTRL_STATE})
-            self._c_dirty = False
+            self._push_if_restored(ctrl)
         T = float(self.sample_interval)
         if T > 0.0:
             t_sample = self._t0 + self._samples * T
@@ -331,16 +369,20 @@ class ControllerSlave(FlexarmSlave):
         m, r = self.measurement()
         out = ctrl.step(t, span, m, r)
         self._samples += 1
-        self._pull(ctrl)
         nt = self._info.n_theta
-        new = np.concatenate([out.u, out.voltage if out.voltage is not None else np.zeros(nt)])
+        cmd = self._cmd
         if int(self.output_delay) == 1:
-            self._cmd[:] = self._pending if self._samples > 1 else new  # nothing older at the first sample
-            self._pending[:] = new
+            # the command of the last sample goes out now (at the first sample there is nothing older)
+            new = self._pending
+            if self._samples > 1:
+                cmd[:] = new
         else:
-            self._cmd[:] = new
+            new = cmd
+        new[:nt] = out.u
+        new[nt:] = 0.0 if out.voltage is None else out.voltage
+        if new is not cmd and self._samples == 1:
+            cmd[:] = new
         self._publish()
-        self.set_diagnostics(ctrl, out)
         return True
 
 

@@ -52,7 +52,8 @@ RUNTIME_ATTRS = frozenset({"_hot", "_trial_stale"})
 
 _ndarray = np.ndarray
 _isfinite = math.isfinite
-_sum = np.add.reduce
+_dot = np.dot
+_INF = math.inf
 
 
 class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metaclass=SlaveMeta):
@@ -64,7 +65,15 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
     can_save_state: ClassVar[bool] = True
     """Declare canGetAndSetFMUstate/canSerializeFMUstate (the state is complete by construction)."""
     step_failure_status: ClassVar[Fmi2Status] = Fmi2Status.discard
-    """What a failed do_step reports: discard (state rolled back, recoverable) or fatal."""
+    """What a failed do_step reports: discard (recoverable) or fatal."""
+    rollback_on_discard: ClassVar[bool] = False
+    """Whether a step that fails inside the model (``step`` returns False or raises, or a result is not finite)
+    leaves the instance as it was at the step start (one copy of the buffer per step, taken for a host that
+    retries a discarded step without restoring a state of its own). Off by default: FMI 2.0 (4.2.3) has the
+    host restore an FMU state it saved (fmi2GetFMUstate/fmi2SetFMUstate, bitwise here) to retry, and neither
+    this package's master nor libcosim goes on after a discard. A build setting ``rollback_on_discard``
+    overrides it per FMU. A step refused before it starts (a non-finite input, an invalid tunable parameter,
+    a bad step size) never changes the state."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -85,6 +94,11 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         self._initialized = False
         self._params_dirty = False
         self._outputs_stale = False
+        self._derived_stale = False  # outputs computed when read (add_output(derived=True)) are out of date
+        self._inputs_checked = False  # every input was found finite since it was last set
+        self._fixed_states: dict[str, tuple] = {}  # states kept in the hot path's buffer -> their shape
+        if "rollback_on_discard" in self.settings:
+            self.rollback_on_discard = bool(self.settings["rollback_on_discard"])
         self._current_time = 0.0
         self._name_cache: dict[tuple, list[str]] = {}
         if self._in_fmu:
@@ -109,6 +123,11 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         """Recompute the direct-feedthrough outputs (those declared with depends_on) from the
         current state and inputs. Called after initialize, after each step, and when such an
         output is read after an input changed."""
+
+    def update_derived_outputs(self) -> None:
+        """Compute the outputs declared ``derived`` (functions of the state that the model itself does not
+        need: a tool point, an estimator's diagnostics) from the current state. Called when one of them is
+        read after a step, and before a state is saved; ``initialize`` sets them like any output."""
 
     def parameters_changed(self) -> None:
         """Tunable parameters changed between steps and passed validation."""
@@ -135,10 +154,12 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
             compensate_wrapper_release(self)
         raise FmuFatalError(message)
 
-    def _step_failed(self, t: float, h: float, reason: str, snapshot: dict | None) -> bool:
-        """Roll back, log 'do_step(t=..., h=...): reason', report Discard (or Fatal, by policy)."""
+    def _step_failed(self, t: float, h: float, reason: str, snapshot: tuple | None) -> bool:
+        """Roll back (with a snapshot), log 'do_step(t=..., h=...): reason', report Discard (or Fatal, by
+        policy)."""
         if snapshot is not None:
-            self._restore(self._expand(snapshot) if isinstance(snapshot, tuple) else snapshot)
+            self._restore(self._expand(snapshot))
+            self._derived_stale = snapshot[4]
         message = f"do_step(t={t:.9g}, h={h:.9g}): {reason}"
         if self.step_failure_status >= Fmi2Status.fatal:
             self._fatal(message)
@@ -171,7 +192,9 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         return names
 
     def _checked_after_step(self) -> list[str]:
-        return self._names("output", "local", states=True)
+        """What do_step checks to be finite after the step (derived outputs are checked when computed)."""
+        return [n for n in self._names("output", "local", states=True)
+                if n not in self._groups or not self._groups[n].derived]
 
     def _parameter_problem(self) -> str | None:
         bad = self._first_nonfinite(self._names("parameter", "input"))
@@ -206,9 +229,11 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
             plan = hot.get_plans[key] = hot.get_plan(key)
         if plan is False:
             return Fmi2Slave.get_real(self, vrs)
-        idx, scalars, ft = plan
+        idx, scalars, ft, derived = plan
         if ft and self._outputs_stale:
             self._refresh_feedthrough()
+        if derived and self._derived_stale:
+            self._refresh_derived()
         out = hot.buf[idx].tolist()
         if scalars:
             d = self.__dict__
@@ -232,6 +257,8 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
             plan = hot.set_plans[key] = hot.set_plan(key)
         if plan is False or len(values) != len(key):
             return Fmi2Slave.set_real(self, vrs, values)
+        if not _isfinite(sum(values)):  # NaN or inf (or a finite sum that overflows): checked at the next step
+            self._inputs_checked = False
         idx, ks, scalars = plan
         if ks is None:
             hot.buf[idx] = values
@@ -296,6 +323,7 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
             self._params_dirty = False
             self.update_outputs()
             self._outputs_stale = False
+            self._derived_stale = False  # initialize sets every output
         except Exception as exc:
             self._fatal(f"exit_initialization_mode: initialize failed: {describe(exc)}")
         bad = self._first_nonfinite(self._checked_after_step())
@@ -303,57 +331,126 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
             self._fatal(f"exit_initialization_mode: '{bad[0]}' is {bad[1]} after initialization")
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        """Advance over [t, t + h]. What it checks costs what is needed: inputs only after a setReal that
+        could have brought a non-finite value (see set_real), tunable parameters only after they changed,
+        the results in one sum or dot product over the buffer (see HotPath), the rollback snapshot only where
+        asked for (``rollback_on_discard``)."""
         snapshot = None
         try:
-            if not (math.isfinite(step_size) and step_size > 0.0):
-                return self._step_failed(current_time, step_size,
-                                         "communication step size must be finite and > 0", None)
-            hot = self.__dict__.get("_hot") or self._build_hot()
             d = self.__dict__
-            # one reduction over every vector input (NaN or inf make the sum non-finite; an overflowing
-            # sum of finite values only costs the per-variable pass, which then finds nothing)
-            inputs = hot.inputs
-            if ((inputs is not None and not _isfinite(_sum(inputs)))
-                    or (hot.scalar_inputs and not all(_isfinite(d[n]) for n in hot.scalar_inputs))):
-                bad = self._first_nonfinite(self._names("input"))
-                if bad:
-                    return self._step_failed(current_time, step_size, f"input '{bad[0]}' is {bad[1]} (not "
-                                             "finite); step rejected, state unchanged", None)
-            if self._params_dirty:
-                problem = self._parameter_problem()
+            hot = d.get("_hot") or self._build_hot()
+            if not (0.0 < step_size < _INF and d["_inputs_checked"]) or d["_params_dirty"]:
+                problem = self._refused_step(step_size)
                 if problem:
-                    return self._step_failed(current_time, step_size,
-                                             f"{problem}; step rejected, state unchanged", None)
-                self.parameters_changed()
-                self._params_dirty = False
-            snapshot = self._snapshot(hot)
-            with np.errstate(all="ignore"):  # overflow shows up as non-finite results, reported below
+                    return self._step_failed(current_time, step_size, problem, None)
+            if hot.rollback:
+                snapshot = self._snapshot(hot)
+            token = hot.enter_errstate()  # overflow shows up as non-finite results, reported below
+            try:
                 accepted = self.step(current_time, step_size)
                 if accepted is not False:
-                    self.update_outputs()
-            hot.sync(d, hot.out_views)
+                    if hot.update_outputs:  # (a slave without feedthrough outputs never reads the flag)
+                        self.update_outputs()
+                        d["_outputs_stale"] = False
+                    for name, view in hot.out_views:
+                        if d[name] is not view:  # a hook rebound a vector variable: put it back in the buffer
+                            hot.sync(d, hot.out_views)
+                            break
+                    finite = hot.check_list is None or _isfinite(sum(hot.check_list()))
+                    if finite and hot.check_more:
+                        finite = self._results_finite(hot)
+            finally:
+                hot.leave_errstate(token)
             if accepted is False:
+                hot.sync(d, hot.out_views)
                 return self._step_failed(current_time, step_size,
-                                         "step rejected by the model; state rolled back", snapshot)
-            self._outputs_stale = False
-            idx = hot.after_idx
-            if ((idx is not None and not _isfinite(_sum(idx if hot.after_contiguous else hot.buf[idx])))
-                    or (hot.after_others and self._first_nonfinite(hot.after_others))):
-                bad = self._first_nonfinite(hot.after_names)
+                                         f"step rejected by the model; {self._after_failure}", snapshot)
+            if hot.derived:
+                d["_derived_stale"] = True
+            if not finite:
+                bad = self._first_nonfinite(hot.after_names)  # (a sum or dot product of finite values may overflow)
                 if bad:
-                    return self._step_failed(current_time, step_size, f"'{bad[0]}' became {bad[1]} (not "
-                                             "finite); step rejected, state rolled back", snapshot)
-            self._current_time = current_time + step_size
+                    return self._step_failed(current_time, step_size, f"'{bad[0]}' became {bad[1]} (not finite); "
+                                             f"step rejected, {self._after_failure}", snapshot)
+            d["_current_time"] = current_time + step_size
             return True
         except FmuFatalError:
             raise
         except Exception as exc:
             return self._step_failed(current_time, step_size,
-                                     f"{describe(exc)}; step rejected, state rolled back", snapshot)
+                                     f"{describe(exc)}; step rejected, {self._after_failure}", snapshot)
+
+    def _results_finite(self, hot: HotPath) -> bool:
+        """The after-step check beyond a short contiguous run of the buffer (see HotPath._after_step_check)."""
+        d = self.__dict__
+        if hot.check_sum is not None and not _isfinite(hot.check_sum()):
+            return False
+        if hot.check_index is not None:
+            part = hot.buf[hot.check_index]
+            if not _isfinite(_dot(part, part)):
+                return False
+        if hot.check_scalars and not _isfinite(sum(map(d.__getitem__, hot.check_scalars))):
+            return False
+        return not (hot.check_others and self._first_nonfinite(hot.check_others))
+
+    @property
+    def _after_failure(self) -> str:
+        return "state rolled back" if self.rollback_on_discard else "state left as the failed step made it"
+
+    def _refused_step(self, step_size: float) -> str | None:
+        """Why a step must be refused before it starts (a bad step size, a non-finite input, an invalid tunable
+        parameter), or None; runs only after a setReal that could have brought a non-finite input, or a
+        parameter change."""
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            return "communication step size must be finite and > 0"
+        if not self._inputs_checked:
+            bad = self._first_nonfinite(self._names("input"))
+            if bad:
+                return f"input '{bad[0]}' is {bad[1]} (not finite); step rejected, state unchanged"
+            self._inputs_checked = True
+        if self._params_dirty:
+            problem = self._parameter_problem()
+            if problem:
+                return f"{problem}; step rejected, state unchanged"
+            self.parameters_changed()
+            self._params_dirty = False
+        return None
 
     def _build_hot(self) -> HotPath:
         hot = self.__dict__["_hot"] = HotPath(self)
+        hot.update_outputs = type(self).update_outputs is not FlexarmSlave.update_outputs
+        hot.rollback = bool(self.rollback_on_discard)
         return hot
+
+    def _refresh_derived(self) -> None:
+        """Compute the derived outputs after a step (NaN if that fails)."""
+        self._derived_stale = False
+        derived = [g.name for g in self._groups.values() if g.derived]
+        try:
+            self.update_derived_outputs()
+        except Exception as exc:
+            self.log(f"update_derived_outputs failed: {describe(exc)}; outputs set to NaN", Fmi2Status.error)
+            self._set_nan(derived)
+        else:
+            bad = self._first_nonfinite(derived)
+            if bad:
+                self.log(f"t={self._current_time:.9g}: derived output '{bad[0]}' is {bad[1]} (not finite)",
+                         Fmi2Status.warning)
+        hot = self.__dict__.get("_hot")
+        if hot is not None:
+            hot.sync(self.__dict__, hot.out_views)
+
+    def _complete_outputs(self) -> None:
+        if self._derived_stale:
+            self._refresh_derived()
+
+    def _set_nan(self, names) -> None:
+        for out in names:
+            value = getattr(self, out)
+            if isinstance(value, np.ndarray):
+                value[...] = np.nan
+            else:
+                setattr(self, out, math.nan)
 
     def _refresh_feedthrough(self) -> None:
         """Recompute the direct-feedthrough outputs after an input changed (NaN if that fails)."""
@@ -362,12 +459,7 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
             self.update_outputs()
         except Exception as exc:
             self.log(f"update_outputs failed: {describe(exc)}; outputs set to NaN", Fmi2Status.error)
-            for out in self._feedthrough:
-                value = getattr(self, out)
-                if isinstance(value, np.ndarray):
-                    value[...] = np.nan
-                else:
-                    setattr(self, out, math.nan)
+            self._set_nan(self._feedthrough)
         hot = self.__dict__.get("_hot")
         if hot is not None:
             hot.sync(self.__dict__, hot.out_views)
@@ -375,5 +467,11 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
     def _read_feedthrough(self, name: str, i: int | None):
         if self._outputs_stale and self._initialized:
             self._refresh_feedthrough()
+        value = getattr(self, name)
+        return value if i is None else value[i]
+
+    def _read_derived(self, name: str, i: int | None):
+        if self._derived_stale:
+            self._refresh_derived()
         value = getattr(self, name)
         return value if i is None else value[i]

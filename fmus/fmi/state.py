@@ -100,6 +100,7 @@ class SavedState:
     _FLAGS = ("_initialized", "_params_dirty", "_outputs_stale", "_current_time")
 
     def _capture(self) -> dict[str, Any]:
+        self._complete_outputs()  # outputs computed when read are part of the state: computed now
         names = self._names("input", "parameter", "output", "local", states=True)
         state = {n: copy_value(getattr(self, n)) for n in names}
         for flag in self._FLAGS:
@@ -117,22 +118,29 @@ class SavedState:
         hot = self.__dict__.get("_hot")
         if hot is not None:
             hot.sync(self.__dict__, hot.views)
+        self._inputs_checked = False  # a state may come from anywhere: its inputs are checked at the next step
+        self._derived_stale = False  # a captured state holds its derived outputs (see _capture)
+
+    def _complete_outputs(self) -> None:
+        """Bring the outputs computed when read up to date (see FlexarmSlave)."""
 
     def _snapshot(self, hot: HotPath) -> tuple:
-        """What _capture holds, taken cheaply for the rollback of one step (see _expand)."""
+        """What _capture holds, taken cheaply for the rollback of one step (see _expand): the buffer into
+        the hot path's spare one, the other states as references (arrays copied)."""
         d = self.__dict__
-        states = [d[n] for n in hot.state_names]
-        return (hot.buf.copy(), [d[n] for n in hot.scalar_names],
-                [v.copy() if isinstance(v, _ndarray) else v for v in states],
-                (self._initialized, self._params_dirty, self._outputs_stale, self._current_time))
+        hot.saved[:] = hot.buf
+        return (hot.saved, [d[n] for n in hot.scalar_names],
+                [v.copy() if isinstance(v, _ndarray) else v for v in map(d.__getitem__, hot.state_names)],
+                (self._initialized, self._params_dirty, self._outputs_stale, self._current_time),
+                d["_derived_stale"])
 
     def _expand(self, snapshot: tuple) -> dict[str, Any]:
         """A rollback snapshot as the dict _capture returns (same keys, same order)."""
-        buf, scalars, states, flags = snapshot
+        buf, scalars, states, flags, _ = snapshot
         out: dict[str, Any] = {}
         for name, kind, where in self.__dict__["_hot"].capture_plan:
             if kind == "v":
-                out[name] = buf[where[0]:where[1]]
+                out[name] = buf[where[0]:where[1]].reshape(where[2])
             elif kind == "s":
                 out[name] = scalars[where]
             else:

@@ -85,6 +85,7 @@ class Group:
     maximum: float | None = None
     depends_on: dict[str, str] | None = None  # output: input (group or element) name -> kind
     elementwise: bool = False  # output element i depends on element i of each vector input
+    derived: bool = False  # output computed when read (update_derived_outputs), not at every step
 
     def element_names(self) -> list[str]:
         if self.size is None:
@@ -119,22 +120,26 @@ class Declarations:
     def add_output(self, name: str, *, unit: str | Sequence[str], description: str | Sequence[str], start: Any = 0.0,
                    size: int | None = None, initial: str = "exact",
                    depends_on: Iterable[str] | Mapping[str, str] = (), elementwise: bool = False,
-                   variability: str = "continuous"):
+                   variability: str = "continuous", derived: bool = False):
         """Declare an output. ``depends_on`` names the inputs (whole or ``name[i]``) it depends on
         directly at the same communication point (default none: a state-like output); a mapping
         gives the dependenciesKind per input (default "dependent"; "fixed" for a linear dependence
         through fixed parameters...). ``elementwise``: element i depends only on element i of each
         named vector input. Outputs with dependencies are recomputed by ``update_outputs`` when read
-        after an input changed."""
+        after an input changed. ``derived``: a function of the state only that the model does not need
+        itself, computed by ``update_derived_outputs`` when read after a step (a host that reads it at
+        recording steps only pays for it there); ``initialize`` sets it like any output."""
         if initial not in ("exact", "calculated", "approx"):
             raise ValueError(f"output '{name}': initial must be exact, calculated or approx")
+        if derived and depends_on:
+            raise ValueError(f"output '{name}': a derived output depends on the state only (no depends_on)")
         deps = dict(depends_on) if isinstance(depends_on, Mapping) else {d: "dependent" for d in depends_on}
         for dep, kind in deps.items():
             if kind not in DEPENDENCY_KINDS:
                 raise ValueError(f"output '{name}': dependenciesKind {kind!r} for '{dep}' is not one of "
                                  f"{sorted(DEPENDENCY_KINDS)}")
         value = self._declare(name, "output", variability, initial, size, unit, description,
-                              0.0 if start is None else start, None, None, deps)
+                              0.0 if start is None else start, None, None, deps, derived=bool(derived))
         self._groups[name].elementwise = bool(elementwise)
         if deps:
             self._feedthrough.append(name)
@@ -148,12 +153,16 @@ class Declarations:
 
     def add_state(self, name: str, value: Any):
         """Declare an internal attribute (integrator state, estimator, hold buffer...) that is part of
-        the FMU state: saved, restored and rolled back. Numeric arrays or scalars only."""
+        the FMU state: saved, restored and rolled back. Numeric arrays or scalars only. A non-empty float
+        array keeps its shape: it lives in the hot path's buffer (write into it, ``self._x[:] = ...``; a
+        rebinding of the same shape is copied in after the hook)."""
         self._check_new_name(name)
         value = np.array(value) if isinstance(value, (list, tuple)) else value
         check_state_value(name, value)
         setattr(self, name, value)
         self._state_names.append(name)
+        if isinstance(value, np.ndarray) and value.dtype == np.float64 and value.size:
+            self._fixed_states[name] = value.shape
         self.__dict__.pop("_hot", None)  # the hot path is rebuilt from the new declarations
         return value
 
@@ -174,7 +183,7 @@ class Declarations:
             raise ValueError(f"'{name}' clashes with an attribute of the slave class")
 
     def _declare(self, name, causality, variability, initial, size, unit, description, start,
-                 minimum, maximum, depends_on=None):
+                 minimum, maximum, depends_on=None, derived=False):
         self._check_new_name(name)
         if name.startswith("_"):
             raise ValueError(f"FMU variable '{name}' must not start with '_'")
@@ -201,7 +210,7 @@ class Declarations:
         if not all(isinstance(d, str) and d.strip() for d in descriptions):
             raise ValueError(f"'{name}': every variable needs a description")
         group = Group(name, None if size is None else n, causality, variability, initial, unit,
-                       descriptions, minimum, maximum, depends_on)
+                       descriptions, minimum, maximum, depends_on, derived=derived)
         value = self._start_value(group, start)
         setattr(self, name, value)
         self._groups[name] = group
@@ -238,6 +247,7 @@ class Declarations:
 
     def _make_getter(self, name: str, i: int | None, feedthrough: bool):
         g = self._groups[name]
+        derived = g.derived
         if g.causality in ("output", "local") and g.initial in ("calculated", "approx"):
             def initial_unknown():  # FMI 2.0: InitialUnknowns are computable in Initialization Mode
                 if not self._initialized:
@@ -246,11 +256,15 @@ class Declarations:
                     return value if i is None else value[i]
                 if feedthrough:
                     return self._read_feedthrough(name, i)
+                if derived:
+                    return self._read_derived(name, i)
                 value = getattr(self, name)
                 return value if i is None else value[i]
             return initial_unknown
         if feedthrough:
             return lambda: self._read_feedthrough(name, i)
+        if derived:
+            return lambda: self._read_derived(name, i)
         if i is None:
             return lambda: getattr(self, name)
         return lambda: getattr(self, name)[i]
@@ -274,6 +288,7 @@ class Declarations:
                 store(value)
                 self._outputs_stale = True
                 self._trial_stale = True
+                self._inputs_checked = False
             return set_input
 
         fixed = g.variability == "fixed"

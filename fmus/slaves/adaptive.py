@@ -55,13 +55,15 @@ class AdaptiveSlave(ControllerSlave):
                            description="e_theta' e_theta at or below which u3 = 0 ((rad/s)^2)")
 
     def declare_diagnostics(self):
-        self.add_output("payload_estimate", size=10, unit=A_UNITS, initial="calculated",
+        self.add_output("payload_estimate", size=10, unit=A_UNITS, initial="calculated", derived=True,
                         description=[f"payload estimate {n}" for n in A_NAMES])
-        self.add_output("trace_R", unit="1", initial="calculated", description="trace of the covariance R")
-        self.add_output("estimating", unit="1", initial="calculated", description="1 while the payload is estimated")
-        self.add_output("estimation_stop_time", unit="s", initial="calculated",
+        self.add_output("trace_R", unit="1", initial="calculated", derived=True,
+                        description="trace of the covariance R")
+        self.add_output("estimating", unit="1", initial="calculated", derived=True,
+                        description="1 while the payload is estimated")
+        self.add_output("estimation_stop_time", unit="s", initial="calculated", derived=True,
                         description="time estimation stopped (-1: not stopped)")
-        self.add_output("trace_R_at_stop", unit="1", initial="calculated",
+        self.add_output("trace_R_at_stop", unit="1", initial="calculated", derived=True,
                         description="trace(R) when estimation stopped (-1: not stopped)")
         self.add_constant("_diagnostics", [])  # [estimator state, estimate, trace R] of the last sample
 
@@ -69,7 +71,7 @@ class AdaptiveSlave(ControllerSlave):
         self.require_positive("rho", "alpha1", "R0")
         self._diagnostics = []
 
-    def set_diagnostics(self, ctrl, out):
+    def set_diagnostics(self, ctrl):
         # What ctrl.estimation_summary(xc) reports, from one unpacking of the estimator state (the same
         # functions on the same numbers), and only when that state changed since the last sample: it is
         # frozen once estimation stops, and between model updates of the parameter hold.

@@ -46,7 +46,7 @@ class CEDSlave(ControllerSlave):
     def declare_diagnostics(self):
         for name, unit, what in (("gain_Kp", "N.m/rad", "Kp"), ("gain_Kv", "N.m.s/rad", "Kv"),
                                  ("gain_KI", "N.m/(rad.s)", "KI (0 for PD)")):
-            self.add_output(name, size=4, unit=unit, initial="calculated",
+            self.add_output(name, size=4, unit=unit, initial="calculated", derived=True,
                             description=[f"designed {what} entry ({r}, {c})" for r in (1, 2) for c in (1, 2)])
 
     def check_parameters(self):
@@ -54,7 +54,7 @@ class CEDSlave(ControllerSlave):
         self.require_nonnegative("theta_2e", "assumed_payload_mass")
         rt.require_psd(self, "assumed_payload_inertia")
 
-    def set_diagnostics(self, ctrl, out):
+    def set_diagnostics(self, ctrl):
         self.gain_Kp[:] = np.ravel(ctrl.Kp)
         self.gain_Kv[:] = np.ravel(ctrl.Kv)
         self.gain_KI[:] = 0.0 if ctrl.KI is None else np.ravel(ctrl.KI)

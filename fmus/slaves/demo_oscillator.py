@@ -3,7 +3,8 @@
 m x'' + c x' + k x = f per oscillator, fixed-step RK4 inside each communication step
 (``_demo_pkg.rk4_oscillator``, shipped in the FMU's resources/). Exercises vector variables, units,
 an initial="calculated" direct-feedthrough output (acceleration depends on force), parameter checks,
-internal state that is not a variable (the integrator state ``_x``) and state save/restore.
+internal state that is not a variable (the integrator state ``_x``), state save/restore and the
+rollback of a failed step (``rollback_on_discard``).
 """
 import numpy as np
 from pythonfmu import DefaultExperiment
@@ -17,6 +18,7 @@ N = 2
 class DemoOscillator(FlexarmSlave):
     description = "Two independent damped mass-spring oscillators (flexarm FMI proof FMU)"
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=2.0, step_size=0.01)
+    rollback_on_discard = True  # the proof FMU shows the rollback of a failed step too (off by default)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

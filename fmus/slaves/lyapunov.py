@@ -44,12 +44,12 @@ class LyapunovSlave(ControllerSlave):
         rt.declare_payload(self, info, "assumed_payload", "payload the controller's model assumes", mass=68.0)
 
     def declare_diagnostics(self):
-        self.add_output("guard_count", unit="1", initial="calculated",
+        self.add_output("guard_count", unit="1", initial="calculated", derived=True,
                         description="evaluations with eta' eta at or below eta_threshold (u3 = 0)")
 
     def check_parameters(self):
         self.require_nonnegative("assumed_payload_mass", "eta_threshold", "eta_damping")
         rt.require_psd(self, "assumed_payload_inertia")
 
-    def set_diagnostics(self, ctrl, out):
+    def set_diagnostics(self, ctrl):
         self.guard_count = float(ctrl.guard_count)

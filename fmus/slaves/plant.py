@@ -124,9 +124,10 @@ class ArmPlant(FlexarmSlave):
                             description=[f"deflection: {lab}" for lab in info.beta_labels])
             self.add_output("beta_dot", size=nb, unit=info.rate_units(bu), initial="calculated",
                             description=[f"deflection rate: {lab}" for lab in info.beta_labels])
-        self.add_output("tip_position", size=3, unit="m", initial="calculated",
+        # the tool point is computed when read (a master reading it at its recording steps pays for it there)
+        self.add_output("tip_position", size=3, unit="m", initial="calculated", derived=True,
                         description=[f"tool point {ax} in the base frame" for ax in "xyz"])
-        self.add_output("tip_velocity", size=3, unit="m/s", initial="calculated",
+        self.add_output("tip_velocity", size=3, unit="m/s", initial="calculated", derived=True,
                         description=[f"tool point velocity {ax} in the base frame" for ax in "xyz"])
 
         self.add_state("_x", np.zeros(2 * info.nq))  # [theta; beta; theta_dot; beta_dot]
@@ -169,6 +170,7 @@ class ArmPlant(FlexarmSlave):
     def initialize(self):
         self._x[:] = self._initial_state()
         self._publish()
+        self.update_derived_outputs()
 
     def step(self, t, h):
         self._x[:] = self._arm.advance(t, self._x, h, self.torque, self.torque_speed_derivative,
@@ -181,6 +183,9 @@ class ArmPlant(FlexarmSlave):
         self.theta[:], self.theta_dot[:] = x[:nt], x[nq:nq + nt]
         if nq > nt:
             self.beta[:], self.beta_dot[:] = x[nt:nq], x[nq + nt:]
-        p, v = self._arm.tip(x[:nq], x[nq:])
-        self.tip_position[:], self.tip_velocity[:] = p, v
+
+    def update_derived_outputs(self):
+        nq = self._info.nq
+        x = self._x
+        self.tip_position[:], self.tip_velocity[:] = self._arm.tip(x[:nq], x[nq:])
 

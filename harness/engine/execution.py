@@ -407,6 +407,7 @@ class Execution:
         inst, var = split_name(qualified)
         sim = self.simulators[inst]
         if var in sim.index_of:
+            sim.refresh(self.time, self.step_count)
             return sim.values[sim.index_of[var]]
         return sim.get_real([var])[0]
 

@@ -56,6 +56,7 @@ class Recorder(Observer):
         self.csv = None if csv is None else Path(csv)
         self.series: TimeSeries | None = None
         self._cols: list[tuple[Simulator, int]] = []
+        self._sims: list[Simulator] = []  # the simulators of the columns (their lazy values refreshed per row)
         self.names: list[str] = []
         self.units: list[str | None] = []
         self._data = np.empty((0, 0))
@@ -87,7 +88,7 @@ class Recorder(Observer):
             try:
                 inst, var = split_name(q)
                 sim = execution.simulators[inst]
-                cols.append((sim, sim.expose(var)))
+                cols.append((sim, sim.expose(var, lazy=True)))  # read on recording steps only
                 units.append(sim.info.variables[var].unit)
             except KeyError:
                 problems.append(f"recorded variable '{q}': no instance '{q.split('.', 1)[0]}'")
@@ -96,6 +97,7 @@ class Recorder(Observer):
         if problems:
             raise ConfigError(problems, title="invalid recording")
         self.names, self.units, self._cols = list(names), units, cols
+        self._sims = list({id(sim): sim for sim, _ in cols}.values())
         rows = 1024 if execution.n_steps is None else execution.n_steps // every + 1
         self._data = np.empty((rows, len(cols)))
         self._steps = np.empty(rows, dtype=np.int64)
@@ -107,6 +109,8 @@ class Recorder(Observer):
         if n == len(self._steps):  # open-ended stepping: grow
             self._data = np.concatenate([self._data, np.empty_like(self._data)])
             self._steps = np.concatenate([self._steps, np.empty_like(self._steps)])
+        for sim in self._sims:
+            sim.refresh(None, step)
         self._data[n] = [sim.values[i] for sim, i in self._cols]
         self._steps[n] = step
         self._n = n + 1

@@ -96,7 +96,10 @@ class Simulator:
 
     Values of *exposed* Real variables are read with one ``fmi2GetReal`` after initialization and after
     every step into ``values`` (a ctypes double array indexed by ``index_of``): that is what connections
-    and observers read, and what stays held while the FMU is not stepped.
+    and observers read, and what stays held while the FMU is not stepped. Variables exposed ``lazy`` (what
+    only observers read, e.g. recorded outputs) are read by :meth:`refresh`, which an observer calls on the
+    steps it reads them: one more ``fmi2GetReal`` then, none on the other steps (an FMU that computes such an
+    output when it is read, like a plant's tool point, then computes it on those steps only).
     """
 
     def __init__(self, name: str, info: FmuInfo, step_multiplier: int, log: FmuLog,
@@ -124,6 +127,10 @@ class Simulator:
         self.exposed: list[str] = []
         self.values = (ctypes.c_double * 0)()
         self._vrs = (ctypes.c_uint * 0)()
+        self._lazy: set[str] = set()  # exposed variables read by refresh() only
+        self._n_live = 0  # values[:n_live] are read after every step (finalize orders them first when it can)
+        self._lazy_read = None  # (vrs, count, destination) of refresh's fmi2GetReal, or None
+        self.lazy_stale = False  # the FMU stepped (or its inputs were set) since the lazy values were read
         self.inputs: list[str] = []  # connected inputs, in the order of ``input_values``
         self.input_values = (ctypes.c_double * 0)()
         self._in_vrs = (ctypes.c_uint * 0)()
@@ -142,9 +149,12 @@ class Simulator:
                               f"platform ({' '.join(str(exc).split())})") from None
 
     # ------------------------------------------------------------------ exposure
-    def expose(self, variable: str) -> int:
-        """Have ``variable`` (Real) read after every step; returns its index in ``values``."""
+    def expose(self, variable: str, lazy: bool = False) -> int:
+        """Have ``variable`` (Real) read after every step (``lazy``: by :meth:`refresh` only, unless it is also
+        exposed without); returns its index in ``values``."""
         if variable in self.index_of:
+            if not lazy:
+                self._lazy.discard(variable)
             return self.index_of[variable]
         v = self.info.variables.get(variable)
         if v is None:
@@ -154,6 +164,8 @@ class Simulator:
                               "recorded")
         self.index_of[variable] = len(self.exposed)
         self.exposed.append(variable)
+        if lazy:
+            self._lazy.add(variable)
         if v.causality == "output" and self.info.feedthrough.get(variable):
             self.has_feedthrough = True
         return self.index_of[variable]
@@ -164,8 +176,20 @@ class Simulator:
 
     def finalize(self) -> None:
         n = len(self.exposed)
-        self._vrs = (ctypes.c_uint * n)(*[self.info.variables[v].value_reference for v in self.exposed])
+        vr = [self.info.variables[v].value_reference for v in self.exposed]
         self.values = (ctypes.c_double * n)()
+        live = [i for i, v in enumerate(self.exposed) if v not in self._lazy]
+        lazy = [i for i, v in enumerate(self.exposed) if v in self._lazy]
+        n_live = len(live)
+        if live != list(range(n_live)):  # a lazy variable exposed before a live one: refresh reads them all
+            live, lazy, n_live = list(range(n)), [], n
+        self._n_live = n_live
+        self._vrs = (ctypes.c_uint * n)(*vr)  # read() asks for the first n_live
+        self._lazy_read = None
+        if lazy:
+            dest = (ctypes.c_double * len(lazy)).from_buffer(self.values, n_live * ctypes.sizeof(ctypes.c_double))
+            self._lazy_read = ((ctypes.c_uint * len(lazy))(*[vr[i] for i in lazy]), len(lazy), dest)
+        self.lazy_stale = bool(lazy)
         m = len(self.inputs)
         self._in_vrs = (ctypes.c_uint * m)(*[self.info.variables[v].value_reference for v in self.inputs])
         self.input_values = (ctypes.c_double * m)()
@@ -254,11 +278,23 @@ class Simulator:
 
     # ------------------------------------------------------------------ hot path (raw ctypes, own checks)
     def read(self, t: float | None = None, step: int | None = None) -> None:
-        n = len(self.exposed)
+        """Read the values needed at every step (and mark the lazy ones out of date)."""
+        n = self._n_live
         if n:
             res = self._getReal(self._c, self._vrs, n, self.values)
             if res > 1:
                 raise self._error("fmi2GetReal", res, t, step)
+        self.lazy_stale = self._lazy_read is not None
+
+    def refresh(self, t: float | None = None, step: int | None = None) -> None:
+        """Read the lazy values, if the FMU stepped since they were last read (observers call this on the
+        steps they read them)."""
+        if self.lazy_stale:
+            vrs, n, dest = self._lazy_read
+            res = self._getReal(self._c, vrs, n, dest)
+            if res > 1:
+                raise self._error("fmi2GetReal", res, t, step)
+            self.lazy_stale = False
 
     def apply_inputs(self, t: float | None = None, step: int | None = None) -> None:
         n = len(self.inputs)
@@ -266,6 +302,7 @@ class Simulator:
             res = self._setReal(self._c, self._in_vrs, n, self.input_values)
             if res > 1:
                 raise self._error("fmi2SetReal", res, t, step)
+            self.lazy_stale = self._lazy_read is not None  # feedthrough outputs follow the inputs
 
     def do_step(self, t: float, step: int) -> None:
         mark = self._log.marks[self.name]

@@ -41,7 +41,8 @@ class DivergenceMonitor(Observer):
                 sim = sims[role]
                 for n, v in sim.info.variables.items():
                     if v.causality == "output" and v.type == "Real":
-                        self._finite.append((f"{role}.{n}", sim, sim.expose(n)))
+                        self._finite.append((f"{role}.{n}", sim, sim.expose(n, lazy=True)))
+        self._finite_sims = list({id(sim): sim for _, sim, _ in self._finite}.values())
         p = self.p
         plant = sims["plant"]
         self._track = []
@@ -61,6 +62,8 @@ class DivergenceMonitor(Observer):
                           if f"voltage[{j + 1}]" in c.info.variables]
 
     def _check(self, t: float) -> None:
+        for sim in self._finite_sims:
+            sim.refresh(t)  # the outputs checked are read at the checks only
         for name, sim, i in self._finite:
             x = sim.values[i]
             if not math.isfinite(x):

@@ -67,7 +67,9 @@ def built(tmp_path_factory):
     build("pkgdiff", SLAVE, root / "pkgdiff", "demo_osc_pkgdiff", [pkg_copy], model_name="PkgDiff")
     raiser = root / "raiser.py"
     raiser.write_text(RAISER)
-    build("raiser", raiser, root / "raiser", "flexarm_test_raiser", [], model_name="Raiser")
+    build("raiser", raiser, root / "raiser", "flexarm_test_raiser", [], model_name="Raiser",
+          settings={"rollback_on_discard": True})
+    build("raiser_lean", raiser, root / "raiser_lean", "flexarm_test_raiser_lean", [], model_name="RaiserLean")
     out["_timings"] = timings
     return out
 
@@ -330,6 +332,29 @@ def test_exception_in_step_is_reported_with_its_text(built, unzipped, fatal):
         inst.set("u", 0.7)
         inst.step()
         assert inst.get(["y"])[0] == 0.7
+    inst.free()
+    gc.collect()
+
+
+def test_failed_step_without_rollback_says_so_and_a_saved_state_restores_it(built, unzipped):
+    """The default (no rollback snapshot): a step that fails inside the model leaves the state as it made it
+    and says so; the FMI 2.0 way to retry, restoring a state saved before the step, gives it back bitwise."""
+    inst = Instance(built["raiser_lean"], unzipped["raiser_lean"]).init()
+    inst.set("u", 0.5)
+    inst.step()
+    saved = inst.fmu.getFMUstate()
+    inst.set("u", 2.0)
+    with pytest.raises(FMICallException) as err:
+        inst.step()
+    assert err.value.status == FMI_DISCARD
+    assert "ZeroDivisionError" in inst.text() and "state left as the failed step made it" in inst.text()
+    assert inst.get(["y"])[0] == 2.0  # what the failed step wrote
+    inst.fmu.setFMUstate(saved)
+    assert inst.get(["y"])[0] == 0.5 and inst.get(["u"])[0] == 0.5
+    inst.set("u", 0.7)
+    inst.step()
+    assert inst.get(["y"])[0] == 0.7
+    inst.fmu.freeFMUstate(saved)
     inst.free()
     gc.collect()
 
