@@ -32,9 +32,12 @@ class CoupledArm:
     method in equal substeps of at most ``internal_step``.
 
     On the Pinocchio backend with RK4 the step runs the lean path: the torque law, springs and dissipation
-    folded into one affine map of the state per step (``Dynamics.torque_law_derivative``) and
-    ``plant.integrators.rk4_advance``; the tool point comes from Pinocchio's forward kinematics. Both agree
-    with the general path (``Stepper`` on ``Dynamics.forward_dynamics``, ``plant.kinematics``) to round-off.
+    folded into one affine map of the state (``Dynamics.torque_law_map``), built when the law's derivatives
+    change (for L = 0 motors at a constant step: once) with only its constant term set per step, and
+    ``plant.integrators.rk4_advance`` on the state kept in Pinocchio's coordinate order over the step (one
+    gather in, one out, none per stage: ``PinocchioKernel.pinocchio_order_state_derivative``); the tool point
+    comes from Pinocchio's forward kinematics. Both agree with the general path (``Stepper`` on
+    ``Dynamics.forward_dynamics``, ``plant.kinematics``) to round-off.
     """
 
     def __init__(self, dyn: Dynamics, method: str, internal_step: float):
@@ -47,9 +50,14 @@ class CoupledArm:
         self.data = dyn.model.create_data()
         self._lean = method == "rk4" and dyn.backend_name == "pinocchio"
         self._tool = None
+        self._law: tuple | None = None  # (gains as bytes, constant term, state derivative) of the lean path
         if dyn.backend_name == "pinocchio":
             model = dyn.model
-            self._tool = dyn.kernel.tool_kinematics(model.tool_segment, model.tool_point)
+            kern = dyn.kernel
+            self._tool = kern.tool_kinematics(model.tool_segment, model.tool_point)
+            # x = [q; qd] in Pinocchio's order is x[P]; back: xp[P_inv] (None: the orders agree)
+            self._P = None if kern.identity else np.concatenate([kern.perm, self.nq + kern.perm])
+            self._P_inv = None if kern.identity else np.argsort(self._P)
 
     def rhs(self, tau0: np.ndarray, dthd: np.ndarray, dth: np.ndarray):
         nt, nq, fd = self.nt, self.nq, self.dyn.forward_dynamics
@@ -68,9 +76,28 @@ class CoupledArm:
         tau0 = np.asarray(torque, dtype=float) + np.asarray(disturbance, dtype=float) \
             - dthd * x[nq:nq + nt] - dth * x[:nt]
         if self._lean:
-            return rk4_advance(self.dyn.torque_law_derivative(tau0, dthd, dth), t, x, h, self.internal_step)
+            bp, f = self._lean_law(dthd, dth)
+            bp[self._law_rows] = tau0
+            P = self._P
+            if P is None:
+                return rk4_advance(f, t, x, h, self.internal_step)
+            return rk4_advance(f, t, x[P], h, self.internal_step, components=P)[self._P_inv]
         stepper = Stepper(self.rhs(tau0, dthd, dth), self.method, self.internal_step)
         return stepper.advance(t, x, h)
+
+    def _lean_law(self, dthd: np.ndarray, dth: np.ndarray):
+        """(constant term, state derivative) of the lean path in Pinocchio's order for these gains of the torque
+        law, rebuilt only when they change (the term is written per step, in place)."""
+        key = dthd.tobytes() + dth.tobytes()
+        law = self._law
+        if law is None or law[0] != key:
+            A, self._law_rows = self.dyn.torque_law_map(dthd, dth)
+            if self._P is not None:
+                A = A[:, self._P]  # columns in Pinocchio's order too
+            bp = np.zeros(self.nq)
+            f = self.dyn.kernel.pinocchio_order_state_derivative(np.ascontiguousarray(A), bp)
+            law = self._law = (key, bp, f)
+        return law[1], law[2]
 
     def tip(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Tool-point position and velocity (plant.kinematics, or Pinocchio's on that backend)."""

@@ -304,6 +304,19 @@ class Dynamics:
         call is a gather, a small matmul and ABA (:meth:`plant.fast.PinocchioKernel.affine_state_derivative`);
         equal to ``state_derivative(x, tau=tau(x))`` up to round-off.
         """
+        law = self.torque_law_map(dtau_dtheta_dot, dtau_dtheta)
+        if law is None:
+            return None
+        A, rows = law
+        b = np.zeros(self.nq)
+        b[rows] = tau0
+        return self.kernel.pinocchio_rows_affine_state_derivative(A, b)
+
+    def torque_law_map(self, dtau_dtheta_dot, dtau_dtheta):
+        """``(A, rows)`` of :meth:`torque_law_derivative`'s affine map on the Pinocchio backend: the generalized
+        force is A @ x + b with A (nq x 2 nq) in Pinocchio's row order and our column order, and b zero but
+        for tau0 on ``rows``; None on the numpy backends. What depends on the law's gains alone, for a caller
+        that keeps it while they do not change."""
         if self._fd_torque is None:
             return None
         # the affine map with its rows in Pinocchio's order straight from a template: the same entries as
@@ -312,9 +325,7 @@ class Dynamics:
         rows = self._law_rows
         A[rows, self._law_theta] += np.asarray(dtau_dtheta, dtype=float)
         A[rows, self._law_theta_dot] += np.asarray(dtau_dtheta_dot, dtype=float)
-        b = np.zeros(self.nq)
-        b[rows] = tau0
-        return self.kernel.pinocchio_rows_affine_state_derivative(A, b)
+        return A, rows
 
     def inverse_dynamics(self, q, qd, qdd, motors: bool = False) -> np.ndarray:
         """Generalized force on every coordinate producing qdd (its beta part is 0 for feasible qdd)."""

@@ -341,6 +341,27 @@ class PinocchioKernel:
             return out
         return f
 
+    def pinocchio_order_state_derivative(self, App: np.ndarray, bp: np.ndarray):
+        """``f(xp) -> [qd; qdd]`` with x, the result, ``App`` (nq x 2 nq) and ``bp`` in Pinocchio's order (rows
+        and columns): the state derivative under the generalized force App @ xp + bp with no gather at all,
+        for an integrator that keeps its state in that order over a step (plant.coupling). ``bp`` is read at
+        every call (a caller may change it in place between steps); the numbers are those of
+        :meth:`pinocchio_rows_affine_state_derivative` on the state in our order, up to the order of the sum
+        in App @ xp."""
+        nq = self.nq
+        aba, dot, empty = self._aba, np.dot, np.empty
+        pm, pd = self.pin_model_armature, self.pin_data_armature
+        n2 = 2 * nq
+
+        def f(x):
+            tau = dot(App, x)
+            tau += bp
+            out = empty(n2)
+            out[:nq] = x[nq:]
+            out[nq:] = aba(pm, pd, x[:nq], x[nq:], tau)
+            return out
+        return f
+
     def tool_kinematics(self, segment: int, point) -> "callable":
         """A closure ``(q, qd) -> (p, v)``: world position and velocity of a point fixed in our frame of
         ``segment`` (the tool point), by Pinocchio's forward kinematics on a copy of the model with that

@@ -200,10 +200,11 @@ class Stepper:
 
 
 def rk4_advance(f: Callable[[np.ndarray], np.ndarray], t: float, x: np.ndarray, interval: float,
-                h: float) -> np.ndarray:
+                h: float, components: np.ndarray | None = None) -> np.ndarray:
     """``Stepper(lambda t, x: f(x), "rk4", h).advance(t, x, interval)`` for an autonomous ``f(x)``: the
     same substeps, the same arithmetic (rk4_step's) and the same errors, with less Python per substep
-    (what a plant FMU's doStep runs thousands of times a second)."""
+    (what a plant FMU's doStep runs thousands of times a second). ``components``: the number an error
+    message gives each entry of x (default its index; for a state kept in another coordinate order)."""
     if not (math.isfinite(h) and h > 0):
         raise ValueError(f"step h must be finite and > 0, got {h}")
     if not (math.isfinite(interval) and interval >= 0):
@@ -214,17 +215,18 @@ def rk4_advance(f: Callable[[np.ndarray], np.ndarray], t: float, x: np.ndarray, 
     n = max(1, math.ceil(interval / h * (1.0 - 1e-12)))
     hs = interval / n
     half, sixth = 0.5 * hs, hs / 6.0
-    isfinite, total = math.isfinite, np.add.reduce
+    isfinite = math.isfinite
     for k in range(n):
         k1 = f(x)
         k2 = f(x + half * k1)
         k3 = f(x + half * k2)
         k4 = f(x + hs * k3)
         x_next = x + sixth * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        # one reduction: NaN or inf make the sum non-finite (an overflowing finite sum is checked in full)
-        if not isfinite(total(x_next)) and not np.all(np.isfinite(x_next)):
+        # one dot product: NaN or inf make it non-finite (an overflowing finite one is checked in full)
+        if not isfinite(x_next.dot(x_next)) and not np.all(np.isfinite(x_next)):
             tk = t + k * hs
-            bad = np.flatnonzero(~np.isfinite(x_next)).tolist()
+            bad = np.flatnonzero(~np.isfinite(x_next))
+            bad = sorted((bad if components is None else np.asarray(components)[bad]).tolist())
             raise IntegrationError(f"rk4 step from t={tk:.12g} to t={tk + hs:.12g}: non-finite state "
                                    f"(components {bad})")
         x = x_next

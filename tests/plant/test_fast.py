@@ -363,3 +363,34 @@ def test_facade_lean_paths_equal_its_assemble_and_solve_path(name):
         assert rel(law(x), dyn.state_derivative(x, tau=tau, tau_ext=zero)) < 1e-12
     with pytest.raises(ValueError, match="shape"):
         dyn.forward_dynamics(q[:1], qd[:1], tau=u)
+
+
+@pytest.mark.parametrize("name", LUMPED_PRESETS)
+def test_coupled_arm_lean_step_in_pinocchio_order_equals_the_per_step_law(name):
+    # plant.coupling's lean step (the torque law's map kept while its gains do not change, RK4 on the state in
+    # Pinocchio's order) against the per-step law of Dynamics.torque_law_derivative integrated in our order:
+    # the same products summed in another order, so equal to round-off (measured: bitwise on these presets);
+    # and a change of the gains between steps is taken (the kept map is rebuilt)
+    from plant.coupling import CoupledArm
+    from plant.integrators import IntegrationError, rk4_advance
+    from plant.presets import preset
+
+    dyn = Dynamics(preset(name), backend="pinocchio")
+    nt, nq = dyn.nt, dyn.nq
+    arm = CoupledArm(dyn, "rk4", 5e-4)
+    rng = np.random.default_rng(5)
+    dist = np.zeros(nt)
+    for k in range(6):
+        q = rng.uniform(-1, 1, nq)
+        q[nt:] *= 1e-4
+        x = np.concatenate((q, rng.normal(size=nq) * 0.1))
+        torque = rng.normal(size=nt) * 100
+        if k % 2 == 0:  # new gains every other step
+            dthd, dth = -rng.uniform(0, 50, nt), -rng.uniform(0, 1e3, nt)
+        tau0 = torque + dist - dthd * x[nq:nq + nt] - dth * x[:nt]
+        per_step = rk4_advance(dyn.torque_law_derivative(tau0, dthd, dth), 0.0, x, 1e-3, 5e-4)
+        lean = arm.advance(0.0, x, 1e-3, torque, dthd, dth, dist)
+        assert rel(lean, per_step) < 1e-14, (k, rel(lean, per_step))
+    x[nt] = np.nan  # a non-finite state is reported with the components in our order
+    with pytest.raises(IntegrationError, match=rf"components \[.*\b{nt}\b"):
+        arm.advance(0.0, x, 1e-3, torque, dthd, dth, dist)
