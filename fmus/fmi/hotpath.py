@@ -3,6 +3,7 @@ fixed-shape float state (see :class:`HotPath`)."""
 from __future__ import annotations
 
 import functools
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -54,8 +55,9 @@ class HotPath:
     """
 
     __slots__ = ("buf", "inputs", "scalar_inputs", "views", "out_views", "check", "check_index", "check_scalars",
-                 "check_others", "check_sum", "check_list", "check_more", "after_names", "scratch", "scalar_names",
-                 "state_names", "capture_plan", "get_plans", "set_plans", "vr_slot", "saved", "derived",
+                 "check_others", "check_list", "check_rest", "after_names", "scratch", "scalar_names",
+                 "state_names", "capture_plan", "get_plans", "set_plans", "vr_slot", "saved", "derived", "derived_names",
+                 "derived_run", "derived_scalars",
                  "enter_errstate", "leave_errstate", "update_outputs", "rollback")
 
     def __init__(self, slave: "FlexarmSlave"):
@@ -68,6 +70,10 @@ class HotPath:
         self.set_plans: dict[tuple, Any] = {}
         self.saved = np.empty_like(self.buf)  # the rollback snapshot's buffer (slave.rollback_on_discard)
         self.derived = any(g.derived for g in groups)
+        self.derived_names = [g.name for g in groups if g.derived]
+        runs = [spans[n] for n in self.derived_names if n in spans]  # consecutive: laid out together
+        self.derived_run = self.buf[runs[0][0]:runs[-1][1]] if runs else None
+        self.derived_scalars = [n for n in self.derived_names if n not in spans]
         self.enter_errstate, self.leave_errstate = errstate_ignore()
         self.update_outputs = True  # whether do_step calls the slave's update_outputs (set by the slave)
         self.rollback = False  # whether do_step takes a rollback snapshot (set by the slave)
@@ -114,7 +120,8 @@ class HotPath:
         d = slave.__dict__
         self.after_names = list(slave._checked_after_step())
         idx = [i for n in self.after_names if n in spans for i in range(*spans[n])]
-        self.check = self.check_index = self.check_sum = self.check_list = None
+        self.check = self.check_index = self.check_list = None
+        dot = None
         if idx and idx == list(range(idx[0], idx[-1] + 1)):  # every output, local and fixed state: one view
             self.check = self.buf[idx[0]:idx[-1] + 1]
             # x.x is not finite when an element is not (or when it overflows: then the slow pass finds
@@ -122,14 +129,39 @@ class HotPath:
             if self.check.size <= 10:
                 self.check_list = self.check.tolist
             else:
-                self.check_sum = functools.partial(self.check.dot, self.check)
+                dot = functools.partial(self.check.dot, self.check)
         elif idx:
             self.check_index = np.asarray(idx, dtype=np.intp)
         rest = [n for n in self.after_names if n not in spans]
         self.check_scalars = [n for n in rest if type(d[n]) is float]
-        self.check_others = [n for n in rest if type(d[n]) is not float]
-        self.check_more = bool(self.check_sum or self.check_index is not None or self.check_scalars
-                               or self.check_others)
+        # arrays outside the buffer (and what may become one); ints, bools and strings are never non-finite
+        self.check_others = [n for n in rest if type(d[n]) is not float
+                             and (d[n] is None or isinstance(d[n], (np.ndarray, np.floating)))]
+        self.check_rest = self._rest_check(slave, dot)
+
+    def _rest_check(self, slave: "FlexarmSlave", dot):
+        """A closure ``() -> bool`` (True: finite) for what the after-step check covers besides a short run of
+        the buffer (do_step's inline sum) and the arrays kept outside it (``check_others``, do_step's own
+        loop): a long run's dot product, a gathered subset, the float scalars in one sum; made for what this
+        slave has. None when there is nothing more."""
+        isf, buf, index = math.isfinite, self.buf, self.check_index
+        scalars = tuple(self.check_scalars)
+        get = slave.__dict__.__getitem__
+        if index is None:
+            if dot is not None and not scalars:
+                return lambda: isf(dot())
+            if dot is not None:
+                return lambda: isf(dot()) and isf(sum(map(get, scalars)))
+            if scalars:
+                return lambda: isf(sum(map(get, scalars)))
+            return None
+
+        def rest():
+            if dot is not None and not isf(dot()):
+                return False
+            part = buf[index]
+            return isf(part.dot(part)) and (not scalars or isf(sum(map(get, scalars))))
+        return rest
 
     def _capture(self, slave: "FlexarmSlave", spans: dict[str, tuple[int, int]]) -> None:
         """The rollback snapshot, in the order (and with the keys) of FlexarmSlave._capture."""
@@ -169,8 +201,8 @@ class HotPath:
                 d[name] = view
 
     def get_plan(self, vrs: tuple):
-        """(positions, [(k, scalar name)], reads a feedthrough output, reads a derived output) for a getReal,
-        or False."""
+        """(positions, ((k, scalar name), ...), reads a feedthrough output, reads a derived output) for a
+        getReal, or False."""
         slot = self.vr_slot
         idx, scalars, ft, derived = [], [], False, False
         for k, vr in enumerate(vrs):
@@ -185,7 +217,7 @@ class HotPath:
                 idx.append(self.scratch)
             else:
                 idx.append(p)
-        return np.asarray(idx, dtype=np.intp), scalars, ft, derived
+        return _where(idx), tuple(scalars), ft, derived
 
     def set_plan(self, vrs: tuple):
         """(positions, [(k, scalar name)]) for a setReal of inputs only (no repeats), or False."""
@@ -204,5 +236,12 @@ class HotPath:
                 idx.append(p)
                 ks.append(k)
         if len(ks) == len(vrs):
-            return np.asarray(idx, dtype=np.intp), None, scalars
+            return _where(idx), None, scalars
         return np.asarray(idx, dtype=np.intp), np.asarray(ks, dtype=np.intp), scalars
+
+
+def _where(idx: list[int]):
+    """Buffer positions as a slice where they are one ascending run (a slice copies faster than a gather)."""
+    if idx and idx == list(range(idx[0], idx[0] + len(idx))):
+        return slice(idx[0], idx[0] + len(idx))
+    return np.asarray(idx, dtype=np.intp)

@@ -218,8 +218,30 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
 
     # ------------------------------------------------------------------ FMI callbacks
     terminate = fmi_callback(Fmi2Slave.terminate)
-    @fmi_callback
     def get_real(self, vrs):
+        # fmi_callback's handling written out: the wrapper's Python frame is a tenth of a getReal's own cost
+        try:
+            d = self.__dict__
+            hot = d.get("_hot")
+            plan = hot.get_plans.get(tuple(vrs)) if hot is not None and d["_initialized"] else None
+            if not plan:  # initialization mode, a first call, or not ours
+                return self._get_real_planned(vrs)
+            where, scalars, ft, derived = plan
+            if ft and d["_outputs_stale"]:
+                self._refresh_feedthrough()
+            if derived and d["_derived_stale"]:
+                self._refresh_derived()
+            out = hot.buf[where].tolist()
+            for k, name in scalars:
+                out[k] = float(d[name])
+            return out
+        except FmuFatalError:
+            raise
+        except Exception as exc:
+            self._fatal(f"get_real: {describe(exc)}")
+
+    def _get_real_planned(self, vrs):
+        """get_real without a cached plan: per-variable getters in initialization mode, else make the plan."""
         if not self._initialized:  # initialization mode: per-variable getters (trial initialization)
             return Fmi2Slave.get_real(self, vrs)
         hot = self.__dict__.get("_hot") or self._build_hot()
@@ -229,23 +251,38 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
             plan = hot.get_plans[key] = hot.get_plan(key)
         if plan is False:
             return Fmi2Slave.get_real(self, vrs)
-        idx, scalars, ft, derived = plan
-        if ft and self._outputs_stale:
-            self._refresh_feedthrough()
-        if derived and self._derived_stale:
-            self._refresh_derived()
-        out = hot.buf[idx].tolist()
-        if scalars:
-            d = self.__dict__
-            for k, name in scalars:
-                out[k] = float(d[name])
-        return out
+        return self.get_real(vrs)
 
     get_integer = fmi_callback(Fmi2Slave.get_integer)
     get_boolean = fmi_callback(Fmi2Slave.get_boolean)
     get_string = fmi_callback(Fmi2Slave.get_string)
-    @fmi_callback
     def set_real(self, vrs, values):
+        # fmi_callback's handling written out (see get_real)
+        try:
+            d = self.__dict__
+            hot = d.get("_hot")
+            plan = hot.set_plans.get(tuple(vrs)) if hot is not None else None
+            if not plan or len(values) != len(vrs):  # a first call, not inputs only, or a malformed call
+                return self._set_real_planned(vrs, values)
+            if not _isfinite(sum(values)):  # NaN or inf (or a finite sum that overflows): checked at the next step
+                d["_inputs_checked"] = False
+            where, ks, scalars = plan
+            if ks is None:
+                hot.buf[where] = values
+            else:
+                if len(ks):
+                    hot.buf[where] = np.asarray(values, dtype=float)[ks]
+                for k, name in scalars:
+                    d[name] = float(values[k])
+            d["_outputs_stale"] = True
+            d["_trial_stale"] = True
+        except FmuFatalError:
+            raise
+        except Exception as exc:
+            self._fatal(f"set_real: {describe(exc)}")
+
+    def _set_real_planned(self, vrs, values):
+        """set_real without a cached plan: per-variable setters where the fast path does not apply."""
         hot = self.__dict__.get("_hot")
         if hot is None:
             if not self._initialized:  # declarations may still grow (builder): per-variable setters
@@ -257,19 +294,7 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
             plan = hot.set_plans[key] = hot.set_plan(key)
         if plan is False or len(values) != len(key):
             return Fmi2Slave.set_real(self, vrs, values)
-        if not _isfinite(sum(values)):  # NaN or inf (or a finite sum that overflows): checked at the next step
-            self._inputs_checked = False
-        idx, ks, scalars = plan
-        if ks is None:
-            hot.buf[idx] = values
-        else:
-            if len(ks):
-                hot.buf[idx] = np.asarray(values, dtype=float)[ks]
-            d = self.__dict__
-            for k, name in scalars:
-                d[name] = float(values[k])
-        self._outputs_stale = True
-        self._trial_stale = True
+        return self.set_real(vrs, values)
 
     set_integer = fmi_callback(Fmi2Slave.set_integer)
     set_boolean = fmi_callback(Fmi2Slave.set_boolean)
@@ -357,8 +382,10 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
                             hot.sync(d, hot.out_views)
                             break
                     finite = hot.check_list is None or _isfinite(sum(hot.check_list()))
-                    if finite and hot.check_more:
-                        finite = self._results_finite(hot)
+                    if finite and hot.check_rest is not None:
+                        finite = hot.check_rest()
+                    if finite and hot.check_others:
+                        finite = not self._first_nonfinite(hot.check_others)
             finally:
                 hot.leave_errstate(token)
             if accepted is False:
@@ -379,19 +406,6 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         except Exception as exc:
             return self._step_failed(current_time, step_size,
                                      f"{describe(exc)}; step rejected, {self._after_failure}", snapshot)
-
-    def _results_finite(self, hot: HotPath) -> bool:
-        """The after-step check beyond a short contiguous run of the buffer (see HotPath._after_step_check)."""
-        d = self.__dict__
-        if hot.check_sum is not None and not _isfinite(hot.check_sum()):
-            return False
-        if hot.check_index is not None:
-            part = hot.buf[hot.check_index]
-            if not _isfinite(_dot(part, part)):
-                return False
-        if hot.check_scalars and not _isfinite(sum(map(d.__getitem__, hot.check_scalars))):
-            return False
-        return not (hot.check_others and self._first_nonfinite(hot.check_others))
 
     @property
     def _after_failure(self) -> str:
@@ -425,20 +439,21 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
     def _refresh_derived(self) -> None:
         """Compute the derived outputs after a step (NaN if that fails)."""
         self._derived_stale = False
-        derived = [g.name for g in self._groups.values() if g.derived]
+        d = self.__dict__
+        hot = d.get("_hot") or self._build_hot()
         try:
             self.update_derived_outputs()
         except Exception as exc:
             self.log(f"update_derived_outputs failed: {describe(exc)}; outputs set to NaN", Fmi2Status.error)
-            self._set_nan(derived)
-        else:
-            bad = self._first_nonfinite(derived)
+            self._set_nan(hot.derived_names)
+        hot.sync(d, hot.out_views)
+        run = hot.derived_run
+        if ((run is not None and not _isfinite(run.dot(run)))
+                or not _isfinite(sum(map(d.__getitem__, hot.derived_scalars)))):
+            bad = self._first_nonfinite(hot.derived_names)
             if bad:
                 self.log(f"t={self._current_time:.9g}: derived output '{bad[0]}' is {bad[1]} (not finite)",
                          Fmi2Status.warning)
-        hot = self.__dict__.get("_hot")
-        if hot is not None:
-            hot.sync(self.__dict__, hot.out_views)
 
     def _complete_outputs(self) -> None:
         if self._derived_stale:

@@ -3,6 +3,7 @@ and the fixed-step Jacobi and Gauss-Seidel orderings (see harness/engine/executi
 from __future__ import annotations
 
 import collections
+import ctypes
 import math
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Sequence
@@ -103,19 +104,19 @@ class FixedStepAlgorithm(Algorithm):
             s.step_size = s.step_multiplier * self.base_step
             links = sorted(self._incoming[s.name], key=lambda l: l.dst_index)
             self._incoming[s.name] = links
-        # fast path: (input buffer, index, source buffer, source index) of plain links per simulator
+        # fast path: the plain links of each simulator as runs of consecutive inputs fed by consecutive values of
+        # one source (connections are usually whole vectors, element by element): one memmove per run
         self._plain: dict[str, list[tuple]] = {}
         self._special: dict[str, list[Link]] = {}
         for s in self.simulators:
-            self._plain[s.name] = [(s.input_values, l.dst_index, l.src.values, l.src_index)
-                                   for l in self._incoming[s.name] if not l.delay and not l.hooks]
+            self._plain[s.name] = _runs(s, [l for l in self._incoming[s.name] if not l.delay and not l.hooks])
             self._special[s.name] = [l for l in self._incoming[s.name] if l.delay or l.hooks]
         self._all_rate_one = all(s.step_multiplier == 1 for s in self.simulators)
 
     def _set_inputs(self, sim: Simulator, step: int, t: float) -> None:
         name = sim.name
-        for buf, i, src, j in self._plain[name]:
-            buf[i] = src[j]
+        for dst, src, nbytes in self._plain[name]:
+            _memmove(dst, src, nbytes)
         special = self._special[name]
         if special:
             buf = sim.input_values
@@ -190,5 +191,24 @@ class GaussSeidelAlgorithm(FixedStepAlgorithm):
 
 
 ALGORITHM_CLASSES = {"jacobi": JacobiAlgorithm, "gauss-seidel": GaussSeidelAlgorithm}
+
+_memmove = ctypes.memmove
+_DOUBLE = ctypes.sizeof(ctypes.c_double)
+
+
+def _runs(sim: Simulator, links: list[Link]) -> list[tuple[int, int, int]]:
+    """(destination address, source address, bytes) of each run of ``links`` into ``sim``: inputs i, i+1, ...
+    fed by values j, j+1, ... of one source. The addresses are those of the ctypes buffers, which live as long
+    as the simulators (harness.engine.slave: made once in ``finalize``, before the algorithm's setup)."""
+    runs: list[list] = []
+    for l in sorted(links, key=lambda l: l.dst_index):
+        last = runs[-1] if runs else None
+        if last is not None and last[0] is l.src and last[1] + last[3] == l.src_index \
+                and last[2] + last[3] == l.dst_index:
+            last[3] += 1
+        else:
+            runs.append([l.src, l.src_index, l.dst_index, 1])
+    base = ctypes.addressof(sim.input_values)
+    return [(base + i * _DOUBLE, ctypes.addressof(src.values) + j * _DOUBLE, n * _DOUBLE) for src, j, i, n in runs]
 
 

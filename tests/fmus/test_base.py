@@ -70,6 +70,9 @@ def built(tmp_path_factory):
     build("raiser", raiser, root / "raiser", "flexarm_test_raiser", [], model_name="Raiser",
           settings={"rollback_on_discard": True})
     build("raiser_lean", raiser, root / "raiser_lean", "flexarm_test_raiser_lean", [], model_name="RaiserLean")
+    nanout = root / "nanout.py"
+    nanout.write_text(NANOUT)
+    build("nanout", nanout, root / "nanout", "flexarm_test_nanout", [], model_name="NanOut")
     out["_timings"] = timings
     return out
 
@@ -96,6 +99,39 @@ RAISER = textwrap.dedent("""
             self.y = self.gain * self.u
             if self.u > 1:
                 raise ZeroDivisionError("u > 1 is not allowed here")
+""")
+
+
+NANOUT = textwrap.dedent("""
+    import math
+    import numpy as np
+    from fmus.fmi import FlexarmSlave
+
+    class NanOut(FlexarmSlave):
+        description = "a long output vector, a scalar output and a float state; u selects which turns NaN"
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.add_input("u", unit="1", description="0: all finite; 1, 2, 3: big[7], s or _level NaN")
+            self.add_output("big", size=16, unit="1", description="u + k")
+            self.add_output("s", unit="1", description="2 u")
+            self.add_output("tip", size=2, unit="1", derived=True, description="computed when read")
+            self.add_state("_level", 0.0)
+
+        def step(self, t, h):
+            self.big[:] = self.u + np.arange(16.0)
+            self.s = 2.0 * self.u
+            self._level = self.u
+            which = int(self.u)
+            if which == 1:
+                self.big[6] = math.nan
+            elif which == 2:
+                self.s = math.inf
+            elif which == 3:
+                self._level = math.nan
+
+        def update_derived_outputs(self):
+            self.tip[:] = (self.s, -self.s)
 """)
 
 
@@ -357,6 +393,22 @@ def test_failed_step_without_rollback_says_so_and_a_saved_state_restores_it(buil
     inst.fmu.freeFMUstate(saved)
     inst.free()
     gc.collect()
+
+
+@pytest.mark.parametrize("u,named", [(1.0, "'big[7]' became nan"), (2.0, "'s' became inf"),
+                                     (3.0, "'_level' became nan")])
+def test_each_part_of_the_after_step_check_finds_a_non_finite_result(built, unzipped, u, named):
+    """do_step's one check covers a long run of the buffer (a dot product), a float scalar output and a float
+    state (one sum): each non-finite result is found and named; a derived output is computed when read."""
+    inst = Instance(built["nanout"], unzipped["nanout"]).init()
+    inst.set("u", 0.5)
+    inst.step()
+    assert inst.get(["tip[1]", "tip[2]", "s"]).tolist() == [1.0, -1.0, 1.0]
+    inst.set("u", u)
+    with pytest.raises(FMICallException) as err:
+        inst.step()
+    assert err.value.status == FMI_DISCARD and named in inst.text(), inst.text()
+    inst.free()
 
 
 def test_tunable_parameter_is_revalidated_between_steps(built, unzipped):
