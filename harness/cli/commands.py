@@ -142,8 +142,10 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Speed benchmarks (issue 8): dynamics kernel, co-simulation against libcosim/Ecos/monolithic, scaling,
-    sweep speed-up; prints a table and writes bench.json (and, with --markdown, docs/performance.md's body)."""
+    """Speed benchmarks (issues 8 and 17): dynamics kernel, the empty FMU step, co-simulation against the
+    monolithic reference, libcosim and Ecos (interleaved runs, per-step p10 and median, where a step goes per
+    FMU and layer), scaling, the study's real-time factor, sweep speed-up; prints a table and writes bench.json
+    (and, with --markdown, docs/performance.md's body)."""
     out = Path(args.out or "bench")
     log = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     r = bench(out, quick=args.quick, build_dir=args.build_dir, log=log)
@@ -233,7 +235,7 @@ def register_study(sub) -> None:
 
 def register_bench(sub) -> None:
     p = _add(sub, "bench", cmd_bench, "speed benchmarks: writes bench.json")
-    p.add_argument("--quick", action="store_true", help="short runs, few sizes (< 2 min; indicative figures)")
+    p.add_argument("--quick", action="store_true", help="short runs, one round, few sizes (a few minutes; indicative figures)")
     p.add_argument("--out", metavar="DIR", default=None, help="output folder (default: bench)")
     p.add_argument("--markdown", metavar="FILE", default=None,
                    help="also write the table and the targets as Markdown (docs/performance.md)")

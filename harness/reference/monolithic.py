@@ -74,11 +74,12 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
                        mode: str = "A", update_interval: float | None = None, integrator: str = "rk4",
                        substeps: int = 1, disturbance: Callable[[float], np.ndarray] | None = None,
                        record_interval: float | None = None, t0: float = 0.0,
-                       bound: float = 1e6) -> ReferenceResult:
+                       bound: float = 1e6, step_hook: Callable[[int], None] | None = None) -> ReferenceResult:
     """Integrate plant + folded motors + controller + trajectory from ``x0`` = [q; qd] to ``t_end``.
 
     ``disturbance(t)`` is an optional joint-side torque (the paper's step load). ``bound`` ends the run
-    with status "diverged" when |x| exceeds it or a state is not finite.
+    with status "diverged" when |x| exceeds it or a state is not finite. ``step_hook(k)`` is called at the
+    start of every step k (a benchmark's clock, harness.studies.bench_cosim).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
@@ -125,6 +126,8 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
         stepper_cache: dict = {}
 
     for k in range(n_steps + 1):
+        if step_hook is not None:
+            step_hook(k)
         t = t0 + k * h
         if mode == "continuous":
             x = z[: 2 * nq]
@@ -203,7 +206,8 @@ def reference_controller(prepared) -> Controller:
                                       parameter_values(inst.info, {**inst.parameters, **inst.start_values}))
 
 
-def reference_run(prepared, perturb: float = 0.0, h: float | None = None, continuous_with: str | None = None):
+def reference_run(prepared, perturb: float = 0.0, h: float | None = None, continuous_with: str | None = None,
+                  step_hook: Callable[[int], None] | None = None):
     """The monolithic reference of a prepared run (same plant parameters, controller, trajectory, sampling,
     internal integrator and step). ``perturb`` is added to theta0[1]; ``h`` replaces the base step.
     ``continuous_with``: instead, evaluate the controller at every stage of this integrator (``"sdirk2"``:
@@ -237,4 +241,4 @@ def reference_run(prepared, perturb: float = 0.0, h: float | None = None, contin
         mode, integrator, substeps = "continuous", continuous_with, 1
     return simulate_reference(dyn, reference_controller(prepared), traj, x0, sc.duration, h, mode=mode,
                               update_interval=interval, integrator=integrator, substeps=substeps,
-                              record_interval=sc.record_interval)
+                              record_interval=sc.record_interval, step_hook=step_hook)
