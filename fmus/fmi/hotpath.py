@@ -55,7 +55,7 @@ class HotPath:
     """
 
     __slots__ = ("buf", "inputs", "scalar_inputs", "views", "out_views", "check", "check_index", "check_scalars",
-                 "check_others", "check_list", "check_rest", "after_names", "scratch", "scalar_names",
+                 "check_others", "check_list", "check_dot", "check_rest", "after_names", "scratch", "scalar_names",
                  "state_names", "capture_plan", "get_plans", "set_plans", "vr_slot", "saved", "derived", "derived_names",
                  "derived_run", "derived_scalars",
                  "enter_errstate", "leave_errstate", "update_outputs", "rollback")
@@ -120,16 +120,15 @@ class HotPath:
         d = slave.__dict__
         self.after_names = list(slave._checked_after_step())
         idx = [i for n in self.after_names if n in spans for i in range(*spans[n])]
-        self.check = self.check_index = self.check_list = None
-        dot = None
+        self.check = self.check_index = self.check_list = self.check_dot = None
         if idx and idx == list(range(idx[0], idx[-1] + 1)):  # every output, local and fixed state: one view
             self.check = self.buf[idx[0]:idx[-1] + 1]
             # x.x is not finite when an element is not (or when it overflows: then the slow pass finds
             # nothing); for a few elements, the sum of the list is cheaper than numpy's call
-            if self.check.size <= 10:
+            if self.check.size <= 16:
                 self.check_list = self.check.tolist
             else:
-                dot = functools.partial(self.check.dot, self.check)
+                self.check_dot = functools.partial(self.check.dot, self.check)
         elif idx:
             self.check_index = np.asarray(idx, dtype=np.intp)
         rest = [n for n in self.after_names if n not in spans]
@@ -137,28 +136,19 @@ class HotPath:
         # arrays outside the buffer (and what may become one); ints, bools and strings are never non-finite
         self.check_others = [n for n in rest if type(d[n]) is not float
                              and (d[n] is None or isinstance(d[n], (np.ndarray, np.floating)))]
-        self.check_rest = self._rest_check(slave, dot)
+        self.check_rest = self._rest_check(slave)
 
-    def _rest_check(self, slave: "FlexarmSlave", dot):
-        """A closure ``() -> bool`` (True: finite) for what the after-step check covers besides a short run of
-        the buffer (do_step's inline sum) and the arrays kept outside it (``check_others``, do_step's own
-        loop): a long run's dot product, a gathered subset, the float scalars in one sum; made for what this
-        slave has. None when there is nothing more."""
+    def _rest_check(self, slave: "FlexarmSlave"):
+        """A closure ``() -> bool`` (True: finite) for what the after-step check covers besides the run of the
+        buffer (do_step's inline sum or dot product) and the arrays kept outside it (``check_others``, do_step's
+        own loop): a gathered subset, the float scalars in one sum. None when there is nothing more."""
         isf, buf, index = math.isfinite, self.buf, self.check_index
         scalars = tuple(self.check_scalars)
         get = slave.__dict__.__getitem__
         if index is None:
-            if dot is not None and not scalars:
-                return lambda: isf(dot())
-            if dot is not None:
-                return lambda: isf(dot()) and isf(sum(map(get, scalars)))
-            if scalars:
-                return lambda: isf(sum(map(get, scalars)))
-            return None
+            return (lambda: isf(sum(map(get, scalars)))) if scalars else None
 
         def rest():
-            if dot is not None and not isf(dot()):
-                return False
             part = buf[index]
             return isf(part.dot(part)) and (not scalars or isf(sum(map(get, scalars))))
         return rest

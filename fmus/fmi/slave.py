@@ -381,7 +381,10 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
                         if d[name] is not view:  # a hook rebound a vector variable: put it back in the buffer
                             hot.sync(d, hot.out_views)
                             break
-                    finite = hot.check_list is None or _isfinite(sum(hot.check_list()))
+                    if hot.check_list is not None:
+                        finite = _isfinite(sum(hot.check_list()))
+                    else:
+                        finite = hot.check_dot is None or _isfinite(hot.check_dot())
                     if finite and hot.check_rest is not None:
                         finite = hot.check_rest()
                     if finite and hot.check_others:

@@ -3,10 +3,11 @@ and the fixed-step Jacobi and Gauss-Seidel orderings (see harness/engine/executi
 from __future__ import annotations
 
 import collections
-import ctypes
 import math
 from abc import ABC, abstractmethod
 from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
 
 from .slave import Simulator
 from .system import Connection
@@ -105,7 +106,7 @@ class FixedStepAlgorithm(Algorithm):
             links = sorted(self._incoming[s.name], key=lambda l: l.dst_index)
             self._incoming[s.name] = links
         # fast path: the plain links of each simulator as runs of consecutive inputs fed by consecutive values of
-        # one source (connections are usually whole vectors, element by element): one memmove per run
+        # one source (connections are usually whole vectors, element by element): one array copy per run
         self._plain: dict[str, list[tuple]] = {}
         self._special: dict[str, list[Link]] = {}
         for s in self.simulators:
@@ -115,8 +116,8 @@ class FixedStepAlgorithm(Algorithm):
 
     def _set_inputs(self, sim: Simulator, step: int, t: float) -> None:
         name = sim.name
-        for dst, src, nbytes in self._plain[name]:
-            _memmove(dst, src, nbytes)
+        for dst, src in self._plain[name]:
+            dst[...] = src
         special = self._special[name]
         if special:
             buf = sim.input_values
@@ -192,14 +193,10 @@ class GaussSeidelAlgorithm(FixedStepAlgorithm):
 
 ALGORITHM_CLASSES = {"jacobi": JacobiAlgorithm, "gauss-seidel": GaussSeidelAlgorithm}
 
-_memmove = ctypes.memmove
-_DOUBLE = ctypes.sizeof(ctypes.c_double)
-
-
-def _runs(sim: Simulator, links: list[Link]) -> list[tuple[int, int, int]]:
-    """(destination address, source address, bytes) of each run of ``links`` into ``sim``: inputs i, i+1, ...
-    fed by values j, j+1, ... of one source. The addresses are those of the ctypes buffers, which live as long
-    as the simulators (harness.engine.slave: made once in ``finalize``, before the algorithm's setup)."""
+def _runs(sim: Simulator, links: list[Link]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(destination, source) numpy views of each run of ``links`` into ``sim``: inputs i, i+1, ... fed by values
+    j, j+1, ... of one source. The views share the memory of the ctypes buffers, which live as long as the
+    simulators (harness.engine.slave: made once in ``finalize``, before the algorithm's setup)."""
     runs: list[list] = []
     for l in sorted(links, key=lambda l: l.dst_index):
         last = runs[-1] if runs else None
@@ -208,7 +205,7 @@ def _runs(sim: Simulator, links: list[Link]) -> list[tuple[int, int, int]]:
             last[3] += 1
         else:
             runs.append([l.src, l.src_index, l.dst_index, 1])
-    base = ctypes.addressof(sim.input_values)
-    return [(base + i * _DOUBLE, ctypes.addressof(src.values) + j * _DOUBLE, n * _DOUBLE) for src, j, i, n in runs]
-
-
+    if not runs:
+        return []
+    dst = np.frombuffer(sim.input_values, dtype=np.float64)
+    return [(dst[i:i + n], np.frombuffer(src.values, dtype=np.float64)[j:j + n]) for src, j, i, n in runs]
