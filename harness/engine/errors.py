@@ -59,14 +59,14 @@ class SimulationError(RuntimeError):
 class Interrupted(KeyboardInterrupt):
     """The run was interrupted at ``time`` (step ``step``): a KeyboardInterrupt in the master's loop or a
     :class:`StopRequest`. A KeyboardInterrupt itself, so code that re-raises it (``raise_for_status``,
-    ``raise_on_error``) stops its caller as Ctrl-C always did. ``result``: the partial :class:`RunResult`."""
+    ``raise_on_error``) stops its caller as Ctrl-C always did. ``signum``: the signal that asked for the
+    stop (harness/engine/signals.py), None for a KeyboardInterrupt raised in the loop. ``result``: the
+    partial :class:`RunResult`."""
 
-    def __init__(self, time: float, step: int, reason: str = ""):
-        self.time, self.step, self.reason = time, step, reason
+    def __init__(self, time: float, step: int, reason: str = "", signum: int | None = None):
+        self.time, self.step, self.reason, self.signum = time, step, reason, signum
         self.result: RunResult | None = None
         super().__init__(f"interrupted at t = {time:.12g} s (step {step})" + (f": {reason}" if reason else ""))
 
     def __reduce__(self):  # the message is not the constructor's argument list
-        return type(self), (self.time, self.step, self.reason)
-
-
+        return type(self), (self.time, self.step, self.reason, self.signum)

@@ -57,8 +57,13 @@ Interruption: a KeyboardInterrupt raised in the master's loop (Ctrl-C landing in
 manipulator) and a stop asked through a :class:`StopRequest` (checked before every communication step) end
 the run the same way as an FMU failure, as an :class:`Interrupted` (a KeyboardInterrupt): every FMU is
 terminated and freed, the rows recorded are kept, and ``simulate`` returns status ``"interrupted"``.
-:func:`stop_on_sigint` turns SIGINT into such a request for the length of a run, so Ctrl-C never raises
-inside an FMU's Python (where pythonfmu would turn it into fmi2Fatal).
+:func:`stop_on_signals` (harness/engine/signals.py) turns SIGINT, SIGTERM, SIGHUP and SIGQUIT into such a
+request for the length of a run, so a signal never raises inside an FMU's Python (where pythonfmu would
+turn it into fmi2Fatal); the Interrupted then carries the signal's number.
+
+Recording: the :class:`Recorder` streams its rows to ``csv`` as the run goes (harness/engine/observers.py),
+in blocks, so memory stays bounded whatever the duration and a killed process keeps every row written;
+the state at the end of a run that completes is always recorded, also off the recording grid.
 
 Instance reuse: an Execution given an :class:`InstancePool` (harness/engine/pool.py) takes instances kept by
 earlier runs (``fmi2Reset`` instead of ``fmi2Instantiate``) and, at ``terminate``, gives back those that
@@ -69,11 +74,8 @@ pythonfmu module loaded from there stays valid), and the folders are removed at 
 """
 from __future__ import annotations
 
-import contextlib
 import math
 import os
-import signal
-import threading
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Iterable
@@ -83,56 +85,12 @@ from .errors import ConfigError, Interrupted, SimulationError
 from .manipulators import Manipulator
 from .observers import Observer, Recorder
 from .pool import InstancePool
+from .signals import StopRequest, stop_on_signals, stop_on_sigint
 from .slave import FmuLog, Simulator
 from .system import ALGORITHMS, Connection, System, split_name, steps_of
 from .timeseries import TimeSeries
 
-__all__ = ["Execution", "StopRequest", "stop_on_sigint", "RunResult", "simulate"]
-
-
-class StopRequest:
-    """Ask a run to stop before its next communication step, from a signal handler or another thread.
-
-    Only an attribute is set (atomic under the GIL): nothing is raised where the run happens to be, and the
-    master reads it once per step at the cost of one attribute lookup."""
-
-    def __init__(self) -> None:
-        self.reason: str | None = None
-
-    def set(self, reason: str = "stop requested") -> None:
-        if self.reason is None:  # the first reason is the one reported
-            self.reason = reason
-
-    def is_set(self) -> bool:
-        return self.reason is not None
-
-
-@contextlib.contextmanager
-def stop_on_sigint(stop: StopRequest):
-    """While inside, SIGINT (Ctrl-C) only sets ``stop`` ("SIGINT"); the run then ends at its next
-    communication step with status "interrupted" and its rows kept. Without this, the KeyboardInterrupt is
-    raised wherever the main thread is, usually inside an FMU's Python (pythonfmu: fmi2Fatal, status error).
-
-    The first SIGINT puts the previous handler back, so a second one interrupts at once (a run that does
-    not reach its next step is not waited for). The previous handler is restored on leaving. A no-op
-    outside the main thread (only it may set handlers), and when SIGINT is ignored or was set outside
-    Python (then there is nothing to restore)."""
-    previous = signal.getsignal(signal.SIGINT)
-    if (threading.current_thread() is not threading.main_thread() or previous is None
-            or previous is signal.SIG_IGN):
-        yield stop
-        return
-
-    def handler(signum, frame):
-        stop.set("SIGINT")
-        signal.signal(signal.SIGINT, previous)
-
-    signal.signal(signal.SIGINT, handler)
-    try:
-        yield stop
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
+__all__ = ["Execution", "StopRequest", "stop_on_signals", "stop_on_sigint", "RunResult", "simulate"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -327,7 +285,7 @@ class Execution:
         try:
             for _ in range(n):
                 if stop.reason is not None:
-                    raise Interrupted(self.time_of(k), k, stop.reason)
+                    raise Interrupted(self.time_of(k), k, stop.reason, stop.signum)
                 if actions:
                     t = self.time_of(k)
                     for m in actions:
@@ -437,6 +395,7 @@ class RunResult:
     warnings: list[str]
     error: BaseException | None = None
     fmu_log: dict[str, list[str]] = field(default_factory=dict)
+    rows: int | None = None  # rows recorded (those in results.csv when the run streamed them there)
 
     @property
     def ok(self) -> bool:
@@ -488,6 +447,11 @@ def simulate(system: System, stop_time: float | None = None, *, algorithm: str |
     t_end = ex.time
     simulated = t_end - ex.system.start_time
     err = ex.error
+    if err is None and recorder.failure is not None:  # the rows could not all be written: not a result
+        err = SimulationError(f"run stopped at t={t_end:.12g}: {recorder.failure}", time=t_end,
+                              step=ex.step_count, call="master")
+        err.__cause__ = recorder.failure
+        problems = [p for p in problems if str(recorder.failure) not in p]
     message = str(err) if err is not None else "ok"
     if problems:
         message += " (cleanup: " + "; ".join(problems) + ")"
@@ -495,6 +459,7 @@ def simulate(system: System, stop_time: float | None = None, *, algorithm: str |
     result = RunResult(status=status, message=message, t_end=t_end,
                        steps=ex.step_count, wall_s=wall, rtf=simulated / wall if wall > 0 else math.inf,
                        series=recorder.series if recorder.series is not None else recorder.result(),
+                       rows=recorder.journal.rows if recorder.journal is not None else recorder.rows,
                        warnings=list(ex.warnings), error=err, fmu_log=ex.fmu_log)
     if err is not None:
         err.result = result

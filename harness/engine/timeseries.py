@@ -11,15 +11,25 @@ rad/s, m, V, A, N.m...; ``[]`` when none); values with 17 significant digits, so
 bit. Variable names contain no spaces, so a column splits at its last ``" ["``. :meth:`from_csv` also reads
 a header of plain (possibly quoted) names, as ``fmpy simulate --output-file`` writes it, so a container
 FMU run by FMPy's command line compares with a master's run.
+
+A run writes results.csv row by row while it records (harness/engine/files.py ``RowJournal``), so the file
+of a run that was killed ends at its last whole row, or, if the process died inside a write (SIGKILL, power
+loss), in a row without its newline. Readers take the rows that end with a newline and leave a cut last
+line out (:meth:`from_csv`, :meth:`iter_csv`). Whether the file is complete is said by the run's
+summary.json, written (atomically) after results.csv is closed: its ``rows`` is the number of data rows
+and its ``status`` how the run ended; no summary.json means the run did not finish writing.
 """
 from __future__ import annotations
 
 import csv
+import itertools
 import os
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Iterator, Sequence
 
 import numpy as np
+
+from .files import atomic_file
 
 __all__ = ["TimeSeries"]
 
@@ -34,6 +44,7 @@ class TimeSeries:
         self.data = np.asarray(data, dtype=float).reshape(len(self.times), len(self.names))
         self.units = list(units) if units else [None] * len(self.names)
         self._index = {n: i for i, n in enumerate(self.names)}
+        self.stride = 1  # > 1: every stride-th recorded row (and the last), as a Recorder keeps a long run
 
     def __getitem__(self, name: str) -> np.ndarray:
         if name == "time":
@@ -58,22 +69,20 @@ class TimeSeries:
 
     # ------------------------------------------------------------------ CSV
     def to_csv(self, path: str | os.PathLike) -> Path:
-        """Write the results.csv dialect (see the module docstring); returns the path."""
+        """Write the results.csv dialect (see the module docstring), complete or not at all; returns the path."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         header = ["time [s]"] + [f"{n} [{u or ''}]" for n, u in zip(self.names, self.units)]
         table = np.column_stack([self.times, self.data]) if len(self) else np.zeros((0, 1 + len(self.names)))
-        with open(path, "w", encoding="utf-8", newline="") as f:
+        fmt = ",".join(["%.17g"] * table.shape[1]) + "\n"
+        with atomic_file(path) as f:
             f.write(",".join(header) + "\n")
-            np.savetxt(f, table, delimiter=",", fmt="%.17g")
+            for row in table.tolist():
+                f.write(fmt % tuple(row))
         return path
 
-    @classmethod
-    def from_csv(cls, path: str | os.PathLike) -> "TimeSeries":
-        """Read a results.csv (names and units from the header), or a CSV of plain names (FMPy's)."""
-        path = Path(path)
-        with open(path, encoding="utf-8", newline="") as f:
-            header = next(csv.reader(f), [])
+    @staticmethod
+    def _header(path: Path, f) -> tuple[list[str], list[str | None]]:
+        header = next(csv.reader([f.readline()]), [])
         names, units = [], []
         for col in header:
             if col.endswith("]") and " [" in col:
@@ -85,7 +94,36 @@ class TimeSeries:
                 units.append(None)
         if not names or names[0] != "time":
             raise ValueError(f"{path}: first column is {names[0] if names else None!r}, not time")
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-        if table.size == 0:
-            table = np.zeros((0, len(names)))
+        return names, units
+
+    @staticmethod
+    def _rows(lines: list[str], ncols: int) -> np.ndarray:
+        if lines and not lines[-1].endswith("\n"):  # cut inside its last row (see the module docstring)
+            lines = lines[:-1]
+        if not lines:
+            return np.zeros((0, ncols))
+        return np.loadtxt(lines, delimiter=",", ndmin=2)
+
+    @classmethod
+    def from_csv(cls, path: str | os.PathLike) -> "TimeSeries":
+        """Read a results.csv (names and units from the header), or a CSV of plain names (FMPy's); a last
+        line without its newline (a file cut by a killed process) is left out."""
+        path = Path(path)
+        with open(path, encoding="utf-8", newline="") as f:
+            names, units = cls._header(path, f)
+            table = cls._rows(f.readlines(), len(names))
         return cls(table[:, 0].copy(), names[1:], table[:, 1:].copy(), units[1:])
+
+    @classmethod
+    def iter_csv(cls, path: str | os.PathLike, rows: int = 1 << 15) -> Iterator["TimeSeries"]:
+        """A results.csv in pieces of at most ``rows`` rows (bounded memory for a file of any length)."""
+        path = Path(path)
+        with open(path, encoding="utf-8", newline="") as f:
+            names, units = cls._header(path, f)
+            while True:
+                lines = list(itertools.islice(f, rows))
+                if not lines:
+                    return
+                table = cls._rows(lines, len(names))
+                if len(table):
+                    yield cls(table[:, 0].copy(), names[1:], table[:, 1:].copy(), units[1:])
