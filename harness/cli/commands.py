@@ -16,11 +16,14 @@ harness/runs, harness/studies or fmus, and the ``register_*`` functions that add
 
 Errors a user can cause (unknown scenario, bad --set, unreadable or invalid scenario file, unknown
 parameter, a parameter outside the min/max its FMU declares or refused by the FMU before the first step, a
-master that is not available, an output that cannot be written, bad arguments) print one line
-``flexarm: error: ...`` on stderr and exit with code 2. ``run`` exits 0 when the run's status is ``ok``, 1
-when it is ``diverged`` or ``error``, and 130 when it is ``interrupted`` (Ctrl-C: the run stops at its next
-communication step; one line ``flexarm: interrupted at t = ... s; results in DIR`` on stderr). The files are
-written in every one of these cases.
+master that is not available, bad arguments) print one line ``flexarm: error: ...`` on stderr and exit with
+code 2; an output that cannot be written (full disk, no permission, an output folder another run owns) one
+line naming the file and exit code 3 (harness/cli/errors.py). ``run`` exits 0 when the run's status is
+``ok``, 1 when it is ``diverged`` or ``error``, and 128 + n when a signal n interrupted it (130 Ctrl-C, 143
+SIGTERM, 129 SIGHUP, 131 SIGQUIT: the run stops at its next communication step; one line ``flexarm:
+interrupted ... at t = ... s; results in DIR`` on stderr). The files are written in every one of these
+cases. ``sweep`` exits 128 + n the same way, with the finished points in sweep.csv (``--resume`` runs the
+others).
 """
 from __future__ import annotations
 
@@ -41,7 +44,7 @@ from harness.studies.bench import bench, markdown, table_lines
 from harness.studies.reproduce import reproduce
 from harness.studies.update_study import study
 
-from .errors import UsageError, guard, one_line_errors, writable_dir
+from .errors import UsageError, guard, one_line_errors, say, writable_dir
 
 __all__ = ["REGISTER", "cmd_list", "cmd_build", "cmd_run", "cmd_sweep", "cmd_export_ssp", "cmd_reproduce",
            "cmd_study", "cmd_bench"]
@@ -72,6 +75,8 @@ def cmd_build(args: argparse.Namespace) -> int:
     """Build the catalog FMUs of one robot, or of all."""
     if args.robot != "all" and args.robot not in ROBOTS:
         raise UsageError(f"unknown robot {args.robot!r}; valid: all, {', '.join(ROBOTS)}")
+    if args.jobs is not None and args.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     out, t0 = args.out or DEFAULT_OUT, time.perf_counter()
     try:
         paths = build(args.robot, out, jobs=args.jobs,
@@ -87,7 +92,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Run a scenario; print its status and the main metrics; exit 0 if ok, 1 if diverged or error, 130 if
     interrupted (Ctrl-C; the files are written with every row recorded)."""
     sc = load_scenario(args.scenario, args.set or [])  # errors before any folder is made
-    out = writable_dir(Path(args.out) if args.out else Path("runs") / sc.name)
+    out = Path(args.out) if args.out else Path("runs") / sc.name  # made and owned by run_scenario, after its checks
     log = None if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
     summary = run_scenario(sc, out, master=args.master, quiet=args.quiet, build_dir=args.build_dir, log=log)
     print("\n".join(summary_lines(sc.name, summary, out)))
@@ -101,12 +106,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     values = split_values(args.values)
-    out = writable_dir(Path(args.out) if args.out else Path("sweeps") / f"{sc.name}-{args.param}")
-    progress = None if args.quiet else (lambda text, s: print(
-        f"  {args.param}={text}: {s.get('status')}, max tracking error (deg) {fmt(s.get('max_tracking_error_deg'))}",
-        flush=True))
+    out = Path(args.out) if args.out else Path("sweeps") / f"{sc.name}-{args.param}"
+    progress = None if args.quiet else (lambda text, s: say(
+        f"  {args.param}={text}: {s.get('status')}, max tracking error (deg) {fmt(s.get('max_tracking_error_deg'))}"))
     rows = sweep(sc, args.param, values, args.jobs, out, build_dir=args.build_dir, sets=args.set or [],
-                 progress=progress, executor=args.executor, scheduler=args.scheduler)
+                 progress=progress, executor=args.executor, scheduler=args.scheduler, resume=args.resume)
     bad = sum(1 for r in rows if r.get("status") != "ok")
     print(f"{sc.name}: {len(values)} value(s) of {args.param}, {bad} not ok; wrote {out}/sweep.csv, {out}/sweep.png")
     return 0
@@ -203,6 +207,8 @@ def register_sweep(sub) -> None:
     p.add_argument("--out", metavar="DIR", default=None, help="output folder (default: sweeps/SCENARIO-PARAM)")
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], help="override for every point")
     p.add_argument("--quiet", action="store_true", help="no line per finished point")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the points an earlier sweep into --out finished; run only the others")
     _build_dir(p)
 
 

@@ -45,6 +45,7 @@ from typing import Any
 from xml.etree import ElementTree as ET
 
 from harness.engine.errors import ConfigError
+from harness.engine.files import atomic_file
 from harness.engine.fmu import FmuInfo, fmu_info
 from harness.engine.system import ALGORITHMS, System
 
@@ -210,13 +211,11 @@ def export_ssp(system: System, path: str | os.PathLike, *, validate: bool = True
         errors = validate_ssd(xml)
         if errors:
             raise ConfigError(errors, title="the generated SystemStructure.ssd does not validate")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    with zipfile.ZipFile(tmp, "w") as z:
-        z.writestr("SystemStructure.ssd", xml, compress_type=zipfile.ZIP_DEFLATED)
-        for arc, f in files.items():
-            z.write(f, arc, compress_type=zipfile.ZIP_STORED)  # an FMU is already compressed
-    os.replace(tmp, path)
+    with atomic_file(path) as out:  # complete or absent; no part file left after a failure
+        with zipfile.ZipFile(out, "w") as z:
+            z.writestr("SystemStructure.ssd", xml, compress_type=zipfile.ZIP_DEFLATED)
+            for arc, f in files.items():
+                z.write(f, arc, compress_type=zipfile.ZIP_STORED)  # an FMU is already compressed
     return path
 
 

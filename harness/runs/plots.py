@@ -22,6 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from fmus.catalog import task_line
+from harness.engine.files import atomic_file
 from harness.engine.timeseries import TimeSeries
 
 from .summary import true_payload
@@ -53,9 +54,13 @@ def figure(n_panels: int, *, cols: int | None = None, size=(3.6, 2.4), sharex=Tr
 
 
 def save(fig, path: str | os.PathLike) -> str:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    _plt().close(fig)
+    """Write the figure as PNG, complete or not at all (harness/engine/files.py); returns the file name."""
+    try:
+        fig.tight_layout()
+        with atomic_file(path) as f:
+            fig.savefig(f, dpi=110, format="png")
+    finally:
+        _plt().close(fig)
     return Path(path).name
 
 

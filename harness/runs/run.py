@@ -43,11 +43,14 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from harness.engine.errors import ConfigError, SimulationError
-from harness.engine.execution import RunResult, StopRequest, simulate, stop_on_sigint
+from harness.engine.execution import RunResult, simulate
+from harness.engine.files import OutputError
+from harness.engine.signals import StopRequest, signal_name, stop_on_signals
 from harness.engine.observers import Observer, ProgressBar, want_progress
 from harness.engine.pool import InstancePool, reuse_enabled, shared_pool
 from harness.interop.ssp import export_ssp
@@ -57,6 +60,7 @@ from . import plots as plotting
 from . import summary as summaries_mod
 from .assembly import Prepared, build_system
 from .monitor import DivergenceMonitor, classify
+from .outputs import clear_outputs, own_folder
 from .scenarios import Scenario, ScenarioError, load_scenario
 
 __all__ = ["run_scenario", "run_one", "RunInterrupted", "MASTERS", "summary_lines", "fmt"]
@@ -67,17 +71,25 @@ MASTERS = ("fmpy", "libcosim", "ecos")
 
 class RunInterrupted(KeyboardInterrupt):
     """``run_scenario`` was interrupted; the files of what ran are written. ``summary`` (status
-    "interrupted") is the one written to ``out_dir``/summary.json, ``time`` where the run stopped."""
+    "interrupted") is the one written to ``out_dir``/summary.json, ``time`` where the run stopped,
+    ``signum`` the signal that stopped it (None: a KeyboardInterrupt in the loop; exit code 130)."""
 
     def __init__(self, summary: Mapping[str, Any], out_dir: str | os.PathLike, time: float | None,
-                 variant: str | None = None):
+                 variant: str | None = None, signum: int | None = None):
         self.summary, self.out_dir, self.time, self.variant = dict(summary), Path(out_dir), time, variant
+        self.signum = signum
         when = "" if time is None else f" at t = {time:.6g} s"
         which = "" if variant is None else f" (variant {variant})"
-        super().__init__(f"interrupted{when}{which}; results in {self.out_dir}")
+        by = "" if signum is None or signum == signal.SIGINT else f" by {signal_name(signum)}"
+        super().__init__(f"interrupted{by}{when}{which}; results in {self.out_dir}")
 
     def __reduce__(self):  # sweep workers send it back to the parent process
-        return type(self), (self.summary, str(self.out_dir), self.time, self.variant)
+        return type(self), (self.summary, str(self.out_dir), self.time, self.variant, self.signum)
+
+
+def _signum(summary: Mapping[str, Any]) -> int | None:
+    name = summary.get("signal")
+    return int(signal.Signals[name]) if isinstance(name, str) and name in signal.Signals.__members__ else None
 
 
 # ------------------------------------------------------------------------------------------------ running
@@ -86,40 +98,50 @@ def run_one(prepared: Prepared, out_dir: str | os.PathLike, *, quiet: bool = Tru
             master: str = "fmpy", pool: InstancePool | None = None) -> dict[str, Any]:
     """Run one prepared system into ``out_dir``; returns the summary (also written as summary.json).
 
-    With the fmpy master, Ctrl-C (SIGINT) during the run stops it at the next communication step with
-    status "interrupted" (a second Ctrl-C interrupts at once); the files are written as for any status.
-    An FMU refusing its configuration before the first step raises a ConfigError and writes nothing.
-    ``pool``: reuse FMU instances kept by earlier runs and keep this run's (harness/engine/pool.py; fmpy master)."""
+    With the fmpy master, rows reach results.csv as they are recorded, and SIGINT, SIGTERM, SIGHUP or
+    SIGQUIT during the run stop it at the next communication step with status "interrupted" (a second
+    signal acts at once); the files are written as for any status. An FMU refusing its configuration before
+    the first step raises a ConfigError and writes nothing. An output that cannot be written raises
+    :class:`~harness.engine.files.OutputError` naming it, once what can be written is. ``pool``: reuse FMU
+    instances kept by earlier runs and keep this run's (harness/engine/pool.py; fmpy master).
+
+    The folder is not owned or cleared here (``run_scenario`` does both): files of an earlier run that
+    this one does not write stay."""
     sc = prepared.scenario
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     files = []
     stop = StopRequest()
     # Only our master checks the stop request between steps; a third-party one keeps Ctrl-C as it is.
-    sigint = stop_on_sigint(stop) if master == "fmpy" else contextlib.nullcontext()
-    with sigint:
+    signals = stop_on_signals(stop) if master == "fmpy" else contextlib.nullcontext()
+    csv = out / "results.csv" if write_csv and master == "fmpy" else None
+    with signals:
         if write_ssp:
             export_ssp(prepared.system, out / "system.ssp")
             files.append("system.ssp")
         try:
-            result = _simulate(prepared, master, quiet, progress_label, stop, pool)
+            result = _simulate(prepared, master, quiet, progress_label, stop, pool, csv)
             _refused_before_the_first_step(result, sc.where)
         except ConfigError:
-            if write_ssp:  # the system it describes cannot run: do not leave it looking like a run's output
-                (out / "system.ssp").unlink(missing_ok=True)
+            for name in ("system.ssp", "results.csv"):  # the system cannot run: leave no run output behind
+                (out / name).unlink(missing_ok=True)
             raise
-        return _write_outputs(prepared, result, out, files, write_csv=write_csv, plots=plots)
+        summary = _write_outputs(prepared, result, out, files, write_csv=write_csv, plots=plots,
+                                 streamed=csv is not None)
+    failure = getattr(result.error, "__cause__", None)
+    if isinstance(failure, OutputError):  # results.csv could not be written: say which file, exit 3
+        raise failure
+    return summary
 
 
 def _simulate(prepared: Prepared, master: str, quiet: bool, progress_label: str | None,
-              stop: StopRequest, pool: InstancePool | None) -> RunResult:
+              stop: StopRequest, pool: InstancePool | None, csv: Path | None) -> RunResult:
     sc = prepared.scenario
     observers: list[Observer] = [DivergenceMonitor(prepared)]
     if want_progress(quiet):
         observers.append(ProgressBar(sc.n_steps, progress_label or sc.label))
     if master == "fmpy":
         return simulate(prepared.system, sc.duration, record=prepared.record, record_interval=sc.record_interval,
-                        observers=observers, manipulators=prepared.manipulators, stop=stop, pool=pool)
+                        observers=observers, manipulators=prepared.manipulators, stop=stop, pool=pool, csv=csv)
     if prepared.manipulators:
         raise UnsupportedByMaster(master, "a step load after t = 0 is applied by the fmpy master (SetAt)")
     return simulate_with(prepared.system, master, sc.duration, record=prepared.record, record_interval=sc.record_interval)
@@ -135,14 +157,19 @@ def _refused_before_the_first_step(result: RunResult, where: str) -> None:
 
 
 def _write_outputs(prepared: Prepared, result: RunResult, out: Path, files: list[str], *, write_csv: bool,
-                   plots: bool) -> dict[str, Any]:
-    """results.csv, the plots and summary.json of a run (whatever its status); returns the summary."""
+                   plots: bool, streamed: bool) -> dict[str, Any]:
+    """results.csv (unless the recorder streamed it), the plots and summary.json of a run (whatever its
+    status); returns the summary. summary.json is written last of the data, atomically: it says the
+    results.csv beside it is complete (``rows``)."""
     status, message = classify(result)
     series = result.series
-    summary = summaries_mod.summarize(prepared, series, result, status, message)
-    if write_csv and series is not None:
-        series.to_csv(out / "results.csv")
+    csv = out / "results.csv"
+    if write_csv and series is not None and not streamed:
+        series.to_csv(csv)
+    if write_csv and csv.is_file():
         files.append("results.csv")
+    summary = summaries_mod.summarize(prepared, series, result, status, message,
+                                      csv=csv if write_csv and csv.is_file() else None)
     summary["files"] = sorted(files + ["summary.json"])
     summaries_mod.write_summary(summary, out / "summary.json")  # before the plots (seconds): a Ctrl-C there keeps it
     if plots and series is not None and len(series) > 0:
@@ -165,6 +192,11 @@ def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathL
     process's earlier runs, and keep this run's for the next (harness/engine/pool.py: ``fmi2Reset`` instead of
     free + instantiate; the results are the same bytes); default: yes unless ``FLEXARM_REUSE_INSTANCES=0``.
 
+    Every check and FMU build comes before ``out_dir`` is made. Then the run owns ``out_dir``
+    (harness/runs/outputs.py: a second process writing there is refused with
+    :class:`~harness.runs.outputs.FolderInUse`), removes what an earlier run of the scenario wrote there,
+    and runs. If it fails before writing anything, the folders it made are removed again.
+
     An interrupted run (status "interrupted") raises :class:`RunInterrupted` once its files are written;
     with variants, the variants not yet run are skipped and the combined summary covers those that ran.
     """
@@ -175,20 +207,28 @@ def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathL
     parts = sc.resolved_variants()
     prepared = [build_system(p, build_dir, log=log) for p in parts]  # every error before anything runs
     pool = shared_pool() if (reuse_enabled() if reuse_instances is None else reuse_instances) else None
-    if not sc.variants:
-        summary = run_one(prepared[0], out, quiet=quiet, write_csv=write_csv, write_ssp=write_ssp, plots=plots,
-                          master=master, pool=pool)
-        if summary["status"] == "interrupted":
-            raise RunInterrupted(summary, out, summary.get("t_end"))
-        return summary
+    with own_folder(out):
+        clear_outputs(out, sc.name, [p.scenario.variant for p in prepared if p.scenario.variant])
+        if not sc.variants:
+            summary = run_one(prepared[0], out, quiet=quiet, write_csv=write_csv, write_ssp=write_ssp,
+                              plots=plots, master=master, pool=pool)
+            if summary["status"] == "interrupted":
+                raise RunInterrupted(summary, out, summary.get("t_end"), signum=_signum(summary))
+            return summary
+        return _run_variants(sc, prepared, out, quiet=quiet, write_csv=write_csv, write_ssp=write_ssp,
+                             plots=plots, master=master, pool=pool)
+
+
+def _run_variants(sc: Scenario, prepared: list[Prepared], out: Path, *, plots: bool, **kwargs) -> dict[str, Any]:
+    """Each variant in its own subfolder, one after the other (an interruption stops the scenario), then the
+    combined summary.json and comparison.png."""
     summaries = {}
     for p in prepared:
-        summaries[p.scenario.variant] = run_one(p, out / p.scenario.variant, quiet=quiet, write_csv=write_csv,
-                                               write_ssp=write_ssp, plots=plots,
-                                               progress_label=f"{sc.name} {p.scenario.variant}", master=master,
-                                               pool=pool)
-        if summaries[p.scenario.variant]["status"] == "interrupted":
-            break  # Ctrl-C stops the scenario, not only the variant running
+        v = p.scenario.variant
+        (out / v).mkdir(exist_ok=True)
+        summaries[v] = run_one(p, out / v, plots=plots, progress_label=f"{sc.name} {v}", **kwargs)
+        if summaries[v]["status"] == "interrupted":
+            break  # a signal stops the scenario, not only the variant running
     summary = summaries_mod.combine(sc, summaries)
     files = []
     if plots:
@@ -197,7 +237,7 @@ def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathL
     summaries_mod.write_summary(summary, out / "summary.json")
     last = list(summaries)[-1]
     if summaries[last]["status"] == "interrupted":
-        raise RunInterrupted(summary, out, summaries[last].get("t_end"), last)
+        raise RunInterrupted(summary, out, summaries[last].get("t_end"), last, signum=_signum(summaries[last]))
     return summary
 
 

@@ -6,6 +6,10 @@ a value that is not finite is written as null:
 
 * ``scenario``, ``variant`` (null without variants), ``status`` (``ok`` | ``diverged`` | ``interrupted`` | ``error``),
   ``message``, ``t_end`` (s, where the run stopped), ``steps``, ``wall_s``, ``rtf`` (simulated s per wall s);
+  ``signal`` (``SIGTERM``...) when a signal interrupted the run;
+* ``rows``: the data rows of results.csv (the file is complete when it holds that many), ``recorded_until``
+  (s): the time of the last row, which every metric below covers (null metrics and a note when no row
+  after t_0 was recorded);
 * ``rms_tracking_error_deg``, ``max_tracking_error_deg``: theta - theta_ref over the recorded samples (deg
   for revolute joints; prismatic ones would be in m);
 * ``max_deflection``: max |beta_i| (m or rad, ``deflection_units``), ``max_voltage_V`` per motor (the
@@ -32,6 +36,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from fmus.catalog import payload_parameters, task_line
+from harness.engine.files import write_atomic
+from harness.engine.signals import signal_name
 from harness.engine.timeseries import TimeSeries
 
 __all__ = ["summarize", "write_summary", "read_summary", "combine", "true_payload", "SUMMARY_KEYS", "ADAPTIVE_KEYS"]
@@ -66,10 +72,8 @@ def _clean(x: Any) -> Any:
 
 
 def write_summary(summary: Mapping[str, Any], path: str | os.PathLike) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_clean(dict(summary)), indent=1, allow_nan=False) + "\n", encoding="utf-8")
-    return path
+    """summary.json, complete or not at all (harness/engine/files.py)."""
+    return write_atomic(path, json.dumps(_clean(dict(summary)), indent=1, allow_nan=False) + "\n")
 
 
 def read_summary(path: str | os.PathLike) -> dict[str, Any]:
@@ -146,22 +150,77 @@ def _tip_line(prepared, s: TimeSeries) -> dict[str, Any]:
     return {"max_tip_line_deviation_m": float(np.max(np.abs(d)))}
 
 
-def summarize(prepared, series, result, status: str, message: str) -> dict[str, Any]:
-    """The summary of one run (see the module docstring)."""
+_METRICS = (_tracking, _peaks, _estimation, _tip_line)
+
+
+def _combine_pieces(parts: list[tuple[int, dict[str, Any]]]) -> dict[str, Any]:
+    """The metrics of a whole run from those of its consecutive pieces ((rows, metrics) each): ``max_*``
+    the largest of the pieces' (element by element), ``rms_*`` the root of the row-weighted mean square,
+    anything else (final values, estimation times, units) the last piece's."""
+    out = dict(parts[-1][1])
+    for key in out:
+        values = [(n, m.get(key)) for n, m in parts if m.get(key) is not None]
+        if not values or not (key.startswith("max_") or key.startswith("rms_")):
+            continue
+        arrays = [(n, np.asarray(v, dtype=float)) for n, v in values]
+        if key.startswith("max_"):
+            out[key] = np.max([a for _, a in arrays], axis=0)
+        else:
+            total = sum(n for n, _ in arrays)
+            out[key] = np.sqrt(sum(n * a ** 2 for n, a in arrays) / total)
+    return out
+
+
+def _metrics(prepared, s: TimeSeries, csv: Path | None) -> dict[str, Any]:
+    """Every metric over the recorded rows: on the series, or, when the recorder kept only every
+    ``stride``-th row of a long run in memory, on results.csv read piece by piece (bounded memory)."""
+    if s.stride > 1 and csv is not None:
+        parts = [(len(piece), {k: v for part in _METRICS for k, v in part(prepared, piece).items()})
+                 for piece in TimeSeries.iter_csv(csv)]
+        if parts:
+            return _combine_pieces(parts)
+    return {k: v for part in _METRICS for k, v in part(prepared, s).items()}
+
+
+_NO_DATA_KEYS = ("rms_tracking_error_deg", "max_tracking_error_deg", "final_tracking_error_deg", "max_deflection",
+                 "max_voltage_V", "max_torque", "estimation_stop_time_s", "trace_R_at_stop", "final_trace_R",
+                 "final_estimate", "final_estimate_error", "final_estimate_error_norm", "max_tip_line_deviation_m")
+"""Metrics that say something about the run after t_0, null when no row after t_0 was recorded."""
+
+
+def summarize(prepared, series, result, status: str, message: str, csv: str | os.PathLike | None = None) -> dict[str, Any]:
+    """The summary of one run (see the module docstring). ``csv``: its results.csv (read back when the
+    series in memory is a thinned copy of a long run).
+
+    The metrics are computed on what was recorded (``recorded_until`` says up to when); a run that stopped
+    before its first row after t_0 has them null, with a note saying why, never the zeros of t_0 alone."""
     sc = prepared.scenario
     s = series if series is not None else TimeSeries([], [], np.zeros((0, 0)))
     out: dict[str, Any] = {
         "scenario": sc.name, "variant": sc.variant, "status": status, "message": message,
         "t_end": result.t_end, "steps": result.steps, "wall_s": result.wall_s, "rtf": result.rtf,
     }
-    for part in (_tracking, _peaks, _estimation, _tip_line):
-        out.update(part(prepared, s))
+    signum = getattr(result.error, "signum", None)
+    if status == "interrupted" and signum is not None:
+        out["signal"] = signal_name(signum)
+    out.update(_metrics(prepared, s, Path(csv) if csv is not None else None))
+    notes = list(prepared.notes)
+    last = float(s.times[-1]) if len(s) else None
+    out["rows"] = result.rows if result.rows is not None else len(s)
+    out["recorded_until"] = last
+    start = prepared.system.start_time
+    if last is None or (last <= start and result.t_end > start):
+        for k in _NO_DATA_KEYS:
+            if k in out:
+                out[k] = None
+        notes.append(f"no row was recorded after t = {start:g} s (the run stopped at t = {result.t_end:.6g} s, "
+                     f"the recording interval is {sc.record_interval:g} s): the metrics are null")
     out.update({
         "robot": sc.robot, "controller": sc.controller, "base_step": sc.base_step, "duration": sc.duration,
         "record_interval": sc.record_interval, "update_mode": sc.update_mode,
         "update_interval": sc.update_interval, "algorithm": sc.algorithm, "sets": list(sc.sets),
         "source": sc.source, "description": sc.description,
-        "notes": list(prepared.notes), "warnings": list(result.warnings or prepared.warnings),
+        "notes": notes, "warnings": list(result.warnings or prepared.warnings),
     })
     return _clean(out)
 

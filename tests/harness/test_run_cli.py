@@ -31,8 +31,10 @@ def cli(*args, cwd=None, timeout=600):
                           capture_output=True, text=True, timeout=timeout)
 
 
-def assert_one_line_error(proc, *fragments):
-    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+def assert_one_line_error(proc, *fragments, code=2):
+    """One line ``flexarm: error: ...`` holding every fragment, exit ``code`` (2 bad input, 3 an output that
+    cannot be written), no traceback."""
+    assert proc.returncode == code, (proc.returncode, proc.stdout, proc.stderr)
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr and "error:" in lines[0]
@@ -247,11 +249,11 @@ def test_cli_errors_that_need_the_fmus(scenario_fmus, tmp_path):
     out.mkdir()
     assert_one_line_error(cli("export-ssp", "twolink-rigid-ctc", "--out", out, *b, cwd=tmp_path), "is a folder")
     assert_one_line_error(cli("export-ssp", "twolink-rigid-ctc", "--out", "/proc/nope/x.ssp", *b, cwd=tmp_path),
-                          "/proc/nope")
+                          "/proc/nope", code=3)
     afile = tmp_path / "afile"
     afile.write_text("x")
     assert_one_line_error(cli("run", "twolink-rigid-ctc", "--out", afile / "sub", *b, cwd=tmp_path),
-                          "cannot create output folder")
+                          "cannot create the output folder", str(afile / "sub"), code=3)
 
 
 def test_workers_drop_fmu_resource_folders_from_the_path(tmp_path, monkeypatch):
