@@ -2,16 +2,26 @@
 
 ``sweep(scenario, param, values, jobs, out_dir)`` applies ``--set param=value`` for each value (so
 ``param`` is any override key: ``update_interval``, ``controller.Kp``, ``plant.payload_mass``...), checks
-every point and builds the FMUs once in the calling process, then runs the points in a
-``concurrent.futures.ProcessPoolExecutor`` (spawn start method: each worker is a fresh Python, so FMU
+every point and builds the FMUs once in the calling process, then runs the points in supervised worker
+processes (harness/runs/workers.py ``WorkerPool``; spawn start method: each worker is a fresh Python, so FMU
 module names never clash), ``jobs`` at a time. Each run is deterministic (fixed steps, no randomness) and
 the rows keep the order of ``values`` whatever order the processes finish in, so the table does not depend
 on ``jobs``.
 
-Outputs in ``out_dir``: ``sweep.csv`` (one row per value, and per variant for scenarios with variants:
-the value, status, t_end, wall_s, rtf and the summary metrics flattened per joint/coordinate/motor),
-``sweep.png`` (max tracking error per joint against the value; diverged points marked) and, per value,
-``points/<NN>_<param>=<value>/`` with that run's summary.json and results.csv.
+Outputs in ``out_dir`` (owned by the sweep while it runs, harness/runs/outputs.py): ``sweep.csv`` (one row
+per value, and per variant for scenarios with variants: the value, status, t_end, wall_s, rtf and the
+summary metrics flattened per joint/coordinate/motor), ``sweep.png`` (max tracking error per joint against
+the value; diverged points marked) and, per value, ``points/<NN>_<param>=<value>/`` with that run's
+summary.json and results.csv.
+
+Faults: a worker process that dies (killed, out of memory, a crash inside an FMU) makes its point a row
+with status ``error`` naming how it died, and the sweep goes on. sweep.csv is rewritten (atomically) each
+time a point finishes, so it always holds every finished point. A terminating signal (Ctrl-C, SIGTERM,
+SIGHUP, SIGQUIT) cancels the points not started at once, stops the running ones at their next step
+(status ``interrupted``, their rows kept), writes sweep.csv and raises :class:`SweepInterrupted`.
+``resume=True`` (``flexarm sweep ... --resume``) keeps every point whose folder holds a summary.json of
+the same overrides that did not end interrupted, and runs only the others; without it, a sweep into a
+folder clears what an earlier sweep of the scenario left there.
 
 ``executor="dask"`` with ``scheduler="ADDRESS"`` (``tcp://host:port``) sends the points to an existing Dask
 distributed cluster instead (optional extra ``dask``: ``pip install "dask[distributed]"``): the FMUs are still
@@ -21,22 +31,30 @@ and the rows keep the order of ``values``; the table is the one a local run give
 """
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
+import json
 import math
 import os
 import re
+import shutil
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
-from .assembly import build_system
-from .plots import figure, save
-from .run import run_scenario
-from .scenarios import Scenario, ScenarioError, load_scenario, parse_value
-from .workers import process_pool
+from harness.engine.files import write_atomic
+from harness.engine.signals import StopRequest, signal_name, stop_on_signals
 
-__all__ = ["sweep", "split_values", "SweepPoint", "EXECUTORS"]
+from .assembly import build_system
+from .outputs import clear_outputs, own_folder
+from .plots import figure, save
+from .run import RunInterrupted, run_scenario
+from .scenarios import Scenario, ScenarioError, load_scenario, parse_value
+from .workers import WorkerPool
+
+__all__ = ["sweep", "split_values", "SweepPoint", "SweepInterrupted", "EXECUTORS"]
 
 EXECUTORS = ("local", "dask")
 
@@ -77,13 +95,61 @@ def _folder_name(index: int, param: str, text: str) -> str:
     return f"{index:02d}_{safe}"[:80]
 
 
+class SweepInterrupted(KeyboardInterrupt):
+    """A signal stopped the sweep; sweep.csv holds the points that finished (and those interrupted)."""
+
+    def __init__(self, out_dir: str | os.PathLike, signum: int | None, finished: int, total: int):
+        self.out_dir, self.signum, self.finished, self.total = Path(out_dir), signum, finished, total
+        by = "" if signum is None else f" by {signal_name(signum)}"
+        super().__init__(f"sweep interrupted{by}: {finished} of {total} points finished; rows in "
+                         f"{self.out_dir / 'sweep.csv'} (--resume runs the others)")
+
+    def __reduce__(self):
+        return type(self), (str(self.out_dir), self.signum, self.finished, self.total)
+
+
 def _run_point(args) -> dict:
     scenario_ref, sets, out_dir, build_dir = args
     try:
         return run_scenario(scenario_ref, out_dir, quiet=True, build_dir=build_dir, sets=sets, write_ssp=False,
                             plots=False)
+    except RunInterrupted as exc:  # stopped by a signal: its files are written, its row says interrupted
+        return {**exc.summary, "_interrupted": exc.signum or 0}
     except Exception as exc:  # a point that cannot run is a row with status error, not a lost sweep
         return {"status": "error", "message": f"{type(exc).__name__}: {exc}"}
+
+
+def _finished(folder: Path, sets: Sequence[str]) -> dict | None:
+    """The summary of a point an earlier sweep finished with the same overrides (None: run it)."""
+    try:
+        s = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(s, dict) or s.get("status") in (None, "interrupted"):
+        return None
+    got = s.get("sets")
+    if isinstance(got, dict):  # variants: every variant carries the same sets
+        got = next(iter(got.values()), None)
+    return s if list(got or []) == list(sets) else None
+
+
+def _clear_points(out: Path, scenario: str, folders: Iterable[str]) -> None:
+    """Remove the point folders of an earlier sweep of ``scenario`` into ``out`` (and this sweep's names)."""
+    points = out / "points"
+    if not points.is_dir():
+        return
+    mine = set(folders)
+    for p in points.iterdir():
+        if not p.is_dir() or p.is_symlink() or not re.match(r"^\d{2,}_", p.name):
+            continue
+        try:
+            of_scenario = json.loads((p / "summary.json").read_text(encoding="utf-8")).get("scenario") == scenario
+        except (OSError, ValueError, AttributeError):
+            of_scenario = False
+        if p.name in mine or of_scenario:
+            shutil.rmtree(p, ignore_errors=True)
+    with contextlib.suppress(OSError):
+        points.rmdir()
 
 
 def _flatten(summary: dict, prefix: str = "") -> dict[str, Any]:
@@ -150,30 +216,37 @@ def _points(base: Scenario, param: str, texts: list[str], sets: Iterable[str], o
     return points, tasks
 
 
-def _run_points(points, tasks, jobs, executor, scheduler, progress) -> list[dict]:
-    """The summaries of the points, in value order (dask cluster, here one by one, or local processes)."""
+def _run_points(points, tasks, todo: list[int], jobs, executor, scheduler, stop: StopRequest, on_result) -> None:
+    """Run the points ``todo`` (indices) on a Dask cluster, here one by one, or in local worker processes;
+    ``on_result(index, summary)`` as each finishes. Stops early when ``stop`` is set."""
     if executor == "dask":
-        return _run_dask(scheduler, points, tasks, progress)
-
-    def collect(results) -> list[dict]:
-        summaries = []
-        for p, s in zip(points, results):
-            summaries.append(s)
-            if progress:
-                progress(p.text, s)
-        return summaries
-
-    jobs = jobs or min(len(tasks), os.cpu_count() or 1)
-    if jobs == 1 or len(tasks) == 1:
-        return collect(_run_point(t) for t in tasks)
-    with process_pool(jobs) as pool:
-        return collect(pool.map(_run_point, tasks))
+        return _run_dask(scheduler, [points[i] for i in todo], [tasks[i] for i in todo], stop,
+                         lambda k, s: on_result(todo[k], s))
+    jobs = jobs or min(len(todo), os.cpu_count() or 1)
+    if jobs == 1 or len(todo) == 1:
+        for i in todo:
+            if stop.is_set():
+                return
+            s = _run_point(tasks[i])
+            on_result(i, s)
+            if "_interrupted" in s:  # the run took the signal: the sweep stops with it
+                stop.set("interrupted", s["_interrupted"] or None)
+                return
+        return
+    for k, kind, value in WorkerPool(min(jobs, len(todo))).run(_run_point, [tasks[i] for i in todo], stop):
+        if kind == "ok":
+            s = value
+        else:  # the worker died, or the task raised outside the run: the point failed, the sweep goes on
+            s = {"status": "interrupted" if kind == "interrupted" else "error", "message": value}
+        on_result(todo[k], s)
 
 
 def _rows(points, summaries, param: str) -> list[dict[str, Any]]:
     """One row per point, and per variant for scenarios with variants."""
     rows: list[dict[str, Any]] = []
     for p, s in zip(points, summaries):
+        if s is None:  # not run (yet)
+            continue
         variants = s.get("variants")
         if variants:
             for v in variants:
@@ -187,27 +260,52 @@ def _rows(points, summaries, param: str) -> list[dict[str, Any]]:
 def sweep(scenario: Scenario | str | os.PathLike, param: str, values: Sequence[str] | str, jobs: int | None = None,
           out_dir: str | os.PathLike = "sweep", *, build_dir: str | os.PathLike | None = None,
           sets: Iterable[str] = (), progress: Callable[[str, dict], None] | None = None,
-          executor: str = "local", scheduler: str | None = None) -> list[dict[str, Any]]:
+          executor: str = "local", scheduler: str | None = None, resume: bool = False) -> list[dict[str, Any]]:
     """Run ``scenario`` once per value of ``param``; write sweep.csv and sweep.png; return the rows.
 
     ``values``: strings as on the command line (each parsed as a --set value) or one comma-separated
     string. ``sets``: further overrides applied to every point. ``progress(value_text, summary)`` is
-    called in the parent as each point finishes (in value order). ``executor``: ``"local"`` (processes
-    here, ``jobs`` at a time) or ``"dask"`` (the cluster at ``scheduler``; ``jobs`` is ignored)."""
+    called in the parent as each point finishes. ``executor``: ``"local"`` (processes here, ``jobs`` at a
+    time) or ``"dask"`` (the cluster at ``scheduler``; ``jobs`` is ignored). ``resume``: keep the points an
+    earlier sweep into ``out_dir`` finished (see the module docstring). A signal raises
+    :class:`SweepInterrupted` once sweep.csv holds every point that finished."""
     _check_executor(executor, scheduler)
     base = load_scenario(scenario, sets)
     texts = _values(values, jobs)
     out = Path(out_dir)
     points, tasks = _points(base, param, texts, sets, out, build_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = _rows(points, _run_points(points, tasks, jobs, executor, scheduler, progress), param)
-    _write_csv(rows, out / "sweep.csv")
-    _plot(rows, param, base, out / "sweep.png")
+    summaries: list[dict | None] = [None] * len(points)
+    with own_folder(out):
+        if resume:
+            for i, t in enumerate(tasks):
+                summaries[i] = _finished(Path(t[2]), t[1])
+        else:
+            clear_outputs(out, base.name)
+            _clear_points(out, base.name, [p.folder for p in points])
+        todo = [i for i, s in enumerate(summaries) if s is None]
+
+        def finished(i: int, s: dict) -> None:
+            summaries[i] = s
+            _write_csv(_rows(points, summaries, param), out / "sweep.csv")
+            if progress:
+                progress(points[i].text, s)
+
+        stop = StopRequest()
+        with stop_on_signals(stop):
+            if todo:
+                _run_points(points, tasks, todo, jobs, executor, scheduler, stop, finished)
+            rows = _rows(points, summaries, param)
+            _write_csv(rows, out / "sweep.csv")
+            if rows:
+                _plot(rows, param, base, out / "sweep.png")
+        if stop.is_set():
+            done = sum(1 for s in summaries if s is not None and s.get("status") != "interrupted")
+            raise SweepInterrupted(out, stop.signum, done, len(points))
     return rows
 
 
-def _run_dask(scheduler: str, points: list[SweepPoint], tasks: list, progress) -> list[dict]:
-    """Run the tasks on the Dask cluster at ``scheduler``; summaries in task order."""
+def _run_dask(scheduler: str, points: list[SweepPoint], tasks: list, stop: StopRequest, on_result) -> None:
+    """Run the tasks on the Dask cluster at ``scheduler``; ``on_result(k, summary)`` per task, in task order."""
     from distributed import Client
 
     try:
@@ -217,32 +315,33 @@ def _run_dask(scheduler: str, points: list[SweepPoint], tasks: list, progress) -
     try:
         futures = [client.submit(_run_point, t, pure=False, key=f"flexarm-sweep-{os.getpid()}-{i}-{p.folder}")
                    for i, (p, t) in enumerate(zip(points, tasks))]
-        out = []
-        for p, f in zip(points, futures):
+        for k, f in enumerate(futures):
+            if stop.is_set():
+                client.cancel(futures[k:])
+                return
             try:
                 s = f.result()
             except Exception as exc:  # a worker lost or a task that cannot be sent: a row with status error
                 s = {"status": "error", "message": f"dask: {type(exc).__name__}: {exc}"}
-            out.append(s)
-            if progress:
-                progress(p.text, s)
-        return out
+            on_result(k, s)
     finally:
         client.close()
 
 
 def _write_csv(rows: list[dict], path: Path) -> None:
+    """sweep.csv, complete or not at all (rewritten as each point finishes)."""
     cols: list[str] = []
     for r in rows:
         cols += [k for k in r if k not in cols]
     if "message" in cols:  # last: it may be long
         cols.remove("message")
         cols.append("message")
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=cols)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+    text = io.StringIO(newline="")
+    w = csv.DictWriter(text, fieldnames=cols)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+    write_atomic(path, text.getvalue())
 
 
 def _joint_columns(rows: list[dict], base: str) -> list[str]:
