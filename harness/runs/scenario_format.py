@@ -157,6 +157,11 @@ class Checker:
         if n < 1:
             self.fail(f"{label} = {value!r} s is not a whole number (>= 1) of base steps of {step!r} s")
 
+    def within_run(self, value: float, duration: float, label: str, consequence: str) -> None:
+        """An interval longer than the run has no effect: refused, saying what would happen."""
+        if value > duration:
+            self.fail(f"{label} = {value!r} s is longer than the run (duration = {duration!r} s): {consequence}")
+
     def numbers(self, value, label, *, length=None) -> list[float]:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             value = [value]

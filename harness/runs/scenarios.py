@@ -70,6 +70,7 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -91,6 +92,10 @@ __all__ = [
     "list_scenarios", "scenario_path", "parse_set", "parse_value", "SCENARIO_DIR", "SEED_SCENARIOS",
     "INSTANCES", "PRESET_OPTIONS", "FIELDS", "dumps_toml", "list_scenarios_lines",
 ]
+
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=-]{0,99}")
+"""A scenario name: one path component (it names the run's folder), nothing a shell or a file system reads
+specially."""
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 """Where the shipped scenario files live (``<name>.toml``)."""
@@ -148,6 +153,9 @@ class Scenario:
             k = unknown[0]
             v.fail(f"unknown field {k!r}{did_you_mean(k, FIELDS)}")
         name = v.string(raw, "name", required=True)
+        if not _NAME.fullmatch(name) or name in (".", ".."):
+            v.fail(f"name {name!r} must be one path component of at most 100 letters, digits and _ - . + = "
+                   "(not starting with . or -): it names the output folder runs/NAME")
         if path is not None and path.suffix == ".toml" and path.stem != name and path.parent == SCENARIO_DIR:
             v.fail(f"name {name!r} does not match the file name {path.name}")
         robot = v.string(raw, "robot", required=True)
@@ -171,9 +179,14 @@ class Scenario:
         record_interval = v.number(raw, "record_interval", default=max(1, round(0.01 / base_step)) * base_step,
                                    positive=True)
         v.multiple(record_interval, base_step, "record_interval")
+        if "record_interval" in raw:
+            v.within_run(record_interval, duration, "record_interval", "only t = 0 and the final state would be recorded")
+        else:
+            record_interval = min(record_interval, duration)  # the default, for runs shorter than 10 ms
         update_mode = v.choice(raw, "update_mode", UPDATE_MODES, default="B", upper=True)
         update_interval = v.number(raw, "update_interval", default=base_step, positive=True)
         v.multiple(update_interval, base_step, "update_interval")
+        v.within_run(update_interval, duration, "update_interval", "the controller would update at t = 0 only")
         algorithm = v.choice(raw, "algorithm", ALGORITHMS, default="gauss-seidel")
         preset_options = check_preset(v, raw.get("preset", {}), robot)
         parameters = check_parameters(v, raw.get("parameters", {}), "parameters")
@@ -188,9 +201,14 @@ class Scenario:
         disturbance = check_disturbance(v, raw.get("disturbance"), "disturbance")
         if disturbance is not None and disturbance.time > 0:
             v.multiple(disturbance.time, base_step, "disturbance.time")
+            if disturbance.time >= duration:
+                v.fail(f"disturbance.time = {disturbance.time!r} s is not before the end of the run (duration = "
+                       f"{duration!r} s): the step load would never act")
         bounds = check_bounds(v, raw.get("bounds", {}))
         if bounds.check_interval is not None:
             v.multiple(bounds.check_interval, base_step, "bounds.check_interval")
+            v.within_run(bounds.check_interval, duration, "bounds.check_interval",
+                         "the bounds would be checked at t = 0 only")
         connections = check_connections(v, raw.get("connections", []))
         disconnect = v.strings(raw, "disconnect")
         variants = check_variants(v, raw.get("variants", []), robot, kinds[robot])
@@ -224,10 +242,10 @@ class Scenario:
             out = Scenario.from_dict(raw, path=self.path, where=marker)
         except ScenarioError as exc:
             msg = str(exc)
-            msg = msg[len(marker) + 2:] if msg.startswith(marker) else msg
-            # name the override the message is about (the last one whose key it mentions), else all of them
+            msg = msg[len(marker):].lstrip(": ") if msg.startswith(marker) else msg  # "[variants NAME]: ..." stays whole
+            # name the overrides the message is about (those whose key it mentions), else all of them
             culprits = [t for k, _, t in items if mentions(msg, k)]
-            label = culprits[-1] if culprits else ", ".join(t for _, _, t in items)
+            label = ", ".join(culprits or [t for _, _, t in items])
             raise ScenarioError(f"--set {label}: {msg}") from None
         out.sets = list(self.sets) + [t for _, _, t in items]
         return out
@@ -310,7 +328,7 @@ def load_scenario(name_or_path: str | os.PathLike | Scenario, sets: Iterable[str
     else:
         path = scenario_path(name_or_path)
         try:
-            text = path.read_text(encoding="utf-8")
+            text = path.read_text(encoding="utf-8-sig")  # a byte order mark (Windows editors) is not TOML
         except (OSError, UnicodeDecodeError) as exc:
             raise ScenarioError(f"cannot read scenario file {path}: {exc}") from None
         try:
