@@ -48,6 +48,7 @@ from harness.engine.errors import ConfigError
 from harness.engine.files import atomic_file
 from harness.engine.fmu import FmuInfo, fmu_info
 from harness.engine.system import ALGORITHMS, System
+from harness.engine.update_modes import UPDATE_MODES
 
 __all__ = ["export_ssp", "load_ssp", "validate_ssd", "ANNOTATION_TYPE", "NS"]
 
@@ -85,6 +86,55 @@ def _xs_double(x: float) -> str:
 
 def _parse_double(text: str) -> float:
     return float({"INF": "inf", "-INF": "-inf", "NaN": "nan"}.get(text.strip(), text))
+
+
+_PREFIX = {uri: prefix for prefix, uri in NS.items()}
+
+
+def _label(el: ET.Element, attr: str) -> str:
+    """``flx:Component stepMultiplier``: how an error names an attribute."""
+    uri, _, local = el.tag[1:].partition("}") if el.tag.startswith("{") else ("", "", el.tag)
+    return f"{_PREFIX.get(uri, '')}:{local} {attr}".lstrip(":")
+
+
+def _number(el: ET.Element, attr: str, where: str, *, integer: bool = False, positive: bool = False,
+            minimum: float | None = None, default: str | None = None, finite: bool = True) -> float:
+    """An attribute read as a number when the file is read, with one line naming the file, the element
+    and the attribute when it is not one (or not in range)."""
+    text = el.get(attr, default)
+    label = _label(el, attr)
+    if text is None:
+        raise ConfigError(f"{where}: {label} is missing")
+    try:
+        value = int(text.strip()) if integer else _parse_double(text)
+    except ValueError:
+        raise ConfigError(f"{where}: {label} = {text!r} is not {'an integer' if integer else 'a number'}") from None
+    if finite and not math.isfinite(value):
+        raise ConfigError(f"{where}: {label} = {text!r} is not finite")
+    if positive and not value > 0:
+        raise ConfigError(f"{where}: {label} = {text!r} must be > 0")
+    if minimum is not None and value < minimum:
+        raise ConfigError(f"{where}: {label} = {text!r} must be >= {minimum:g}")
+    return value
+
+
+def _inside(root_dir: Path, source: str | None, where: str, what: str) -> Path:
+    """The file a ``source`` attribute names, refused unless it is a relative path inside the archive
+    (an absolute path, a URI, ``..`` or a symbolic link leading out would load, and so run, a foreign
+    FMU's shared library)."""
+    if not source:
+        raise ConfigError(f"{where}: {what} has no source")
+    text = source.strip()
+    parts = Path(text.replace("\\", "/")).parts
+    if (text.startswith(("/", "\\")) or ":" in text.split("/", 1)[0] or ".." in parts
+            or os.path.isabs(text)):
+        raise ConfigError(f"{where}: {what} source {source!r} is not a relative path inside the SSP")
+    f = root_dir / text
+    try:
+        f.resolve().relative_to(root_dir.resolve())
+    except ValueError:
+        raise ConfigError(f"{where}: {what} source {source!r} leads outside the SSP") from None
+    return f
 
 
 # ------------------------------------------------------------------------------------------------
@@ -264,31 +314,36 @@ def _cleanup_loaded() -> None:
 atexit.register(_cleanup_loaded)
 
 
-def _value_of(el: ET.Element) -> tuple[str, Any]:
+def _value_of(el: ET.Element, where: str) -> tuple[str, Any]:
     tag = el.tag.split("}", 1)[1]
-    text = el.get("value")
-    if text is None:
-        raise ConfigError(f"parameter value element {tag} has no value")
+    if el.get("value") is None:
+        raise ConfigError(f"{where}: ssv:{tag} has no value")
     if tag == "Real":
-        return tag, _parse_double(text)
+        return tag, _number(el, "value", where, finite=False)  # the FMU decides on a non-finite value
     if tag in ("Integer", "Enumeration"):
-        return tag, int(text)
+        return tag, int(_number(el, "value", where, integer=True))
     if tag == "Boolean":
-        return tag, text.strip() in ("true", "1")
-    return tag, text
+        text = el.get("value").strip()
+        if text not in ("true", "false", "1", "0"):
+            raise ConfigError(f"{where}: ssv:Boolean value = {text!r} is not true, false, 1 or 0")
+        return tag, text in ("true", "1")
+    return tag, el.get("value")
 
 
-def _parameter_sets(comp: ET.Element, root_dir: Path) -> list[ET.Element]:
+def _parameter_sets(comp: ET.Element, root_dir: Path, where: str) -> list[ET.Element]:
     sets = []
     for b in comp.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         if b.get("prefix"):
-            raise ConfigError(f"component '{comp.get('name')}': ParameterBinding prefixes are not supported")
+            raise ConfigError(f"{where}: component '{comp.get('name')}': ParameterBinding prefixes are not supported")
         source = b.get("source")
         if source:
-            f = root_dir / source
+            f = _inside(root_dir, source, where, f"component '{comp.get('name')}': the parameter file")
             if not f.is_file():
-                raise ConfigError(f"component '{comp.get('name')}': parameter file {source} is not in the SSP")
-            sets.append(ET.parse(f).getroot())
+                raise ConfigError(f"{where}: component '{comp.get('name')}': parameter file {source} is not in the SSP")
+            try:
+                sets.append(ET.parse(f).getroot())
+            except ET.ParseError as exc:
+                raise ConfigError(f"{where}: parameter file {source}: not well-formed XML ({exc})") from None
         for s in b.findall("ssd:ParameterValues/ssv:ParameterSet", NS):
             sets.append(s)
     return sets
@@ -348,9 +403,12 @@ class _Experiment:
     update_modes: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-def _update_mode(um: ET.Element, version: str) -> dict[str, Any]:
+def _update_mode(um: ET.Element, version: str, where: str) -> dict[str, Any]:
     attr = "interval" if version == "1" else "updateInterval"  # format 1 named it interval
-    return {"mode": um.get("mode"), "update_interval": _parse_double(um.get(attr))}
+    mode = um.get("mode")
+    if mode not in UPDATE_MODES:
+        raise ConfigError(f"{where}: flx:UpdateMode mode = {mode!r} is not one of {', '.join(UPDATE_MODES)}")
+    return {"mode": mode, "update_interval": _number(um, attr, where, positive=True)}
 
 
 def _experiment(root: ET.Element, path: Path) -> _Experiment:
@@ -358,8 +416,11 @@ def _experiment(root: ET.Element, path: Path) -> _Experiment:
     de = root.find("ssd:DefaultExperiment", NS)
     if de is None:
         return _Experiment()
-    e = _Experiment(start=_parse_double(de.get("startTime", "0")),
-                    stop=_parse_double(de.get("stopTime")) if de.get("stopTime") is not None else None)
+    where = path.name
+    e = _Experiment(start=_number(de, "startTime", where, default="0"),
+                    stop=_number(de, "stopTime", where) if de.get("stopTime") is not None else None)
+    if e.stop is not None and not e.stop > e.start:
+        raise ConfigError(f"{where}: ssd:DefaultExperiment stopTime = {e.stop!r} is not after startTime = {e.start!r}")
     notes = _annotations(de)
     master = notes[ANNOTATION_TYPE].find("flx:Master", NS) if ANNOTATION_TYPE in notes else None
     if master is not None:
@@ -367,16 +428,17 @@ def _experiment(root: ET.Element, path: Path) -> _Experiment:
         if version not in _READ_VERSIONS:
             raise ConfigError(f"{path.name}: {ANNOTATION_TYPE} annotation version {version!r} is not one of "
                               f"{', '.join(_READ_VERSIONS)}")
-        e.base_step = _parse_double(master.get("baseStep"))
+        e.base_step = _number(master, "baseStep", where, positive=True)
         e.algorithm = master.get("algorithm", "gauss-seidel")
         o = master.find("flx:Order", NS)
         if o is not None:
             e.order = [i.get("name") for i in o.findall("flx:Instance", NS)]
-        e.update_modes = {um.get("instance"): _update_mode(um, version) for um in master.findall("flx:UpdateMode", NS)}
+        e.update_modes = {um.get("instance"): _update_mode(um, version, where)
+                          for um in master.findall("flx:UpdateMode", NS)}
     elif OSP_ANNOTATION_TYPE in notes:
         fs = notes[OSP_ANNOTATION_TYPE].find("osp:Algorithm/osp:FixedStepAlgorithm", NS)
         if fs is not None and fs.get("baseStepSize"):
-            e.base_step = _parse_double(fs.get("baseStepSize"))
+            e.base_step = _number(fs, "baseStepSize", where, positive=True)
     if e.algorithm is not None and e.algorithm not in ALGORITHMS:
         raise ConfigError(f"{path.name}: algorithm {e.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
     return e
@@ -392,13 +454,13 @@ class _Component:
     hint: float | None  # osp:StepSizeHint (s)
 
 
-def _component(comp: ET.Element, root_dir: Path, problems: list[str]) -> _Component | None:
+def _component(comp: ET.Element, root_dir: Path, problems: list[str], where: str) -> _Component | None:
     name = comp.get("name")
     ctype = comp.get("type", "application/x-fmu-sharedlibrary")
     if ctype != "application/x-fmu-sharedlibrary":
         problems.append(f"component '{name}': type {ctype} is not an FMU")
         return None
-    fmu = root_dir / comp.get("source")
+    fmu = _inside(root_dir, comp.get("source"), where, f"component '{name}'")
     if not fmu.is_file():
         problems.append(f"component '{name}': {comp.get('source')} is not in the SSP")
         return None
@@ -406,11 +468,12 @@ def _component(comp: ET.Element, root_dir: Path, problems: list[str]) -> _Compon
     notes = _annotations(comp)
     fc = notes[ANNOTATION_TYPE].find("flx:Component", NS) if ANNOTATION_TYPE in notes else None
     if fc is not None:
-        c.multiplier = int(fc.get("stepMultiplier", "1"))
+        c.multiplier = int(_number(fc, "stepMultiplier", f"{where}: component '{name}'", integer=True,
+                                   minimum=1, default="1"))
         c.required = [r.get("name") for r in fc.findall("flx:RequiredInput", NS)]
     hint = notes[OSP_ANNOTATION_TYPE].find("osp:StepSizeHint", NS) if OSP_ANNOTATION_TYPE in notes else None
     if hint is not None and hint.get("value"):
-        c.hint = _parse_double(hint.get("value"))
+        c.hint = _number(hint, "value", f"{where}: component '{name}'", positive=True)
     return c
 
 
@@ -419,7 +482,7 @@ def _components(sysel: ET.Element, root_dir: Path, path: Path) -> list[_Componen
     problems: list[str] = []
     if sysel.find("ssd:Elements/ssd:System", NS) is not None:
         problems.append("nested systems are not supported")
-    comps = [_component(c, root_dir, problems) for c in sysel.findall("ssd:Elements/ssd:Component", NS)]
+    comps = [_component(c, root_dir, problems, path.name) for c in sysel.findall("ssd:Elements/ssd:Component", NS)]
     if problems:
         raise ConfigError(problems, title=f"{path.name}: unsupported SSP")
     return [c for c in comps if c is not None]
@@ -436,11 +499,11 @@ def _base_step(e: _Experiment, comps: list[_Component], path: Path) -> float:
     return min(defaults)
 
 
-def _values(c: _Component, info: FmuInfo, root_dir: Path, problems: list[str]) -> tuple[dict, dict]:
+def _values(c: _Component, info: FmuInfo, root_dir: Path, problems: list[str], where: str) -> tuple[dict, dict]:
     """(parameters, start values) of a component from its parameter sets (by the FMU variable's causality)."""
     params: dict[str, Any] = {}
     starts: dict[str, Any] = {}
-    for pset in _parameter_sets(c.element, root_dir):
+    for pset in _parameter_sets(c.element, root_dir, where):
         for p in pset.findall("ssv:Parameters/ssv:Parameter", NS):
             pname = p.get("name")
             value_el = next((x for x in p if x.tag.split("}", 1)[1] in
@@ -448,13 +511,13 @@ def _values(c: _Component, info: FmuInfo, root_dir: Path, problems: list[str]) -
             if value_el is None:
                 problems.append(f"component '{c.name}': parameter '{pname}' has no supported value")
                 continue
-            _, value = _value_of(value_el)
+            _, value = _value_of(value_el, f"{where}: component '{c.name}': parameter '{pname}'")
             v = info.variables.get(pname)
             (params if v is not None and v.causality == "parameter" else starts)[pname] = value
     return params, starts
 
 
-def _add_connection(system: System, c: ET.Element, problems: list[str]) -> None:
+def _add_connection(system: System, c: ET.Element, problems: list[str], where: str) -> None:
     se, sc, ee, ec = (c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
     if se is None or ee is None:
         problems.append(f"connection {se}.{sc} -> {ee}.{ec}: connections to system connectors are not supported")
@@ -465,7 +528,9 @@ def _add_connection(system: System, c: ET.Element, problems: list[str]) -> None:
         return
     notes = _annotations(c)
     fc = notes[ANNOTATION_TYPE].find("flx:Connection", NS) if ANNOTATION_TYPE in notes else None
-    system.connect(f"{se}.{sc}", f"{ee}.{ec}", delay=int(fc.get("delay", "0")) if fc is not None else 0)
+    delay = 0 if fc is None else int(_number(fc, "delay", f"{where}: connection {se}.{sc} -> {ee}.{ec}",
+                                             integer=True, minimum=0, default="0"))
+    system.connect(f"{se}.{sc}", f"{ee}.{ec}", delay=delay)
 
 
 def load_ssp(path: str | os.PathLike, *, extract_to: str | os.PathLike | None = None,
@@ -489,11 +554,11 @@ def load_ssp(path: str | os.PathLike, *, extract_to: str | os.PathLike | None = 
     for c in comps:
         multiplier = c.multiplier if c.multiplier is not None else (
             max(1, round(c.hint / base_step)) if c.hint is not None else 1)
-        params, starts = _values(c, fmu_info(c.fmu), root_dir, problems)
+        params, starts = _values(c, fmu_info(c.fmu), root_dir, problems, path.name)
         system.add(c.name, c.fmu, parameters=params, start_values=starts, step_multiplier=multiplier,
                    required_inputs=c.required)
     for c in sysel.findall("ssd:Connections/ssd:Connection", NS):
-        _add_connection(system, c, problems)
+        _add_connection(system, c, problems, path.name)
     if problems:
         raise ConfigError(problems, title=f"{path.name}: unsupported SSP")
     system.update_modes = e.update_modes
