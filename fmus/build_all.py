@@ -3,22 +3,45 @@
 Each FMU bundles plant/, controllers/ and fmus/{base,runtime}.py, so it runs in any Python with numpy and
 scipy (pythonfmu's wrapper puts resources/ first on sys.path). Builds run in child processes
 (fmus.builder), ``jobs`` at a time.
+
+The build folder is a cache the runs reuse (harness/runs/fmu_cache.py), so it records what it holds: the
+cache manifest ``fmu-cache.json`` has, per FMU file, the sha256 of the file, its GUID, model identifier
+and the binaries it carries, written when the FMU is put in place (an FMU is built in a private folder,
+then moved in and recorded under the folder's lock, so file and record always agree). :func:`stale_reason`
+checks an FMU against it before it is reused: a file changed after the build (two value references
+swapped in its modelDescription, a changed GUID), a missing binary or an FMU the manifest does not know is
+rebuilt, as one whose sources changed is.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
+import shutil
+import tempfile
+import threading
 import time
+import zipfile
+import xml.etree.ElementTree as ET
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Callable
 
-from .builder import FMUS_DIR, RUNTIME_FILES, build_fmu, read_manifest
+from .builder import FMUS_DIR, RUNTIME_FILES, BuildError, build_fmu, read_manifest, replace_atomically, verify_fmu
 from .catalog import RUNTIME_FMUS_FILES, Entry, entries
 from .fmi.bundle import package_manifest
 
-__all__ = ["build", "build_entry", "DEFAULT_OUT", "bundled_packages", "stale_reason"]
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: the threading lock alone
+    fcntl = None
+
+__all__ = ["build", "build_entry", "DEFAULT_OUT", "bundled_packages", "stale_reason", "CACHE_MANIFEST",
+           "fmu_facts", "cache_problem"]
+
+CACHE_MANIFEST = "fmu-cache.json"
+"""The build folder's record of the FMUs it holds (see the module docstring)."""
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "build"
 """Default output folder (fmus/build/, not committed)."""
@@ -33,9 +56,24 @@ def bundled_packages() -> list[Path]:
 
 
 def build_entry(e: Entry, out: str | os.PathLike = DEFAULT_OUT) -> Path:
-    """Build one catalog FMU into ``out``; returns its path (``<Robot><Kind>.fmu``)."""
-    return build_fmu(e.script, out, e.module_name, bundled_packages(), model_name=e.model_name,
-                     settings=e.settings, fmus_files=RUNTIME_FMUS_FILES)
+    """Build one catalog FMU into ``out``; returns its path (``<Robot><Kind>.fmu``). Built in a private
+    folder, then moved into ``out`` and recorded in its cache manifest under the folder's lock."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".build-{os.getpid()}-", dir=out))
+    try:
+        built = build_fmu(e.script, staging, e.module_name, bundled_packages(), model_name=e.model_name,
+                          settings=e.settings, fmus_files=RUNTIME_FMUS_FILES)
+        dest = out / built.name
+        facts = fmu_facts(built)
+        with _cache_lock(out):
+            os.replace(built, dest)
+            manifest = _read_cache(out)
+            manifest["fmus"][dest.name] = facts
+            replace_atomically(out / CACHE_MANIFEST, json.dumps(manifest, indent=1, sort_keys=True).encode())
+        return dest
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def build(robot: str = "all", out: str | os.PathLike = DEFAULT_OUT, jobs: int | None = None,
@@ -43,6 +81,8 @@ def build(robot: str = "all", out: str | os.PathLike = DEFAULT_OUT, jobs: int | 
     """Build every catalog FMU of ``robot`` (a preset name or ``"all"``) into ``out``; returns the paths in
     catalog order. ``jobs``: parallel builds (default: the CPU count, at most 4). ``progress(entry, path,
     seconds)`` is called as each one finishes. Raises KeyError for an unknown robot."""
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     todo = entries(robot)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -59,6 +99,73 @@ def build(robot: str = "all", out: str | os.PathLike = DEFAULT_OUT, jobs: int | 
         return list(pool.map(one, todo))
 
 
+# ------------------------------------------------------------------------------------------------ the cache
+_THREAD_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _cache_lock(out: Path):
+    """The build folder's lock (threads of this process, and other processes through flock)."""
+    with _THREAD_LOCK:
+        fd = os.open(out / f"{CACHE_MANIFEST}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            if fcntl is not None:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)  # releases the flock
+
+
+def _read_cache(out: Path) -> dict:
+    try:
+        data = json.loads((out / CACHE_MANIFEST).read_text(encoding="utf-8"))
+        if isinstance(data, dict) and isinstance(data.get("fmus"), dict):
+            return data
+    except (OSError, ValueError):
+        pass
+    return {"format": 1, "fmus": {}}
+
+
+def _sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def fmu_facts(path: str | os.PathLike) -> dict:
+    """What the cache manifest records of an FMU file: sha256, GUID, model identifier, binaries."""
+    path = Path(path)
+    with zipfile.ZipFile(path) as z:
+        md = ET.fromstring(z.read("modelDescription.xml"))
+        binaries = sorted(n for n in z.namelist() if n.startswith("binaries/") and not n.endswith("/"))
+    cs = md.find("CoSimulation")
+    return {"sha256": _sha256_file(path), "guid": md.get("guid"),
+            "model_identifier": cs.get("modelIdentifier") if cs is not None else None, "binaries": binaries}
+
+
+def cache_problem(path: str | os.PathLike) -> str | None:
+    """Why the FMU at ``path`` is not what its build folder's cache manifest recorded (None: it is)."""
+    path = Path(path)
+    entry = _read_cache(path.parent)["fmus"].get(path.name)
+    if not isinstance(entry, dict):
+        return f"not recorded in {CACHE_MANIFEST} (built elsewhere, or by an older flexarm)"
+    try:
+        facts = fmu_facts(path)
+    except (OSError, zipfile.BadZipFile, ET.ParseError, KeyError) as exc:
+        return f"unreadable ({exc})"
+    missing = sorted(set(entry.get("binaries", [])) - set(facts["binaries"]))
+    if missing:
+        return f"{missing[0]} is missing"
+    if facts["guid"] != entry.get("guid"):
+        return f"its GUID {facts['guid']} is not the one it was built with ({entry.get('guid')})"
+    if facts["sha256"] != entry.get("sha256"):
+        return (f"its content changed after the build (sha256 {facts['sha256'][:12]}..., built "
+                f"{str(entry.get('sha256'))[:12]}...)")
+    return None
+
+
 def _live_sources() -> dict[str, dict[str, str]]:
     """The sha256 of every source a catalog FMU bundles, as the build manifest records them."""
     out = {p.name: package_manifest(p) for p in bundled_packages()}
@@ -69,11 +176,21 @@ def _live_sources() -> dict[str, dict[str, str]]:
 
 def stale_reason(path: str | os.PathLike, e: Entry) -> str | None:
     """Why the FMU at ``path`` does not match the current sources of catalog entry ``e`` (None: up to date):
-    its manifest cannot be read, or its slave script, its build settings or a bundled package changed."""
+    its manifest cannot be read, a file it must hold is missing, it is not what the cache manifest recorded
+    (content, GUID, binaries), or its slave script, its build settings or a bundled package changed."""
     try:
         manifest = read_manifest(path)
     except Exception as exc:  # unreadable or not ours: rebuild
         return f"cannot read its manifest ({exc})"
+    try:
+        verify_fmu(path)
+    except BuildError as exc:  # e.g. a shared library removed: incomplete, not a platform problem
+        return f"incomplete: {str(exc).split(': ', 1)[-1]}"
+    except Exception as exc:
+        return f"unreadable ({exc})"
+    problem = cache_problem(path)
+    if problem is not None:
+        return problem
     if manifest.get("module_sha256") != hashlib.sha256(e.script.read_bytes()).hexdigest():
         return f"slave script {e.script.name} changed"
     if manifest.get("settings") != json.loads(json.dumps(e.settings)):

@@ -36,7 +36,7 @@ from typing import Any, Iterable, Mapping
 
 from .fmi.bundle import CONFIG_FILE, package_manifest
 
-__all__ = ["build_fmu", "verify_fmu", "read_manifest", "BuildError", "RUNTIME_FILES"]
+__all__ = ["build_fmu", "verify_fmu", "read_manifest", "BuildError", "RUNTIME_FILES", "replace_atomically"]
 
 FMUS_DIR = Path(__file__).resolve().parent
 RUNTIME_FILES = ("__init__.py",) + tuple(sorted(f"fmi/{p.name}" for p in (FMUS_DIR / "fmi").glob("*.py")))
@@ -133,10 +133,31 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
                   "source": script.name, "start_values": start_values, "settings": settings, "packages": packages}
         (staging / CONFIG_FILE).write_text(json.dumps(config, indent=1, sort_keys=True), encoding="utf-8")
         built = _run_pythonfmu(staged_script, staging, Path(tmp) / "out", timeout, f"{script.name} (module {module_name})")
+        verify_fmu(built)
         dest = out_dir / built.name
-        shutil.copyfile(built, dest)
-    verify_fmu(dest)
+        replace_atomically(dest, built)  # a build killed while copying leaves no truncated FMU in out_dir
     return dest
+
+
+def replace_atomically(dest: Path, source: Path | bytes) -> None:
+    """Put ``source`` (a file, or bytes) at ``dest`` complete or not at all: written beside it under a
+    temporary name, fsynced, renamed over it. (harness/engine/files.py does the same for the harness'
+    outputs; fmus/ imports nothing of harness/.)"""
+    dest = Path(dest)
+    tmp = dest.with_name(f"{dest.name}.{os.getpid()}.part")
+    try:
+        if isinstance(source, bytes):
+            tmp.write_bytes(source)
+        else:
+            shutil.copyfile(source, tmp)
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, dest)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _checked_script(slave_script) -> Path:

@@ -31,7 +31,7 @@ import numpy as np
 
 from controllers.constructors import controller_from_parameters
 from controllers.parameters import choice as code
-from plant.description import Body
+from plant.description import Body, triangle_problem
 from plant.parameters import INERTIA_ORDER, RobotInfo, inertia_matrix, inertia_six, payload_defaults, robot_info
 from plant.presets import PRESETS
 
@@ -61,7 +61,23 @@ def require_psd(slave: FlexarmSlave, name: str) -> None:
     eig = np.linalg.eigvalsh(inertia_matrix(six))
     if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
         raise ParameterError(name, [float(v) for v in six],
-                             f"is not a positive semidefinite inertia (eigenvalues {[round(e, 6) for e in eig]})")
+                             f"is not a positive semidefinite inertia (eigenvalues {[round(float(e), 6) for e in eig]})")
+
+
+def require_rigid_body_inertia(slave: FlexarmSlave, name: str, preset_payload: Body | None) -> None:
+    """ParameterError naming a payload inertia (6-vector) no rigid body has: not positive semidefinite, or
+    principal moments breaking the triangle inequality I1 <= I2 + I3 (plant/description.py, the rule every
+    description file gets). Waived, as the preset waives it, when the preset's own payload breaks it: the
+    Table 6.11 payload of the Ch. 6 arms is such a source reading (adaptive-ch6.md §9 D3), and a plant FMU
+    of those arms must accept it and its neighbours."""
+    require_psd(slave, name)
+    if preset_payload is not None and triangle_problem("payload", preset_payload.inertia) is not None:
+        return
+    six = getattr(slave, name)
+    problem = triangle_problem(name, tuple(map(tuple, inertia_matrix(six))))
+    if problem:
+        raise ParameterError(name, [float(v) for v in six], "is not the inertia of a rigid body, it breaks "
+                             + problem.split(" violates ", 1)[-1].split("; set allow_nonphysical", 1)[0])
 
 
 # ---------------------------------------------------------------------------------------- robots

@@ -174,6 +174,12 @@ def _triangle_problem(where: str, inertia: Mat3) -> str | None:
             "set allow_nonphysical_inertia = true to accept it")
 
 
+def triangle_problem(where: str, inertia: Mat3) -> str | None:
+    """Why ``inertia`` cannot belong to a rigid body, naming ``where`` (None: it can); the check every
+    description gets, for callers with an inertia of their own (a plant FMU's payload parameter)."""
+    return _triangle_problem(where, inertia)
+
+
 def axis_angle(axis: Sequence[float], angle: float) -> np.ndarray:
     """Rotation matrix of ``angle`` rad about the unit ``axis`` (Rodrigues); Rot(X/Y/Z) of eq 2.4."""
     a = np.asarray(axis, dtype=float)

@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pythonfmu.enums import Fmi2Status
 
 if TYPE_CHECKING:
     from .slave import FlexarmSlave
@@ -85,13 +84,27 @@ def is_inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:
 
 
 
+def _who(folder: str | os.PathLike) -> str:
+    """An FMU's resources folder named by its model (``FMU TwoLinkRigidPlant (FOLDER)``), else the folder."""
+    folder = Path(folder)
+    root = folder.parent if folder.name == "resources" else folder.parent.parent
+    try:
+        import xml.etree.ElementTree as ET
+
+        model = ET.parse(root / "modelDescription.xml").getroot().get("modelName")
+        return f"FMU {model} ({folder})"
+    except Exception:  # not an FMU's folder (the host's own package), or an extraction removed since
+        return str(folder) if folder.exists() else f"{folder}, removed since"
+
+
 def check_origins(self: "FlexarmSlave") -> None:
     """Q9: the slave module and every bundled package resolve by name, once per process.
 
     Fails (instantiation error) when the slave module in ``sys.modules`` was loaded from
-    elsewhere with other source (a module name collision); warns when a bundled package was
-    loaded from elsewhere and differs from the bundled copy. Identical copies are fine: the
-    same FMU extracted twice (fmpy.simulate_fmu extracts afresh each call) shares one module.
+    elsewhere with other source (a module name collision), and when a bundled package was
+    loaded from elsewhere and differs from the bundled copy (FMUs of two builds in one process:
+    this one would run the other build's code; the message names both). Identical copies are
+    fine: the same FMU extracted twice (fmpy.simulate_fmu extracts afresh each call) shares one module.
 
     A bundled package already imported from elsewhere also gets this FMU's copy appended to its
     ``__path__``: its submodules not imported yet are then found even when the folder it was
@@ -127,6 +140,10 @@ def check_origins(self: "FlexarmSlave") -> None:
                 f"module name collision (pythonfmu issue #228): module '{name}' is already loaded "
                 f"from {origin} with other source, so this FMU's own copy in {self.resources} would "
                 "be ignored; rebuild one of the FMUs with a unique module name")
-        self.log(f"package '{name}' was already imported in this process from {folder}, and "
-                 f"{', '.join(differing[:5])}{' ...' if len(differing) > 5 else ''} differ(s) from the "
-                 "copy bundled in this FMU; the already imported copy is used", Fmi2Status.warning)
+        # A process runs one copy of a package: this FMU would silently run another build's code.
+        raise ImportError(
+            f"FMUs of two different builds in one process: {_who(self.resources)} bundles package '{name}', "
+            f"but the copy already loaded in this process (from {_who(folder)}) differs in "
+            f"{', '.join(differing[:5])}{' ...' if len(differing) > 5 else ''}; this FMU would run that "
+            "copy's code (pythonfmu issue #228): rebuild the FMUs from one source tree (flexarm build), or run "
+            "them in separate processes")

@@ -1,5 +1,5 @@
 """The pythonfmu 0.7.0 repairs, in one module: each function names the quirk it works around
-(docs/pythonfmu-quirks.md, ids Q1-Q16). Nothing here is specific to flexarm's models; a later pythonfmu that
+(docs/pythonfmu-quirks.md, ids Q1-Q17). Nothing here is specific to flexarm's models; a later pythonfmu that
 fixes a quirk makes its repair a no-op (each docstring says how).
 """
 from __future__ import annotations
@@ -35,11 +35,17 @@ def describe(exc: BaseException) -> str:
 
 
 def fmi_callback(func: Callable) -> Callable:
-    """Q1, Q2: wrap a method the C++ wrapper calls: any exception is logged (the wrapper would lose its
-    text), then raised as FmuFatalError (which the wrapper reports as fmi2Fatal)."""
+    """Q1, Q2, Q17: wrap a method the C++ wrapper calls: any exception is logged (the wrapper would lose its
+    text), then raised as FmuFatalError (which the wrapper reports as fmi2Fatal). After a fatal error every
+    call is refused the same way (FMI 2.0: after fmi2Fatal only fmi2FreeInstance may follow), so an
+    instance that failed does not go on working as if nothing happened."""
 
     @functools.wraps(func)
     def wrapper(self, *args):
+        dead = self.__dict__.get("_dead")
+        if dead is not None:
+            self._fatal(f"{func.__name__}: refused: the instance failed earlier ({dead}); only "
+                        "fmi2FreeInstance may follow")
         try:
             return func(self, *args)
         except FmuFatalError:

@@ -83,6 +83,10 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         self._constant_names: list[str] = []
         self._feedthrough: list[str] = []
         self._initialized = False
+        self._terminated = False
+        self._dead: str | None = None  # why the instance failed with fmi2Fatal (then every call is refused)
+        self._h_ok = math.nan  # the step size do_step last accepted (nan: check the next one)
+        self._t_limit = math.inf  # the stop time given to fmi2SetupExperiment, plus round-off
         self._params_dirty = False
         self._outputs_stale = False
         self._current_time = 0.0
@@ -129,7 +133,12 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
 
     # ------------------------------------------------------------------ failure paths
     def _fatal(self, message: str):
-        """Log, make the wrapper's double release harmless, raise: the master gets fmi2Fatal."""
+        """Log, make the wrapper's double release harmless, raise: the master gets fmi2Fatal. From then on
+        every call is refused (``_dead``, Q17)."""
+        d = self.__dict__
+        if d.get("_dead") is None:
+            d["_dead"] = message
+        d["_h_ok"] = math.nan  # do_step takes its checking path, which refuses
         self.log(message, Fmi2Status.error)
         if self._in_fmu:
             compensate_wrapper_release(self)
@@ -194,7 +203,10 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         return None
 
     # ------------------------------------------------------------------ FMI callbacks
-    terminate = fmi_callback(Fmi2Slave.terminate)
+    @fmi_callback
+    def terminate(self):
+        self._terminated = True
+        self._h_ok = math.nan
     @fmi_callback
     def get_real(self, vrs):
         if not self._initialized:  # initialization mode: per-variable getters (trial initialization)
@@ -252,6 +264,8 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._release_held_log()
         self._current_time = float(start_time)
+        if stop_time is not None and math.isfinite(stop_time):  # a step may end there, not beyond
+            self._t_limit = float(stop_time) + 1e-6 * max(1.0, abs(float(stop_time)))  # round-off of any master
 
     @fmi_callback
     def enter_initialization_mode(self):
@@ -305,11 +319,13 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
     def do_step(self, current_time: float, step_size: float) -> bool:
         snapshot = None
         try:
-            if not (math.isfinite(step_size) and step_size > 0.0):
-                return self._step_failed(current_time, step_size,
-                                         "communication step size must be finite and > 0", None)
-            hot = self.__dict__.get("_hot") or self._build_hot()
             d = self.__dict__
+            # one comparison per step; a new step size, or a step past the stop time, takes the checks
+            if step_size != d["_h_ok"] or current_time + step_size > d["_t_limit"]:
+                problem = self._step_problem(current_time, step_size)
+                if problem is not None:
+                    return self._step_failed(current_time, step_size, problem, None)
+            hot = d.get("_hot") or self._build_hot()
             # one reduction over every vector input (NaN or inf make the sum non-finite; an overflowing
             # sum of finite values only costs the per-variable pass, which then finds nothing)
             inputs = hot.inputs
@@ -350,6 +366,35 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         except Exception as exc:
             return self._step_failed(current_time, step_size,
                                      f"{describe(exc)}; step rejected, state rolled back", snapshot)
+
+    MAX_SUBSTEPS: ClassVar[int] = 100_000
+    """A slave with an ``internal_step`` parameter integrates each doStep in substeps of at most that: more
+    than this many in one doStep (minutes of work the master cannot interrupt) is refused."""
+
+    def _step_problem(self, t: float, h: float) -> str | None:
+        """Why fmi2DoStep(t, h) cannot be taken (None: it can). Calls out of order fail (fmi2Fatal, Q17: the
+        nearest pythonfmu allows to fmi2Error); a step size this FMU cannot take is Discard, FMI's way to ask
+        the master for a smaller one."""
+        d = self.__dict__
+        if d.get("_dead") is not None:
+            self._fatal(f"fmi2DoStep(t={t:.9g}) refused: the instance failed earlier ({d['_dead']}); only "
+                        "fmi2FreeInstance may follow")
+        if not self._initialized or self._terminated:
+            self._fatal(f"fmi2DoStep(t={t:.9g}) called {'after fmi2Terminate' if self._terminated else 'before'}"
+                        f"{'' if self._terminated else ' the end of initialization (fmi2ExitInitializationMode)'}; "
+                        "FMI 2.0 allows it only in the step mode")
+        if not (math.isfinite(h) and h > 0.0):
+            return "communication step size must be finite and > 0"
+        if t + h > d["_t_limit"]:
+            return (f"the step would end at t = {t + h:.9g}, beyond the stop time given to fmi2SetupExperiment; "
+                    "step rejected, state unchanged")
+        internal = d.get("internal_step")
+        if isinstance(internal, float) and internal > 0 and h / internal > self.MAX_SUBSTEPS:
+            return (f"communication step size h = {h:.9g} s needs {h / internal:.3g} internal steps of "
+                    f"internal_step = {internal:g} s (at most {self.MAX_SUBSTEPS} per doStep); take smaller "
+                    "communication steps; step rejected, state unchanged")
+        d["_h_ok"] = h
+        return None
 
     def _build_hot(self) -> HotPath:
         hot = self.__dict__["_hot"] = HotPath(self)

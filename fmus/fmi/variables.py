@@ -4,7 +4,7 @@ dependencies; the getters and setters pythonfmu calls; the parameter checks subc
 
 :class:`Declarations` is a part of :class:`fmus.fmi.slave.FlexarmSlave` (a mixin: it holds no state of
 its own). Start values may be overridden at build time (docs/pythonfmu-quirks.md Q7); a fixed parameter
-set after initialization is ignored with a warning (Q13).
+set after initialization is refused: the call fails, the reason logged (Q13).
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
-from .errors import ParameterError
+from .errors import CallOrderError, ParameterError
 from .state import check_state_value
 
 __all__ = ["UNITS", "DISPLAY_UNITS", "Group", "Declarations"]
@@ -279,10 +279,9 @@ class Declarations:
         fixed = g.variability == "fixed"
 
         def set_parameter(value):
-            if fixed and self._initialized:
-                self.log(f"fixed parameter '{label}' cannot change after initialization; "
-                         f"{value!r} ignored", Fmi2Status.warning)
-                return
+            if fixed and self._initialized:  # FMI 2.0 §2.2.7: an error; raised, so the call fails (Q13)
+                raise CallOrderError(f"fixed parameter '{label}' cannot be set after initialization "
+                                     f"(FMI 2.0: only before fmi2ExitInitializationMode); {value!r} refused")
             store(value)
             self._params_dirty = True
             self._outputs_stale = True

@@ -135,7 +135,7 @@ class ArmPlant(FlexarmSlave):
     def validate_parameters(self):
         info = self._info
         self.require_nonnegative("payload_mass", "armature")
-        rt.require_psd(self, "payload_inertia")
+        rt.require_rigid_body_inertia(self, "payload_inertia", info.desc.payload)
         if info.slots:
             self.require_positive("stiffness")
         if info.flexible:

@@ -1,6 +1,8 @@
 """The FMU cache of the scenario runs: the catalog FMUs a scenario needs, built into a folder (default
-``fmus/build``) when missing or stale (fmus.build_all ``stale_reason``: the slave script, the build settings
-or a bundled source changed since the build), and checked once per process."""
+``fmus/build``) when missing or stale, and checked once per process. Stale (fmus.build_all
+``stale_reason``): a file the FMU must hold is missing (a binary), the file is not what the folder's cache
+manifest recorded when it was built (content hash, GUID), or the slave script, the build settings or a
+bundled source changed since. A reused FMU is thus the one that was built, byte for byte."""
 from __future__ import annotations
 
 import os
@@ -12,6 +14,7 @@ from fmus.build_all import DEFAULT_OUT as DEFAULT_BUILD_DIR
 from fmus.build_all import build_entry, stale_reason
 from fmus.builder import BuildError
 from fmus.catalog import entry
+from harness.engine.files import OutputError
 
 from .scenario_format import ScenarioError
 
@@ -39,14 +42,16 @@ def ensure_fmus(robot: str, kinds: Iterable[str], build_dir: str | os.PathLike |
             why = stale_reason(path, e)
         if why is not None:
             if e.module_name in sys.modules:
-                raise ScenarioError(f"FMU {path} is {why}, but its module {e.module_name} is already loaded in "
-                                    "this process: rebuild it in a fresh one (flexarm build)")
+                raise ScenarioError(f"FMU {path} cannot be used ({why}), and its module {e.module_name} is already "
+                                    "loaded in this process, so it cannot be rebuilt here: run flexarm build")
             if log is not None:
                 log(f"building {e.file_name} ({why}) into {build_dir}")
             try:
                 build_dir.mkdir(parents=True, exist_ok=True)
                 path = build_entry(e, build_dir)
-            except (BuildError, OSError, ValueError) as exc:
+            except OSError as exc:  # the cache folder cannot be written: an output error (exit 3)
+                raise OutputError(build_dir / e.file_name, exc) from None
+            except (BuildError, ValueError) as exc:
                 raise ScenarioError(f"cannot build {e.file_name} into {build_dir}: {str(exc).splitlines()[0]}") from None
         _CHECKED.add(key)
         out[kind] = path

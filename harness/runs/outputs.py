@@ -14,8 +14,9 @@ If the block raises before anything was written in the folder, the folders :func
 removed again (only those, and only when empty): a bad parameter found after ``--out`` was made leaves
 nothing behind.
 
-:func:`clear_outputs` removes, before a run writes, what an earlier run wrote there and this one would
-replace or leave inconsistent beside its own files: summary.json first (the mark of a complete run), then
+:func:`set_aside` moves, before a run writes, what an earlier run wrote there and this one would replace
+or leave inconsistent beside its own files into a hidden folder, put back if the new run is refused before
+its first step (bad input loses nothing), deleted once it ran (:func:`clear_outputs` deletes at once): summary.json first (the mark of a complete run), then
 the files the old summary lists, the fixed names a run writes, left-over part files, and the variant
 folders of an earlier run of the same scenario (a subfolder whose summary.json names that scenario and, as
 its variant, the folder). Nothing else is touched: ``--out`` may be a folder holding other files.
@@ -37,7 +38,7 @@ try:
 except ImportError:  # pragma: no cover - Windows
     fcntl = None
 
-__all__ = ["FolderInUse", "own_folder", "clear_outputs", "LOCK_NAME", "RUN_FILES"]
+__all__ = ["FolderInUse", "own_folder", "clear_outputs", "set_aside", "SetAside", "LOCK_NAME", "RUN_FILES"]
 
 LOCK_NAME = ".flexarm.lock"
 RUN_FILES = ("summary.json", "results.csv", "system.ssp", "comparison.png", "sweep.csv", "sweep.png")
@@ -226,6 +227,19 @@ def _variant_folder(sub: Path, scenario: str | None) -> bool:
     return isinstance(s, dict) and s.get("variant") == sub.name and (scenario is None or s.get("scenario") == scenario)
 
 
+def _earlier_outputs(folder: Path, scenario: str | None) -> list[str]:
+    """The names in ``folder`` an earlier run of ``scenario`` wrote (see the module docstring)."""
+    listed = _listed(folder / "summary.json")
+    names = ["summary.json"] + [n for n in listed if not (folder / n).is_dir()]
+    names += [n for n in RUN_FILES if n != "summary.json"]
+    for p in sorted(folder.iterdir()):
+        if (is_part_file(p.name) and p.is_file()) or (p.name.startswith(ASIDE_PREFIX) and p.is_dir()):
+            names.append(p.name)
+        elif p.is_dir() and not p.is_symlink() and _variant_folder(p, scenario):
+            names.append(p.name)
+    return [n for n in dict.fromkeys(names) if n != LOCK_NAME and ((folder / n).exists() or (folder / n).is_symlink())]
+
+
 def clear_outputs(folder: str | os.PathLike, scenario: str | None, variants: Iterable[str] = ()) -> list[str]:
     """Remove what an earlier run of ``scenario`` wrote in ``folder`` (see the module docstring); the
     folders of ``variants`` (this run's) are cleared the same way. Returns the names removed."""
@@ -233,20 +247,58 @@ def clear_outputs(folder: str | os.PathLike, scenario: str | None, variants: Ite
     if not folder.is_dir():
         return []
     removed = []
-    listed = _listed(folder / "summary.json")
-    names = ["summary.json"] + [n for n in listed if not (folder / n).is_dir()]
-    names += [n for n in RUN_FILES if n != "summary.json"]
-    for p in sorted(folder.iterdir()):
-        if is_part_file(p.name) and p.is_file():
-            names.append(p.name)
-        elif p.is_dir() and not p.is_symlink() and _variant_folder(p, scenario):
-            names.append(p.name)
-    for name in dict.fromkeys(names):
-        p = folder / name
-        if name != LOCK_NAME and (p.exists() or p.is_symlink()):
-            _remove(p)
-            removed.append(name)
+    for name in _earlier_outputs(folder, scenario):
+        _remove(folder / name)
+        removed.append(name)
     for v in variants:
         if (folder / v).is_dir():
             removed += [f"{v}/{n}" for n in clear_outputs(folder / v, scenario)]
     return removed
+
+
+ASIDE_PREFIX = ".flexarm-previous-"
+
+
+class SetAside:
+    """An earlier run's outputs moved out of the way (renames into a hidden folder beside them): the new run
+    writes into a clean folder; :meth:`restore` puts them back when the new run was refused before it ran
+    (bad input loses nothing), :meth:`discard` deletes them once it ran. A process killed in between leaves
+    the hidden folder, which the next run owning the folder removes."""
+
+    def __init__(self, folder: Path, scenario: str | None, variants: Iterable[str]):
+        self.folder = folder
+        self.aside = folder / f"{ASIDE_PREFIX}{os.getpid()}"
+        self.moved: list[str] = []
+        if not folder.is_dir():
+            return
+        stale = [n for n in _earlier_outputs(folder, scenario) if n.startswith(ASIDE_PREFIX)]
+        for n in stale:  # a killed run's: never restored
+            _remove(folder / n)
+        names = [n for n in _earlier_outputs(folder, scenario)]
+        names += [f"{v}/{n}" for v in variants if (folder / v).is_dir() for n in _earlier_outputs(folder / v, scenario)]
+        for name in names:
+            dest = self.aside / name
+            try:
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(folder / name, dest)
+            except OSError as exc:
+                raise OutputError(folder / name, f"cannot move the earlier run's file aside: {exc.strerror or exc}") from None
+            self.moved.append(name)
+
+    def restore(self) -> None:
+        for name in reversed(self.moved):
+            with contextlib.suppress(OSError):
+                if not (self.folder / name).exists():
+                    (self.folder / name).parent.mkdir(parents=True, exist_ok=True)
+                    os.replace(self.aside / name, self.folder / name)
+        self.discard()
+
+    def discard(self) -> None:
+        self.moved = []
+        if self.aside.exists():
+            shutil.rmtree(self.aside, ignore_errors=True)
+
+
+def set_aside(folder: str | os.PathLike, scenario: str | None, variants: Iterable[str] = ()) -> SetAside:
+    """Move an earlier run's outputs out of the way (see :class:`SetAside`)."""
+    return SetAside(Path(folder), scenario, variants)

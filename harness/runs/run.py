@@ -60,7 +60,7 @@ from . import plots as plotting
 from . import summary as summaries_mod
 from .assembly import Prepared, build_system
 from .monitor import DivergenceMonitor, classify
-from .outputs import clear_outputs, own_folder
+from .outputs import own_folder, set_aside
 from .scenarios import Scenario, ScenarioError, load_scenario
 
 __all__ = ["run_scenario", "run_one", "RunInterrupted", "MASTERS", "summary_lines", "fmt"]
@@ -121,9 +121,10 @@ def run_one(prepared: Prepared, out_dir: str | os.PathLike, *, quiet: bool = Tru
         try:
             result = _simulate(prepared, master, quiet, progress_label, stop, pool, csv)
             _refused_before_the_first_step(result, sc.where)
-        except ConfigError:
+        except ConfigError as exc:
             for name in ("system.ssp", "results.csv"):  # the system cannot run: leave no run output behind
                 (out / name).unlink(missing_ok=True)
+            exc.nothing_run = True
             raise
         summary = _write_outputs(prepared, result, out, files, write_csv=write_csv, plots=plots,
                                  streamed=csv is not None)
@@ -208,25 +209,39 @@ def run_scenario(scenario: Scenario | str | os.PathLike, out_dir: str | os.PathL
     prepared = [build_system(p, build_dir, log=log) for p in parts]  # every error before anything runs
     pool = shared_pool() if (reuse_enabled() if reuse_instances is None else reuse_instances) else None
     with own_folder(out):
-        clear_outputs(out, sc.name, [p.scenario.variant for p in prepared if p.scenario.variant])
-        if not sc.variants:
-            summary = run_one(prepared[0], out, quiet=quiet, write_csv=write_csv, write_ssp=write_ssp,
-                              plots=plots, master=master, pool=pool)
-            if summary["status"] == "interrupted":
-                raise RunInterrupted(summary, out, summary.get("t_end"), signum=_signum(summary))
-            return summary
-        return _run_variants(sc, prepared, out, quiet=quiet, write_csv=write_csv, write_ssp=write_ssp,
-                             plots=plots, master=master, pool=pool)
+        aside = set_aside(out, sc.name, [p.scenario.variant for p in prepared if p.scenario.variant])
+        try:
+            if not sc.variants:
+                summary = run_one(prepared[0], out, quiet=quiet, write_csv=write_csv, write_ssp=write_ssp,
+                                  plots=plots, master=master, pool=pool)
+                if summary["status"] == "interrupted":
+                    raise RunInterrupted(summary, out, summary.get("t_end"), signum=_signum(summary))
+                return summary
+            return _run_variants(sc, prepared, out, quiet=quiet, write_csv=write_csv, write_ssp=write_ssp,
+                                 plots=plots, master=master, pool=pool)
+        except ConfigError as exc:
+            if getattr(exc, "nothing_run", False):  # refused before its first step: the earlier run stays
+                aside.restore()
+            raise
+        finally:
+            aside.discard()
 
 
 def _run_variants(sc: Scenario, prepared: list[Prepared], out: Path, *, plots: bool, **kwargs) -> dict[str, Any]:
     """Each variant in its own subfolder, one after the other (an interruption stops the scenario), then the
     combined summary.json and comparison.png."""
     summaries = {}
-    for p in prepared:
+    for k, p in enumerate(prepared):
         v = p.scenario.variant
         (out / v).mkdir(exist_ok=True)
-        summaries[v] = run_one(p, out / v, plots=plots, progress_label=f"{sc.name} {v}", **kwargs)
+        try:
+            summaries[v] = run_one(p, out / v, plots=plots, progress_label=f"{sc.name} {v}", **kwargs)
+        except ConfigError as exc:
+            exc.nothing_run = k == 0  # a later variant's refusal: the earlier variants' new files stay
+            if k == 0:
+                with contextlib.suppress(OSError):
+                    (out / v).rmdir()
+            raise
         if summaries[v]["status"] == "interrupted":
             break  # a signal stops the scenario, not only the variant running
     summary = summaries_mod.combine(sc, summaries)

@@ -68,6 +68,9 @@ def built(tmp_path_factory):
     raiser = root / "raiser.py"
     raiser.write_text(RAISER)
     build("raiser", raiser, root / "raiser", "flexarm_test_raiser", [], model_name="Raiser")
+    initlog = root / "initlog.py"
+    initlog.write_text(RAISER + INIT_LOGGER)
+    build("initlog", initlog, root / "initlog", "flexarm_test_initlog", [], model_name="InitLogger")
     out["_timings"] = timings
     return out
 
@@ -94,6 +97,17 @@ RAISER = textwrap.dedent("""
             self.y = self.gain * self.u
             if self.u > 1:
                 raise ZeroDivisionError("u > 1 is not allowed here")
+""")
+
+
+INIT_LOGGER = textwrap.dedent("""
+
+    class InitLogger(Raiser):
+        description = "a Raiser that logs a warning while it is built (at fmi2Instantiate and fmi2Reset)"
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            self.log("built while the host waits: held until the first callback", Fmi2Status.warning)
 """)
 
 
@@ -325,8 +339,12 @@ def test_exception_in_step_is_reported_with_its_text(built, unzipped, fatal):
     assert err.value.status == (FMI_FATAL if fatal else FMI_DISCARD)
     assert "ZeroDivisionError: u > 1 is not allowed here" in inst.text()
     assert "in step)" in inst.text() and "rolled back" in inst.text()
-    assert inst.get(["y"])[0] == 0.5  # rolled back to the start of the failed step
-    if not fatal:
+    if fatal:  # FMI 2.0: after fmi2Fatal only fmi2FreeInstance; every other call fails, saying why (Q17)
+        with pytest.raises(FMICallException) as err:
+            inst.get(["y"])
+        assert err.value.status == FMI_FATAL and "refused: the instance failed earlier" in inst.text()
+    else:
+        assert inst.get(["y"])[0] == 0.5  # rolled back to the start of the failed step
         inst.set("u", 0.7)
         inst.step()
         assert inst.get(["y"])[0] == 0.7
@@ -353,16 +371,22 @@ def test_tunable_parameter_is_revalidated_between_steps(built, unzipped):
     inst.free()
 
 
-def test_fixed_parameter_change_after_initialization_is_ignored(built, unzipped):
+def test_fixed_parameter_change_after_initialization_is_refused(built, unzipped):
+    """FMI 2.0 §2.2.7: a fixed parameter cannot be set after initialization. The call fails with the reason
+    logged (fmi2Fatal: the status pythonfmu 0.7.0 gives a failed call, docs/pythonfmu-quirks.md Q13, Q17),
+    and the instance refuses every call after it; it used to return fmi2OK and ignore the value."""
     inst = Instance(built["a"], unzipped["a"]).init()
-    inst.set("stiffness[1]", 1.0)
-    assert inst.get(["stiffness[1]"])[0] == 40.0
-    assert "fixed parameter 'stiffness[1]'" in inst.text()
     before = inst.get()
-    inst.set("position[1]", 1.0)  # setting an output: refused, not fatal
+    inst.set("position[1]", 1.0)  # setting an output: refused softly (an exact start value may be set), not fatal
     np.testing.assert_array_equal(inst.get(), before)
     assert "output 'position[1]' cannot be set" in inst.text()
-    inst.step()
+    with pytest.raises(FMICallException) as err:
+        inst.set("stiffness[1]", 1.0)
+    assert err.value.status == FMI_FATAL
+    assert "fixed parameter 'stiffness[1]' cannot be set after initialization" in inst.text(), inst.text()
+    with pytest.raises(FMICallException):
+        inst.step()
+    assert "refused: the instance failed earlier" in inst.text()
     inst.free()
 
 
@@ -373,25 +397,27 @@ def test_module_name_collision_is_refused(built, unzipped):
     first.free()
 
 
-def test_differing_bundled_package_is_reported(built, unzipped):
+def test_fmus_of_two_builds_in_one_process_are_refused(built, unzipped):
+    """Issue 18 item 8: an FMU whose bundled package differs from the copy another FMU already loaded in the
+    process would run that copy's code (one module per name, Q9): fmi2Instantiate fails, naming both FMUs and
+    the differing file (it was a warning, and the run went on with the first build's code)."""
     first = Instance(built["a"], unzipped["a"]).init()  # _demo_pkg already loaded from "a"
-    second = Instance(built["pkgdiff"], unzipped["pkgdiff"]).init()
-    assert "package '_demo_pkg'" in second.text() and "oscillator.py" in second.text()
-    assert "__init__.py" not in second.text()
-    first.free(), second.free()
+    with pytest.raises(Exception) as err:
+        Instance(built["pkgdiff"], unzipped["pkgdiff"])
+    text = str(err.value)
+    assert "two different builds" in text and "FMU PkgDiff" in text and "already loaded in this process" in text, text
+    assert "package '_demo_pkg'" in text and "oscillator.py" in text and "__init__.py" not in text, text
+    first.free()
 
 
 FREE_AFTER_INSTANTIATE = textwrap.dedent("""
     import sys
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
-    first, second = sys.argv[1:3]  # "a" loads _demo_pkg; every "pkgdiff" instance then warns in __init__
-    a = FMU2Slave(guid=read_model_description(first).guid, unzipDirectory=first,
-                  modelIdentifier="DemoOscillatorA", instanceName="a")
-    a.instantiate(loggingOn=True)
+    second = sys.argv[1]  # every InitLogger instance logs a warning in __init__
     md = read_model_description(second)
     for i in range(200):
-        f = FMU2Slave(guid=md.guid, unzipDirectory=second, modelIdentifier="PkgDiff", instanceName=f"p{i}")
+        f = FMU2Slave(guid=md.guid, unzipDirectory=second, modelIdentifier="InitLogger", instanceName=f"p{i}")
         f.instantiate(loggingOn=True)
         f.freeInstance()  # no call in between: nothing may be left in the wrapper's log queue
     print("survived")
@@ -402,15 +428,14 @@ def test_messages_logged_while_building_wait_for_the_first_callback(built, unzip
     """Quirk 16: an instance whose __init__ logs, freed right after fmi2Instantiate, must not crash the host
     (pythonfmu 0.7.0 flushes a non-empty queue through a destroyed logger); the message still reaches a
     host that goes on, at its first call."""
-    proc = subprocess.run([sys.executable, "-c", FREE_AFTER_INSTANTIATE, str(unzipped["a"]), str(unzipped["pkgdiff"])],
+    proc = subprocess.run([sys.executable, "-c", FREE_AFTER_INSTANTIATE, str(unzipped["initlog"])],
                           capture_output=True, text=True, timeout=300, env=dict(os.environ, PYTHONPATH=str(REPO)))
     assert proc.returncode == 0 and "survived" in proc.stdout, (proc.returncode, proc.stderr[-2000:])
-    first = Instance(built["a"], unzipped["a"]).init()
-    second = Instance(built["pkgdiff"], unzipped["pkgdiff"])
-    assert "package '_demo_pkg'" not in second.text()  # held while the instance is built
+    second = Instance(built["initlog"], unzipped["initlog"])
+    assert "held until the first callback" not in second.text()  # held while the instance is built
     second.fmu.setupExperiment(startTime=0.0)
-    assert second.text().count("package '_demo_pkg'") == 1
-    first.free(), second.free()
+    assert second.text().count("held until the first callback") == 1
+    second.free()
 
 
 # --------------------------------------------------------------------------------------------- state
