@@ -138,7 +138,7 @@ def test_negative_mass_fmu_parameter_is_bad_input(scenario_fmus, tmp_path):
     f.write_text(MINIMAL + "[parameters.plant]\npayload_mass = -1\n")
     rc, out, err = cli_inproc("run", f, "--quiet", "--build-dir", scenario_fmus, "--out", tmp_path / "out")
     assert_one_line(rc, err, "payload_mass = -1", "below its minimum 0", "TwoLinkRigidPlant", str(f))
-    assert not any((tmp_path / "out").iterdir())
+    assert not (tmp_path / "out").exists()  # not even the folder (issue 18: it was left empty behind)
     rc, out, err = cli_inproc("run", "twolink-rigid-ctc", "--set", "plant.payload_mass=-1", "--quiet",
                               "--build-dir", scenario_fmus, "--out", tmp_path / "out2")
     assert_one_line(rc, err, "--set plant.payload_mass=-1", "below its minimum 0")
@@ -152,7 +152,7 @@ def test_fmu_refusing_its_configuration_before_the_first_step_is_bad_input(scena
     out = tmp_path / "out"
     rc, _, err = cli_inproc("run", f, "--quiet", "--build-dir", scenario_fmus, "--out", out)
     assert_one_line(rc, err, str(f), "cannot be initialized", "fmi2ExitInitializationMode", "armature[1]", "-1")
-    assert not any(out.iterdir()), list(out.iterdir())  # no summary, no results.csv, no system.ssp
+    assert not out.exists(), list(out.iterdir())  # no summary, no results.csv, no system.ssp, no folder
 
 
 # ----------------------------------------------------------------------------------------- --set values (CLI)
@@ -281,10 +281,13 @@ def test_fmu_for_another_platform_api_error(scenario_fmus, tmp_path):
     assert "linux64" in str(err.value) or "platform" in str(err.value), str(err.value)
 
 
-def test_fmu_for_another_platform_cli(scenario_fmus, tmp_path):
+def test_fmu_for_another_platform_in_the_cache_is_rebuilt(scenario_fmus, tmp_path):
+    """A catalog FMU in the cache without this platform's binary is incomplete, not a platform problem of the
+    user (issue 18 item 8): ``run`` rebuilds it, saying why, and the run succeeds."""
     cache = tmp_path / "cache"
     shutil.copytree(scenario_fmus, cache)
     _other_platform(scenario_fmus / "TwoLinkRigidPlant.fmu", cache / "TwoLinkRigidPlant.fmu")
-    proc = cli_child("run", "twolink-rigid-ctc", "--set", "duration=0.05", "--quiet", "--build-dir", cache,
+    proc = cli_child("run", "twolink-rigid-ctc", "--set", "duration=0.05", "--build-dir", cache,
                      "--out", tmp_path / "out", cwd=tmp_path)
-    assert_one_line(proc.returncode, proc.stderr, "TwoLinkRigidPlant")
+    assert proc.returncode == 0, proc.stderr
+    assert "building TwoLinkRigidPlant.fmu (incomplete: missing binaries/linux64/TwoLinkRigidPlant.so)" in proc.stderr
