@@ -95,8 +95,14 @@ def build(robot: str = "all", out: str | os.PathLike = DEFAULT_OUT, jobs: int | 
             progress(e, path, time.perf_counter() - t0)
         return path
 
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        return list(pool.map(one, todo))
+    pool = ThreadPoolExecutor(max_workers=jobs)
+    try:
+        paths = list(pool.map(one, todo))
+    except BaseException:  # Ctrl-C, a signal, a failed build: the builds not started are not started
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown()
+    return paths
 
 
 # ------------------------------------------------------------------------------------------------ the cache

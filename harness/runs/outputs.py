@@ -274,8 +274,9 @@ class SetAside:
         stale = [n for n in _earlier_outputs(folder, scenario) if n.startswith(ASIDE_PREFIX)]
         for n in stale:  # a killed run's: never restored
             _remove(folder / n)
-        names = [n for n in _earlier_outputs(folder, scenario)]
-        names += [f"{v}/{n}" for v in variants if (folder / v).is_dir() for n in _earlier_outputs(folder / v, scenario)]
+        names = _earlier_outputs(folder, scenario)  # an earlier run's variant folders go whole
+        names += [f"{v}/{n}" for v in variants if v not in names and (folder / v).is_dir()
+                  for n in _earlier_outputs(folder / v, scenario)]
         for name in names:
             dest = self.aside / name
             try:

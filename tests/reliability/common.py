@@ -104,3 +104,63 @@ def cycle_fmu(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, samp
             kept.freeInstance()
         shutil.rmtree(unzipdir, ignore_errors=True)
     return samples
+
+
+# ----------------------------------------------------------------------------------------- processes (issue 18)
+def start_cli(*args, cwd=None) -> subprocess.Popen:
+    """``flexarm ARGS`` as a child process (stdout/stderr piped), for tests that signal or kill it."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.Popen([sys.executable, "-m", "harness.cli", *map(str, args)], cwd=cwd or ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for(predicate, what: str, timeout: float = 180.0, proc: subprocess.Popen | None = None) -> None:
+    """Poll ``predicate`` until it holds (a liveness wait, not a timing assertion); fail naming ``what`` if it
+    never does, or if ``proc`` ended first."""
+    import time
+
+    import pytest
+
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if proc is not None and proc.poll() is not None:
+            out, err = proc.communicate()
+            pytest.fail(f"the process ended (rc {proc.returncode}) before {what}: {err[-3000:]}")
+        if time.monotonic() > deadline:
+            pytest.fail(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+def whole_rows(path: Path) -> list[str]:
+    """The data rows of a results.csv that end with their newline (what a reader keeps of a cut file)."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return []
+    lines = text.splitlines(keepends=True)[1:]
+    return [line for line in lines if line.endswith("\n")]
+
+
+def children(pid: int) -> list[int]:
+    """The pids of a process's children (Linux /proc)."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(x) for x in (task / "children").read_text().split()]
+        except OSError:
+            pass
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie counts as ended)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def part_files(folder: Path) -> list[Path]:
+    """Temporary output files left anywhere below ``folder`` (``NAME.PID.part``, and the old ``NAME.part``)."""
+    return sorted(p for p in Path(folder).rglob("*.part"))
