@@ -60,52 +60,67 @@ PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 def _die_with_parent(parent_pid: int) -> None:
-    """Make this worker get SIGTERM when its parent dies: prctl(PR_SET_PDEATHSIG) on Linux, and everywhere a
-    thread that watches the parent pid (a worker whose parent died before the prctl is caught by it too)."""
+    """Make this worker get SIGTERM (once) when its parent dies: prctl(PR_SET_PDEATHSIG) on Linux, else a
+    thread that watches the parent pid. A parent that died before the prctl is caught by a check after it."""
     if sys.platform.startswith("linux"):
         try:
             import ctypes
 
             libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+            if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) == 0:
+                if os.getppid() != parent_pid:
+                    os.kill(os.getpid(), signal.SIGTERM)
+                return
         except (OSError, AttributeError):
             pass
 
     def watch() -> None:
-        while True:
-            if os.getppid() != parent_pid:
-                os.kill(os.getpid(), signal.SIGTERM)
-                return
+        while os.getppid() == parent_pid:
             time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGTERM)
 
     threading.Thread(target=watch, name="flexarm-parent-watch", daemon=True).start()
 
 
+_BUSY = False  # a task is running in this worker
+
+
+def _on_signal(signum, frame):
+    """A worker's handler of SIGINT, SIGTERM, SIGHUP outside its runs: an idle worker ends; a busy one goes
+    on (its run took the first signal as a stop request and is writing its files; the parent repeats its
+    SIGTERM until the run ends, and kills a worker that does not end after the grace period)."""
+    from harness.engine.signals import Terminated
+
+    if not _BUSY:
+        raise Terminated(signum)
+
+
 def _worker_main(conn, parent_pid: int) -> None:
-    """A worker: tasks ``(index, function, argument)`` in, ``(index, kind, value)`` out; None ends it.
-
-    SIGTERM or SIGHUP between runs raise a KeyboardInterrupt here (the run in progress, if any, turns them
-    into a stop at its next step itself and reports the run interrupted)."""
-    from harness.engine.signals import raise_on_signals
-
+    """A worker: tasks ``(index, function, argument)`` in, ``(index, kind, value)`` out; None ends it."""
+    global _BUSY
     drop_fmu_resource_paths()
     _die_with_parent(parent_pid)
-    with raise_on_signals():
-        try:
-            while True:
-                task = conn.recv()
-                if task is None:
-                    return
-                index, fn, arg = task
-                try:
-                    conn.send((index, "ok", fn(arg)))
-                except KeyboardInterrupt as exc:
-                    conn.send((index, "interrupted", f"{type(exc).__name__}: {exc}"))
-                    return
-                except BaseException as exc:  # noqa: BLE001  (the parent reports it as the task's failure)
-                    conn.send((index, "raised", f"{type(exc).__name__}: {exc}"))
-        except (KeyboardInterrupt, EOFError, OSError):  # told to stop, or the parent is gone
-            return
+    for s in (signal.SIGINT, signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if s is not None:
+            signal.signal(s, _on_signal)
+    try:
+        while True:
+            task = conn.recv()
+            if task is None:
+                return
+            index, fn, arg = task
+            _BUSY = True
+            try:
+                result = (index, "ok", fn(arg))
+            except KeyboardInterrupt as exc:
+                result = (index, "interrupted", f"{type(exc).__name__}: {exc}")
+            except BaseException as exc:  # noqa: BLE001  (the parent reports it as the task's failure)
+                result = (index, "raised", f"{type(exc).__name__}: {exc}")
+            finally:
+                _BUSY = False
+            conn.send(result)
+    except (KeyboardInterrupt, EOFError, OSError):  # told to stop while idle, or the parent is gone
+        return
 
 
 def _exit_text(code: int | None) -> str:
@@ -136,8 +151,9 @@ class WorkerPool:
       reported as ``("died", "worker process died (killed by SIGKILL) ...")``, a new worker takes its place
       and the other tasks go on;
     - ``stop`` (a :class:`~harness.engine.signals.StopRequest`, set by a signal handler) cancels every task
-      not started at once and sends SIGTERM to the workers running one, so each stops at its next
-      communication step and reports its run interrupted (SIGKILL after ``grace`` seconds);
+      not started at once and sends SIGTERM to the workers running one (again every 2 s: a worker takes
+      only the first, as a stop request of its run), so each stops at its next communication step and
+      reports its run interrupted (SIGKILL after ``grace`` seconds);
     - workers get SIGTERM when the parent dies (``prctl(PR_SET_PDEATHSIG)`` on Linux, and a thread watching
       the parent's pid), so none is left orphaned.
 
@@ -153,21 +169,24 @@ class WorkerPool:
     def run(self, fn, tasks: list, stop=None):
         queue = list(range(len(tasks)))
         pending: set[int] = set()
-        deadline = None
+        deadline, resend = None, 0.0
         try:
             while queue or pending:
                 stopping = stop is not None and stop.is_set()
                 if stopping:
                     queue.clear()
+                    now = time.monotonic()
                     if deadline is None:
-                        deadline = time.monotonic() + self.grace
-                        for w in self.workers:
-                            if w.task is not None:
-                                self._signal(w, signal.SIGTERM)
-                    elif time.monotonic() > deadline:
+                        deadline = now + self.grace
+                    if now > deadline:
                         for w in self.workers:
                             if w.task is not None:
                                 self._signal(w, signal.SIGKILL)
+                    elif now >= resend:  # a worker between tasks' setup and its run ignores it: say it again
+                        resend = now + 2.0
+                        for w in self.workers:
+                            if w.task is not None:
+                                self._signal(w, signal.SIGTERM)
                 while queue and not stopping:
                     w = self._idle()
                     if w is None:
