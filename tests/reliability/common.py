@@ -107,11 +107,45 @@ def cycle_fmu(fmu_path: Path, cycles: int, steps: int = 5, h: float = 1e-3, samp
 
 
 # ----------------------------------------------------------------------------------------- processes (issue 18)
+STARTED: list[subprocess.Popen] = []
+"""Children started by :func:`start_cli`; tests/reliability/conftest.py ends those still running (and
+their descendants, by pid) after each test, whatever the test found."""
+
+
 def start_cli(*args, cwd=None) -> subprocess.Popen:
     """``flexarm ARGS`` as a child process (stdout/stderr piped), for tests that signal or kill it."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    return subprocess.Popen([sys.executable, "-m", "harness.cli", *map(str, args)], cwd=cwd or ROOT, env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "harness.cli", *map(str, args)], cwd=cwd or ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    STARTED.append(proc)
+    return proc
+
+
+def descendants(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        kids = children(todo.pop())
+        out += kids
+        todo += kids
+    return out
+
+
+def end_started() -> None:
+    """Kill what :func:`start_cli` started and what it started in turn, by pid (the test's own processes)."""
+    import signal
+
+    while STARTED:
+        proc = STARTED.pop()
+        pids = descendants(proc.pid) if proc.poll() is None else []
+        for pid in [proc.pid] + pids:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        try:
+            proc.communicate(timeout=30)
+        except (subprocess.TimeoutExpired, ValueError):
+            pass
 
 
 def wait_for(predicate, what: str, timeout: float = 180.0, proc: subprocess.Popen | None = None) -> None:
