@@ -16,7 +16,10 @@
 3. ``system.ssp`` is exported (SSP 1.0, harness/interop/ssp.py), the run is made by the FMPy master with a
    :class:`~harness.engine.Recorder` (every output of every FMU, plus the plant's disturbance inputs when
    a disturbance is set), a :class:`DivergenceMonitor` and, on a terminal, a :class:`ProgressBar`;
-4. ``results.csv``, ``summary.json`` and the plots are written (harness/runs/summary.py, harness/runs/plots.py).
+4. ``results.csv`` grows as rows are recorded (the recorder streams them), then ``summary.json`` (written last,
+   atomically: its ``rows`` says the results.csv beside it is complete) and the plots (harness/runs/summary.py,
+   harness/runs/plots.py). Every file is written complete or not at all (harness/engine/files.py); one that
+   cannot be written raises an OutputError naming it (``flexarm`` exit code 3).
 
 A scenario with variants runs each in its own subfolder, one after the other, then writes a combined
 ``summary.json`` (every key, as a mapping variant -> value) and ``comparison.png``.
@@ -27,11 +30,16 @@ t = 0 as their start values (part of the system, so ``system.ssp`` carries it), 
 
 Status: ``ok``; ``diverged`` when the monitor finds a non-finite value or a bound exceeded, or an FMU
 rejects a step because its state became non-finite or its integration failed (the time is in the message);
-``error`` for any other FMU failure; ``interrupted`` when the run was stopped by Ctrl-C (SIGINT, which
-:func:`run_one` turns into a stop at the next communication step, see ``harness.engine.stop_on_sigint``) or
-a KeyboardInterrupt in the master's loop. The files are written in every case, with every row recorded.
-``run_scenario`` then raises :class:`RunInterrupted` (a KeyboardInterrupt: a sweep or reproduction over
-runs stops as on any Ctrl-C; ``flexarm run`` prints one line and exits 130).
+``error`` for any other FMU failure; ``interrupted`` when the run was stopped by a terminating signal
+(SIGINT, SIGTERM, SIGHUP, SIGQUIT, which :func:`run_one` turns into a stop at the next communication step,
+harness/engine/signals.py; summary.json names it as ``signal``) or a KeyboardInterrupt in the master's loop.
+The files are written in every case, with every row recorded. ``run_scenario`` then raises
+:class:`RunInterrupted` (a KeyboardInterrupt: a sweep or reproduction over runs stops as on any Ctrl-C;
+``flexarm run`` prints one line and exits 128 + the signal's number).
+
+The output folder: ``run_scenario`` owns it while it runs (harness/runs/outputs.py: a lock file with the
+pid; a second run there is refused), moves what an earlier run wrote there aside first (put back if the new
+run is refused before its first step), and removes the folders it made if it fails before writing.
 
 Bad input is refused before any step: parameter and start values outside the ``min``/``max`` their FMU
 declares are a ConfigError of :func:`build_system` naming the value and where it came from (scenario file

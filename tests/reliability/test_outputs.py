@@ -22,11 +22,8 @@ import pytest
 
 pytest.importorskip("fmpy")
 
-import harness.engine.files as files  # noqa: E402
 from harness.engine import Recorder  # noqa: E402
-from harness.engine.files import OutputError  # noqa: E402
 from harness.runs.assembly import build_system  # noqa: E402
-from harness.runs.outputs import LOCK_NAME  # noqa: E402
 from harness.runs.run import run_one, run_scenario  # noqa: E402
 from harness.runs.scenarios import load_scenario  # noqa: E402
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
@@ -34,6 +31,7 @@ from tests.reliability.common import (ROOT, cli_child, cli_inproc, part_files, s
                                       whole_rows)
 
 SCENARIO = "twolink-rigid-ctc"
+LOCK_NAME = ".flexarm.lock"  # a run's lock file in its folder (harness/runs/outputs.py)
 VARIANTS = "twolink-rigid-step-pd"  # variants ced, ctc
 
 
@@ -60,6 +58,9 @@ def test_a_full_disk_cuts_results_at_a_row_boundary_and_names_the_file(scenario_
     """The disk fills in the middle of a block of rows: the partial block is cut off (results.csv ends with a
     whole row), the run stops with an OutputError naming results.csv, no summary.json claims the rows are
     complete (it could not be written either), no part file stays."""
+    import harness.engine.files as files
+    from harness.engine.files import OutputError
+
     p = build_system(load_scenario(SCENARIO, ["duration=2"]), scenario_fmus)
     monkeypatch.setattr(files, "os_write", _DiskFull(60_000))  # results.csv rows are ~500 bytes
     monkeypatch.setattr(Recorder, "block_bytes", 4096)  # a write every few rows
@@ -209,6 +210,9 @@ def test_an_error_after_the_folder_is_made_leaves_no_folder(scenario_fmus, tmp_p
 def test_outputs_written_through_the_api_are_atomic(scenario_fmus, tmp_path, monkeypatch):
     """summary.json, the plots and system.ssp go through a part file and a rename: a write failing half-way
     leaves the earlier file whole and no part file."""
+    import harness.engine.files as files
+    from harness.engine.files import OutputError
+
     out = tmp_path / "out"
     run_scenario(SCENARIO, out, quiet=True, build_dir=scenario_fmus, sets=["duration=0.1"])
     before = {p.name: p.read_bytes() for p in out.iterdir()}

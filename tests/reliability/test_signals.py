@@ -17,7 +17,6 @@ pytest.importorskip("fmpy")
 
 from harness.engine import Recorder, StopRequest, TransferHook, simulate  # noqa: E402
 from harness.engine.observers import ProgressBar  # noqa: E402
-from harness.engine.signals import stop_on_signals  # noqa: E402
 from harness.engine.timeseries import TimeSeries  # noqa: E402
 from harness.runs.assembly import build_system  # noqa: E402
 from harness.runs.run import run_one  # noqa: E402
@@ -132,6 +131,8 @@ def test_a_progress_bar_on_a_terminal_that_went_away_does_not_stop_the_run(scena
 
 
 def test_stop_on_signals_sets_the_request_with_the_signal_and_restores_the_handlers():
+    from harness.engine.signals import stop_on_signals
+
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     stop = StopRequest()
     with stop_on_signals(stop):
