@@ -22,7 +22,7 @@ The base class supplies what pythonfmu leaves out: vector variables with 1-based
 ``ModelStructure`` (output dependencies, ``InitialUnknowns``), parameter checks, a guarded ``do_step``
 and a full save/restore of the internal state. ``fmus/builder.py`` packs a slave into an FMU.
 
-The pythonfmu 0.7.0 / FMPy 0.3.32 behaviour this works around is docs/pythonfmu-quirks.md (Q1-Q16), the
+The pythonfmu 0.7.0 / FMPy 0.3.32 behaviour this works around is docs/pythonfmu-quirks.md (Q1-Q17), the
 repairs fmus/fmi/repairs.py. The parts: fmus/fmi/variables.py (declarations), fmus/fmi/hotpath.py (the
 per-step buffer), fmus/fmi/state.py (save/restore), fmus/fmi/xml.py (the model description),
 fmus/fmi/bundle.py (the manifest and the bundled packages).
@@ -92,6 +92,10 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         self._constant_names: list[str] = []
         self._feedthrough: list[str] = []
         self._initialized = False
+        self._terminated = False
+        self._dead: str | None = None  # why the instance failed with fmi2Fatal (then every call is refused)
+        self._h_ok = math.nan  # the step size do_step last accepted (nan: check the next one)
+        self._t_limit = math.inf  # the stop time given to fmi2SetupExperiment, plus round-off
         self._params_dirty = False
         self._outputs_stale = False
         self._derived_stale = False  # outputs computed when read (add_output(derived=True)) are out of date
@@ -147,8 +151,22 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         return sorted(k for k in self.__dict__ if k not in known)
 
     # ------------------------------------------------------------------ failure paths
+    def _refuse_if_dead(self, call: str) -> None:
+        dead = self.__dict__.get("_dead")
+        if dead is not None:
+            self._fatal(f"{call}: refused: the instance failed earlier ({dead}); only fmi2FreeInstance may follow")
+
     def _fatal(self, message: str):
-        """Log, make the wrapper's double release harmless, raise: the master gets fmi2Fatal."""
+        """Log, make the wrapper's double release harmless, raise: the master gets fmi2Fatal. From then on
+        every call is refused (``_dead``, Q17)."""
+        d = self.__dict__
+        if d.get("_dead") is None:
+            d["_dead"] = message
+        d["_h_ok"] = math.nan  # do_step takes its checking path, which refuses
+        hot = d.get("_hot")
+        if hot is not None:  # getReal/setReal take their planning path, which refuses
+            hot.get_plans.clear()
+            hot.set_plans.clear()
         self.log(message, Fmi2Status.error)
         if self._in_fmu:
             compensate_wrapper_release(self)
@@ -217,7 +235,11 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         return None
 
     # ------------------------------------------------------------------ FMI callbacks
-    terminate = fmi_callback(Fmi2Slave.terminate)
+    @fmi_callback
+    def terminate(self):
+        self._terminated = True
+        self._h_ok = math.nan
+
     def get_real(self, vrs):
         # fmi_callback's handling written out: the wrapper's Python frame is a tenth of a getReal's own cost
         try:
@@ -241,7 +263,9 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
             self._fatal(f"get_real: {describe(exc)}")
 
     def _get_real_planned(self, vrs):
-        """get_real without a cached plan: per-variable getters in initialization mode, else make the plan."""
+        """get_real without a cached plan: per-variable getters in initialization mode, else make the plan.
+        (An instance that failed has no plans left: ``_fatal``; so the refusal costs the fast path nothing.)"""
+        self._refuse_if_dead("get_real")
         if not self._initialized:  # initialization mode: per-variable getters (trial initialization)
             return Fmi2Slave.get_real(self, vrs)
         hot = self.__dict__.get("_hot") or self._build_hot()
@@ -283,6 +307,7 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
 
     def _set_real_planned(self, vrs, values):
         """set_real without a cached plan: per-variable setters where the fast path does not apply."""
+        self._refuse_if_dead("set_real")
         hot = self.__dict__.get("_hot")
         if hot is None:
             if not self._initialized:  # declarations may still grow (builder): per-variable setters
@@ -304,6 +329,8 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._release_held_log()
         self._current_time = float(start_time)
+        if stop_time is not None and math.isfinite(stop_time):  # a step may end there, not beyond
+            self._t_limit = float(stop_time) + 1e-6 * max(1.0, abs(float(stop_time)))  # round-off of any master
 
     @fmi_callback
     def enter_initialization_mode(self):
@@ -363,9 +390,14 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
         snapshot = None
         try:
             d = self.__dict__
+            # one comparison per step; a new step size, or a step past the stop time, takes the checks
+            if step_size != d["_h_ok"] or current_time + step_size > d["_t_limit"]:
+                problem = self._step_problem(current_time, step_size)
+                if problem is not None:
+                    return self._step_failed(current_time, step_size, problem, None)
             hot = d.get("_hot") or self._build_hot()
-            if not (0.0 < step_size < _INF and d["_inputs_checked"]) or d["_params_dirty"]:
-                problem = self._refused_step(step_size)
+            if not d["_inputs_checked"] or d["_params_dirty"]:
+                problem = self._refused_step()
                 if problem:
                     return self._step_failed(current_time, step_size, problem, None)
             if hot.rollback:
@@ -414,12 +446,10 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
     def _after_failure(self) -> str:
         return "state rolled back" if self.rollback_on_discard else "state left as the failed step made it"
 
-    def _refused_step(self, step_size: float) -> str | None:
-        """Why a step must be refused before it starts (a bad step size, a non-finite input, an invalid tunable
-        parameter), or None; runs only after a setReal that could have brought a non-finite input, or a
-        parameter change."""
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            return "communication step size must be finite and > 0"
+    def _refused_step(self) -> str | None:
+        """Why a step must be refused before it starts (a non-finite input, an invalid tunable parameter), or
+        None; runs only after a setReal that could have brought a non-finite input, or a parameter change (the
+        step size and the stop time are ``_step_problem``'s)."""
         if not self._inputs_checked:
             bad = self._first_nonfinite(self._names("input"))
             if bad:
@@ -431,6 +461,35 @@ class FlexarmSlave(Declarations, SavedState, ModelDescription, Fmi2Slave, metacl
                 return f"{problem}; step rejected, state unchanged"
             self.parameters_changed()
             self._params_dirty = False
+        return None
+
+    MAX_SUBSTEPS: ClassVar[int] = 100_000
+    """A slave with an ``internal_step`` parameter integrates each doStep in substeps of at most that: more
+    than this many in one doStep (minutes of work the master cannot interrupt) is refused."""
+
+    def _step_problem(self, t: float, h: float) -> str | None:
+        """Why fmi2DoStep(t, h) cannot be taken (None: it can). Calls out of order fail (fmi2Fatal, Q17: the
+        nearest pythonfmu allows to fmi2Error); a step size this FMU cannot take is Discard, FMI's way to ask
+        the master for a smaller one."""
+        d = self.__dict__
+        if d.get("_dead") is not None:
+            self._fatal(f"fmi2DoStep(t={t:.9g}) refused: the instance failed earlier ({d['_dead']}); only "
+                        "fmi2FreeInstance may follow")
+        if not self._initialized or self._terminated:
+            self._fatal(f"fmi2DoStep(t={t:.9g}) called {'after fmi2Terminate' if self._terminated else 'before'}"
+                        f"{'' if self._terminated else ' the end of initialization (fmi2ExitInitializationMode)'}; "
+                        "FMI 2.0 allows it only in the step mode")
+        if not (math.isfinite(h) and h > 0.0):
+            return "communication step size must be finite and > 0"
+        if t + h > d["_t_limit"]:
+            return (f"the step would end at t = {t + h:.9g}, beyond the stop time given to fmi2SetupExperiment; "
+                    "step rejected, state unchanged")
+        internal = d.get("internal_step")
+        if isinstance(internal, float) and internal > 0 and h / internal > self.MAX_SUBSTEPS:
+            return (f"communication step size h = {h:.9g} s needs {h / internal:.3g} internal steps of "
+                    f"internal_step = {internal:g} s (at most {self.MAX_SUBSTEPS} per doStep); take smaller "
+                    "communication steps; step rejected, state unchanged")
+        d["_h_ok"] = h
         return None
 
     def _build_hot(self) -> HotPath:
