@@ -25,7 +25,7 @@ __all__ = ["Entry", "KINDS", "CONTROLLERS", "ROBOTS", "ROBOT_PREFIX", "TRAJECTOR
            "payload_parameters", "task_line"]
 
 SLAVES_DIR = Path(__file__).resolve().parent / "slaves"
-RUNTIME_FMUS_FILES = ("runtime.py", "catalog.py")
+RUNTIME_FMUS_FILES = ("runtime.py", "catalog.py", "glue.py", "kinds.py")
 """Files of fmus/ every catalog FMU carries besides the FMI mechanics of fmus/fmi/."""
 
 ROBOT_PREFIX = {

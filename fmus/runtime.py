@@ -5,9 +5,8 @@ pieces between the FMI declarations and plant/ or controllers/, none of which is
 plant.parameters: the description from the parameter values, plant.coupling: the arm and motor steps, and
 controllers.constructors: each controller from its parameter values):
 
-* :func:`robot_of`: the preset a generic slave was built for (``settings["robot"]``);
-* :func:`declare_payload`, :func:`require_psd`, :func:`code`: payload parameters, their checks, and the
-  integer codes of enumerated parameters;
+* :func:`robot_of`, :func:`declare_payload`, :func:`require_psd`, :func:`code`: the glue the FMI 3.0 Model
+  Exchange twins share (fmus/glue.py, re-exported here); each kind's parameters: fmus/kinds.py;
 * :class:`ControllerSlave`: the shared mechanics of every controller FMU (inputs, outputs, sample and
   hold, output delay, exact save/restore of the controller's internal state); a controller slave declares
   its parameters and names its constructor.
@@ -23,23 +22,21 @@ parameter fails ``exitInitializationMode`` (fmi2Fatal) with a message naming the
 """
 from __future__ import annotations
 
-import functools
-import math
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
-from controllers.constructors import controller_from_parameters
-from controllers.parameters import choice as code
-from plant.description import Body
-from plant.parameters import INERTIA_ORDER, RobotInfo, inertia_matrix, inertia_six, payload_defaults, robot_info
-from plant.presets import PRESETS
+from plant.parameters import robot_info
 
-from .fmi import FlexarmSlave, ParameterError
 from .catalog import ROBOT_PREFIX
+from .fmi import FlexarmSlave
+from .kinds import LawParameters, declare_controller_inputs
+from .glue import (CONTROLLER_STATE as _CTRL_STATE, code, codes_text, controller_state, controller_state_defaults,
+                   declare_payload, require_psd, restore_controller,
+                   robot_of)
 
 __all__ = ["robot_of", "code", "codes_text", "require_psd", "declare_payload", "ControllerSlave",
-           "DEFAULT_INTERNAL_STEP", "controller_state", "restore_controller"]
+           "DEFAULT_INTERNAL_STEP", "controller_state", "restore_controller", "OUTPUT_DELAYS"]
 
 DEFAULT_INTERNAL_STEP = {
     # RK4 is stable for h |lambda| < 2.79: the folded T3-776 motors reach |lambda| = 6140 1/s (case 1/2),
@@ -51,99 +48,13 @@ DEFAULT_INTERNAL_STEP = {
 }
 """Default internal RK4 step of each plant FMU (s)."""
 
-def codes_text(choices: tuple[str, ...]) -> str:
-    return ", ".join(f"{k} = {c}" for k, c in enumerate(choices))
-
-
-def require_psd(slave: FlexarmSlave, name: str) -> None:
-    """ParameterError naming an inertia parameter (6-vector) that is not positive semidefinite."""
-    six = getattr(slave, name)
-    eig = np.linalg.eigvalsh(inertia_matrix(six))
-    if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
-        raise ParameterError(name, [float(v) for v in six],
-                             f"is not a positive semidefinite inertia (eigenvalues {[round(e, 6) for e in eig]})")
-
-
-# ---------------------------------------------------------------------------------------- robots
-def robot_of(slave: FlexarmSlave) -> str:
-    """The preset a generic slave was built for (``settings["robot"]`` of its build manifest)."""
-    name = slave.settings.get("robot")
-    if name is None:
-        raise ValueError(f"{type(slave).__name__} is a generic slave: build it with settings={{'robot': ...}} "
-                         f"(fmus/catalog.py); presets: {sorted(PRESETS)}")
-    if name not in ROBOT_PREFIX:
-        raise ValueError(f"settings['robot'] = {name!r} is not one of {sorted(ROBOT_PREFIX)}")
-    return name
-
-
-def declare_payload(slave: FlexarmSlave, info: RobotInfo, prefix: str, what: str, mass: float | None = None,
-                    body: Body | None = None) -> None:
-    """Declare ``<prefix>_mass``, ``<prefix>_com[1..3]`` and ``<prefix>_inertia[1..6]`` parameters."""
-    m, c, i6 = payload_defaults(info)
-    if body is not None:
-        m, c, i6 = float(body.mass), [float(x) for x in body.com], inertia_six(body.inertia)
-    if mass is not None:
-        m = mass
-    frame = f"{info.desc.links[-1].name or 'last link'} axes"
-    slave.add_parameter(f"{prefix}_mass", unit="kg", start=m, min=0.0, description=f"{what} mass")
-    slave.add_parameter(f"{prefix}_com", size=3, unit="m", start=c,
-                        description=[f"{what} centre of mass {ax} from the tool point ({frame})" for ax in "xyz"])
-    slave.add_parameter(f"{prefix}_inertia", size=6, unit="kg.m2", start=i6,
-                        description=[f"{what} inertia I{ax} about its centre of mass ({frame})"
-                                     for ax in INERTIA_ORDER])
-
-
-# ---------------------------------------------------------------------------------------- controllers
 OUTPUT_DELAYS = ("none", "one sample")
 """Codes of a controller FMU's ``output_delay`` parameter (samples between a command and its output)."""
-
-_CTRL_STATE = ("xc", "t_last", "guard_count", "hold_valid", "hold_t", "hold_q", "hold_qd", "hold_Z0",
-               "hold_U")
-
 
 _CTRL_ATTRS = tuple(f"_c_{k}" for k in _CTRL_STATE)
 
 
-@functools.lru_cache(maxsize=None)
-def _measurement_types():
-    from controllers.base import Measurement, Reference
-
-    return Measurement, Reference
-
-
-def controller_state(ctrl) -> dict[str, Any]:
-    """Every part of a controller's internal state as numbers and numeric arrays (bitwise restorable)."""
-    t_last = ctrl._t_last_sample
-    state = {"xc": np.array(ctrl.xc, dtype=float), "t_last": math.nan if t_last is None else float(t_last),
-             "guard_count": int(getattr(ctrl, "guard_count", 0)), "hold_valid": False, "hold_t": math.nan,
-             "hold_q": np.zeros(0), "hold_qd": np.zeros(0), "hold_Z0": np.zeros((0, 0)), "hold_U": np.zeros(0)}
-    hold = getattr(ctrl, "_hold", None)  # the adaptive controller's parameter hold (report §6.5)
-    if hold is not None:
-        state.update(hold_valid=True, hold_t=float(hold.t), hold_q=hold.terms.q.copy(),
-                     hold_qd=hold.terms.qd.copy(), hold_Z0=np.array(hold.Z0, dtype=float),
-                     hold_U=np.array(hold.U, dtype=float))
-    return state
-
-
-def restore_controller(ctrl, state: dict[str, Any]) -> None:
-    """Inverse of :func:`controller_state`. The adaptive hold is rebuilt from the state it was sampled at
-    (its model terms are a deterministic function of q, qd, so the rebuilt hold is bitwise the old one)."""
-    t_last = state["t_last"]
-    full = {"xc": np.array(state["xc"], dtype=float), "t_last_sample": None if math.isnan(t_last) else t_last}
-    if hasattr(ctrl, "guard_count"):
-        full["guard_count"] = int(state["guard_count"])
-    if hasattr(ctrl, "_hold"):
-        hold = None
-        if state["hold_valid"]:
-            from controllers.adaptive import _Hold
-
-            terms = ctrl.ireg.terms(state["hold_q"], state["hold_qd"])
-            hold = _Hold(float(state["hold_t"]), terms, np.array(state["hold_Z0"]), np.array(state["hold_U"]))
-        full["hold"] = hold
-    ctrl.set_state(full)
-
-
-class ControllerSlave(FlexarmSlave):
+class ControllerSlave(LawParameters, FlexarmSlave):
     """Shared mechanics of the controller FMUs (``fmus/slaves/{ctc,pid,ced,lyapunov,adaptive}.py``).
 
     Inputs: ``theta``, ``theta_dot``, ``beta``, ``beta_dot`` (when the robot has vibratory coordinates),
@@ -169,35 +80,18 @@ class ControllerSlave(FlexarmSlave):
     parameter values through controllers.constructors (the constructor the monolithic reference uses).
     """
 
-    kind: ClassVar[str] = "controller"
-
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         info = robot_info(robot_of(self))
         self.add_constant("_info", info)
-        nt, nb = info.n_theta, info.n_beta
+        nt = info.n_theta
+        joints = [info.joint(j) for j in range(nt)]
         kind = self.model_kind()
         self.description = f"{ROBOT_PREFIX[info.name]}{kind}: {kind} controller for preset {info.name}"
         from pythonfmu import DefaultExperiment
 
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=1e-3)
-        tu, bu = list(info.theta_units), list(info.beta_units)
-        joints = [info.joint(j) for j in range(nt)]
-        self.add_input("theta", size=nt, unit=tu, start=info.q0[:nt],
-                       description=[f"measured angle of {j}" for j in joints])
-        self.add_input("theta_dot", size=nt, unit=info.rate_units(tu), start=0.0,
-                       description=[f"measured speed of {j}" for j in joints])
-        if nb:
-            self.add_input("beta", size=nb, unit=bu, start=info.q0[nt:],
-                           description=[f"measured deflection: {lab}" for lab in info.beta_labels])
-            self.add_input("beta_dot", size=nb, unit=info.rate_units(bu), start=0.0,
-                           description=[f"measured deflection rate: {lab}" for lab in info.beta_labels])
-        self.add_input("theta_ref", size=nt, unit=tu, start=info.theta_ref0,
-                       description=[f"reference angle of {j}" for j in joints])
-        self.add_input("theta_ref_dot", size=nt, unit=info.rate_units(tu), start=0.0,
-                       description=[f"reference speed of {j}" for j in joints])
-        self.add_input("theta_ref_ddot", size=nt, unit=[u + "/s2" for u in tu], start=0.0,
-                       description=[f"reference acceleration of {j}" for j in joints])
+        declare_controller_inputs(self, info)
         self.declare_parameters()
         if info.has_motors:
             self.add_parameter("voltage_limit", unit="V", start=0.0, min=0.0,
@@ -223,44 +117,12 @@ class ControllerSlave(FlexarmSlave):
         self.add_state("_cmd", np.zeros(2 * nt))  # [u; u'] held on the outputs
         self.add_state("_pending", np.zeros(2 * nt))  # output_delay 1: the command of the last sample
 
-    # ------------------------------------------------------------------ to implement
-    def model_kind(self) -> str:
-        """The catalog kind (``CTC``, ``Lyapunov``...), for descriptions."""
-        return self.kind
-
-    def declare_parameters(self) -> None:
-        raise NotImplementedError
-
-    def check_parameters(self) -> None:
-        """Raise ParameterError naming a parameter whose value the law cannot take."""
-
+    # ------------------------------------------------------------------ the law's parameters (fmus.kinds)
     def parameter_values(self) -> dict[str, Any]:
         """Every parameter's value by its declared name (vectors as copies), as controllers.constructors
         takes them."""
         return {name: (np.array(v, dtype=float) if isinstance(v, np.ndarray) else float(v))
                 for name in self._names("parameter") for v in (getattr(self, name),)}
-
-    def make_controller(self):
-        """The Controller the parameter values describe (controllers.constructors)."""
-        return controller_from_parameters(self.model_kind(), self._info.name, self.parameter_values())
-
-    def declare_diagnostics(self) -> None:
-        """Declare extra outputs (guard counters, estimates...)."""
-
-    def set_diagnostics(self, ctrl, out) -> None:
-        """Set the extra outputs after a sample."""
-
-    # ------------------------------------------------------------------ helpers
-    def measurement(self):
-        Measurement, Reference = _measurement_types()
-        d = self.__dict__
-        if self._info.n_beta:
-            beta, beta_dot = d["beta"].copy(), d["beta_dot"].copy()
-        else:
-            beta, beta_dot = np.zeros(0), np.zeros(0)
-        m = Measurement(d["theta"].copy(), d["theta_dot"].copy(), beta, beta_dot)
-        r = Reference(d["theta_ref"].copy(), d["theta_ref_dot"].copy(), d["theta_ref_ddot"].copy())
-        return m, r
 
     # ------------------------------------------------------------------ hooks
     def validate_parameters(self):
@@ -343,7 +205,3 @@ class ControllerSlave(FlexarmSlave):
         self.set_diagnostics(ctrl, out)
         return True
 
-
-def controller_state_defaults() -> dict[str, Any]:
-    return {"xc": np.zeros(0), "t_last": math.nan, "guard_count": 0, "hold_valid": False, "hold_t": math.nan,
-            "hold_q": np.zeros(0), "hold_qd": np.zeros(0), "hold_Z0": np.zeros((0, 0)), "hold_U": np.zeros(0)}

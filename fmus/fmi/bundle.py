@@ -1,6 +1,8 @@
 """What a flexarm FMU carries and how it finds it (docs/pythonfmu-quirks.md Q9): the build manifest in
 resources/ (:data:`CONFIG_FILE`, :func:`package_manifest`), and the checks that the slave module and the
-bundled packages (plant/, controllers/, fmus/) resolve to this FMU's copies in a process that may hold others."""
+bundled packages (plant/, controllers/, fmus/) resolve to this FMU's copies in a process that may hold others.
+Standard library only (pythonfmu is imported where a warning is logged with its status): the FMI 3.0 Model
+Exchange FMUs carry this module too (fmus/fmi3, docs/pythonfmu3-quirks.md M13)."""
 from __future__ import annotations
 
 import hashlib
@@ -8,9 +10,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-from pythonfmu.enums import Fmi2Status
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from .slave import FlexarmSlave
@@ -84,8 +84,7 @@ def is_inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:
         return False
 
 
-
-def check_origins(self: "FlexarmSlave") -> None:
+def check_origins(self: "FlexarmSlave", warning: Any = None) -> None:
     """Q9: the slave module and every bundled package resolve by name, once per process.
 
     Fails (instantiation error) when the slave module in ``sys.modules`` was loaded from
@@ -97,6 +96,9 @@ def check_origins(self: "FlexarmSlave") -> None:
     ``__path__``: its submodules not imported yet are then found even when the folder it was
     first imported from is gone (fmpy.simulate_fmu deletes its extraction after the run, and a
     later FMU may need a module of the package that the first one never imported).
+
+    ``warning``: the status the warning is logged with (default pythonfmu's ``Fmi2Status.warning``; an
+    FMI 3.0 model passes its own). ``self`` needs ``resources``, ``_config`` and ``log(message, status)``.
     """
     module = type(self).__module__
     checks = [(module, {f"{module}.py": self._config.get("module_sha256")}, True)]
@@ -127,6 +129,10 @@ def check_origins(self: "FlexarmSlave") -> None:
                 f"module name collision (pythonfmu issue #228): module '{name}' is already loaded "
                 f"from {origin} with other source, so this FMU's own copy in {self.resources} would "
                 "be ignored; rebuild one of the FMUs with a unique module name")
+        if warning is None:
+            from pythonfmu.enums import Fmi2Status
+
+            warning = Fmi2Status.warning
         self.log(f"package '{name}' was already imported in this process from {folder}, and "
                  f"{', '.join(differing[:5])}{' ...' if len(differing) > 5 else ''} differ(s) from the "
-                 "copy bundled in this FMU; the already imported copy is used", Fmi2Status.warning)
+                 "copy bundled in this FMU; the already imported copy is used", warning)

@@ -1,14 +1,12 @@
 """FMU state (docs/pythonfmu-quirks.md Q8): every variable's storage plus every declared ``add_state``
-attribute, copied (arrays restored in place, bit for bit), and serialised in a small binary format
-(floats as hex, arrays raw; no pickle: a state blob may come from anywhere)."""
+attribute, copied (arrays restored in place, bit for bit), and serialised with :mod:`fmus.fmi.codec`."""
 from __future__ import annotations
 
-import json
-import struct
 from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
+from .codec import check_state_value, copy_value, decode_state, encode_state
 from .repairs import describe, fmi_callback
 
 _ndarray = np.ndarray
@@ -17,80 +15,6 @@ if TYPE_CHECKING:
     from .hotpath import HotPath
 
 __all__ = ["encode_state", "decode_state", "SavedState", "check_state_value", "copy_value"]
-
-STATE_MAGIC = b"FLXS1"
-
-
-def check_state_value(name: str, value: Any) -> None:
-    if isinstance(value, np.ndarray):
-        if value.dtype.kind not in "biuf":
-            raise TypeError(f"state '{name}': arrays must be numeric, not dtype {value.dtype}")
-    elif not (value is None or isinstance(value, (bool, int, float, str, np.generic))):
-        raise TypeError(f"state '{name}': {type(value).__name__} cannot be saved; use numpy arrays "
-                        "or scalars")
-
-
-def copy_value(value: Any) -> Any:
-    return value.copy() if isinstance(value, np.ndarray) else value
-
-
-def encode_state(state: Mapping[str, Any]) -> bytes:
-    """Serialise a state dict of scalars and numeric arrays; floats round-trip bit for bit."""
-    items: dict[str, Any] = {}
-    blobs: list[bytes] = []
-    offset = 0
-    for name, value in state.items():
-        check_state_value(name, value)
-        if isinstance(value, np.ndarray):
-            raw = np.ascontiguousarray(value).tobytes()
-            items[name] = {"t": "array", "dtype": value.dtype.str, "shape": list(value.shape),
-                           "offset": offset, "nbytes": len(raw)}
-            blobs.append(raw)
-            offset += len(raw)
-        elif value is None:
-            items[name] = {"t": "none"}
-        elif isinstance(value, (bool, np.bool_)):
-            items[name] = {"t": "bool", "v": bool(value)}
-        elif isinstance(value, (int, np.integer)):
-            items[name] = {"t": "int", "v": int(value)}
-        elif isinstance(value, (float, np.floating)):
-            items[name] = {"t": "float", "v": float(value).hex()}
-        else:
-            items[name] = {"t": "str", "v": str(value)}
-    header = json.dumps(items, separators=(",", ":")).encode("utf-8")
-    return STATE_MAGIC + struct.pack("<Q", len(header)) + header + b"".join(blobs)
-
-
-def decode_state(data: bytes) -> dict[str, Any]:
-    """Inverse of encode_state."""
-    data = bytes(data)
-    if not data.startswith(STATE_MAGIC):
-        raise ValueError("not a flexarm FMU state (bad magic)")
-    n = len(STATE_MAGIC)
-    (hlen,) = struct.unpack("<Q", data[n:n + 8])
-    items = json.loads(data[n + 8:n + 8 + hlen].decode("utf-8"))
-    body = memoryview(data)[n + 8 + hlen:]
-    state: dict[str, Any] = {}
-    for name, spec in items.items():
-        t = spec["t"]
-        if t == "array":
-            raw = body[spec["offset"]:spec["offset"] + spec["nbytes"]]
-            state[name] = np.frombuffer(raw, dtype=np.dtype(spec["dtype"])).reshape(spec["shape"]).copy()
-        elif t == "none":
-            state[name] = None
-        elif t == "bool":
-            state[name] = bool(spec["v"])
-        elif t == "int":
-            state[name] = int(spec["v"])
-        elif t == "float":
-            state[name] = float.fromhex(spec["v"])
-        elif t == "str":
-            state[name] = str(spec["v"])
-        else:
-            raise ValueError(f"unknown state item type {t!r} for '{name}'")
-    return state
-
-
 
 
 class SavedState:

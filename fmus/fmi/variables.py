@@ -8,7 +8,6 @@ set after initialization is ignored with a warning (Q13).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
@@ -17,52 +16,10 @@ from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
 from .errors import ParameterError
-from .state import check_state_value
+from .units import DISPLAY_UNITS, UNITS
+from .codec import check_state_value
 
 __all__ = ["UNITS", "DISPLAY_UNITS", "Group", "Declarations"]
-
-UNITS: dict[str, dict[str, int]] = {
-    "1": {},
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "rad/s2": {"rad": 1, "s": -2},
-    "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "s": {"s": 1},
-    "Hz": {"s": -1},
-    "kg": {"kg": 1},
-    "kg.m": {"kg": 1, "m": 1},
-    "kg.m2": {"kg": 1, "m": 2},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-    "N/m": {"kg": 1, "s": -2},
-    "N.s/m": {"kg": 1, "s": -1},
-    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1},
-    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
-    "N.m2": {"kg": 1, "m": 3, "s": -2},
-    "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
-    "J": {"kg": 1, "m": 2, "s": -2},
-    "W": {"kg": 1, "m": 2, "s": -3},
-    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
-    "A": {"A": 1},
-    "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
-    "H": {"kg": 1, "m": 2, "s": -2, "A": -2},
-    "1/s": {"s": -1},
-    "1/s2": {"s": -2},
-    "1/s3": {"s": -3},
-    "N.m/(rad.s)": {"kg": 1, "m": 2, "s": -3, "rad": -1},
-    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
-    "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
-}
-"""SI units a variable may carry, with their base-unit exponents (FMI 2.0 BaseUnit)."""
-
-DISPLAY_UNITS: dict[str, dict[str, float]] = {
-    "rad": {"deg": 180.0 / math.pi},
-    "rad/s": {"deg/s": 180.0 / math.pi, "rpm": 30.0 / math.pi},
-    "rad/s2": {"deg/s2": 180.0 / math.pi},
-}
-"""Display units offered to tools (display value = factor * value)."""
 
 CAUSALITY = {c.name: c for c in Fmi2Causality}
 VARIABILITY = {v.name: v for v in Fmi2Variability}

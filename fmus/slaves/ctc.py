@@ -15,33 +15,9 @@ from fmus.fmi import use_bundled_packages
 
 use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonfmu-quirks.md Q9)
 
-from controllers.constructors import ctc_default_gains
-from fmus import runtime as rt
+from fmus.kinds import CTCParameters
 from fmus.runtime import ControllerSlave
-from plant.presets import CH6_PAYLOAD_TRUE, payload_from_table
 
 
-class CTCSlave(ControllerSlave):
-    kind = "CTC"
-
-    def declare_parameters(self):
-        info = self._info
-        nt = info.n_theta
-        kp, kv, ki = ctc_default_gains(info.name, nt)
-        j = [info.joint(k) for k in range(nt)]
-        self.add_parameter("Kp", size=nt, unit="1/s2", start=kp, description=[f"proportional gain of {x}" for x in j])
-        self.add_parameter("Kv", size=nt, unit="1/s", start=kv, description=[f"derivative gain of {x}" for x in j])
-        self.add_parameter("KI", size=nt, unit="1/s3", start=ki,
-                           description=[f"integral gain of {x} (0 on every joint: PD)" for x in j])
-        body, mass = None, None
-        if info.name.startswith("ch6"):
-            body = payload_from_table(CH6_PAYLOAD_TRUE)
-        elif info.name.startswith("t3776"):
-            mass = 68.0
-        rt.declare_payload(self, info, "assumed_payload", "payload the controller's model assumes", mass=mass,
-                           body=body)
-
-    def check_parameters(self):
-        self.require_positive("Kp")
-        self.require_nonnegative("Kv", "KI", "assumed_payload_mass")
-        rt.require_psd(self, "assumed_payload_inertia")
+class CTCSlave(CTCParameters, ControllerSlave):
+    """Parameters and diagnostics: fmus.kinds.CTCParameters (shared with the Model Exchange twin)."""

@@ -27,8 +27,8 @@ from pythonfmu import DefaultExperiment
 from fmus import runtime as rt
 from fmus.fmi import FlexarmSlave
 from fmus.catalog import ROBOT_PREFIX
+from fmus.kinds import declare_motor_parameters, motor_bank
 from plant.coupling import advance_currents
-from plant.motors import DCMotor, MotorBank
 from plant.parameters import robot_info
 
 STEP = 1e-3
@@ -42,7 +42,6 @@ class MotorBankSlave(FlexarmSlave):
             raise ValueError(f"preset {info.name} has no motors")
         self.add_constant("_info", info)
         nt = info.n_theta
-        motors = info.desc.motors
         self.description = f"{ROBOT_PREFIX[info.name]}Motors: the {nt} DC motors of preset {info.name}"
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=STEP)
         tu = list(info.theta_units)
@@ -53,20 +52,7 @@ class MotorBankSlave(FlexarmSlave):
         self.add_input("theta_dot", size=nt, unit=info.rate_units(tu),
                        description=[f"speed of joint {j + 1}" for j in range(nt)])
 
-        def field(name, unit, what, values=None):
-            self.add_parameter(name, size=nt, unit=unit,
-                               start=[getattr(mo, name) for mo in motors] if values is None else values,
-                               description=[f"{what} of {x}" for x in m])
-
-        field("resistance", "Ohm", "armature resistance R")
-        field("torque_constant", "N.m/A", "torque constant K_t")
-        field("back_emf_constant", "V.s/rad", "back-EMF constant K_v")
-        field("gear_ratio", "1", "gear ratio N (motor angle / joint angle)")
-        field("damping", "N.m.s/rad", "viscous damping D_m (motor side)")
-        field("inductance", "H", "armature inductance L (0: reduced model 3.54)")
-        field("shaft_stiffness", "N.m/rad", "shaft stiffness S (motor side, to ground)")
-        field("voltage_limit", "V", "supply voltage limit (0: none)",
-              [0.0 if mo.voltage_limit is None else mo.voltage_limit for mo in motors])
+        declare_motor_parameters(self, info)
 
         fu = info.force_units
         self.add_output("current", size=nt, unit="A", initial="calculated", elementwise=True,
@@ -84,14 +70,7 @@ class MotorBankSlave(FlexarmSlave):
         self.add_constant("_derivatives", {})  # step -> the torque law's derivatives (a function of it)
 
     def validate_parameters(self):
-        self.require_positive("resistance", "torque_constant", "gear_ratio")
-        self.require_nonnegative("back_emf_constant", "damping", "inductance", "shaft_stiffness", "voltage_limit")
-        self._bank = MotorBank(
-            DCMotor(inertia=0.0, damping=d, resistance=r, torque_constant=kt, back_emf_constant=kv, gear_ratio=n,
-                    inductance=ll, shaft_stiffness=s, voltage_limit=None if lim == 0 else lim, name=f"motor {j + 1}")
-            for j, (d, r, kt, kv, n, ll, s, lim) in enumerate(zip(
-                self.damping, self.resistance, self.torque_constant, self.back_emf_constant, self.gear_ratio,
-                self.inductance, self.shaft_stiffness, self.voltage_limit)))
+        self._bank = motor_bank(self)
         self._derivatives = {}
 
     def initialize(self):

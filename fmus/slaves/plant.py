@@ -57,11 +57,10 @@ from pythonfmu import DefaultExperiment
 
 from fmus import runtime as rt
 from fmus.fmi import FlexarmSlave
-from fmus.catalog import BACKENDS, INTEGRATORS, ROBOT_PREFIX
+from fmus.catalog import INTEGRATORS, ROBOT_PREFIX
+from fmus.kinds import arm_dynamics, arm_initial_state, declare_arm_parameters, declare_backend
 from plant.coupling import CoupledArm
-from plant.dynamics import Dynamics
-from plant.errors import DescriptionError
-from plant.parameters import default_EI, default_stiffness, plant_description, robot_info
+from plant.parameters import robot_info
 
 
 class ArmPlant(FlexarmSlave):
@@ -83,38 +82,12 @@ class ArmPlant(FlexarmSlave):
                        description=[f"d torque / d theta of {j} (motor shaft spring)" for j in joints])
         self.add_input("disturbance", size=nt, unit=fu, description=[f"external torque on {j}" for j in joints])
 
-        q0 = info.q0
-        self.add_parameter("theta0", size=nt, unit=tu, start=q0[:nt], description=[f"initial angle of {j}" for j in joints])
-        self.add_parameter("theta_dot0", size=nt, unit=info.rate_units(tu), start=0.0,
-                           description=[f"initial speed of {j}" for j in joints])
-        if nb:
-            self.add_parameter("beta0", size=nb, unit=bu, start=q0[nt:],
-                               description=[f"initial deflection: {lab}" for lab in info.beta_labels])
-            self.add_parameter("beta_dot0", size=nb, unit=info.rate_units(bu), start=0.0,
-                               description=[f"initial deflection rate: {lab}" for lab in info.beta_labels])
-        rt.declare_payload(self, info, "payload", "payload (true plant)")
-        self.add_parameter("gravity", unit="m/s2", start=9.81, min=0.0,
-                           description="gravitational acceleration along the preset's vertical")
-        if info.slots:
-            self.add_parameter("stiffness", size=len(info.slots), unit=[s.stiffness_unit for s in info.slots],
-                               start=default_stiffness(info),
-                               description=[f"stiffness of the {s.label} (beta[{k + 1}])" for k, s in enumerate(info.slots)])
-        if info.flexible:
-            self.add_parameter("EI", unit="N.m2", start=default_EI(info),
-                               description="flexural rigidity EI of the assumed-mode links")
-        if nb:
-            self.add_parameter("stiffness_scale", unit="1", start=1.0,
-                               description="factor on every spring (rigid-limit studies)")
-        self.add_parameter("armature", size=nt, unit="kg.m2",
-                           start=[float(m.reflected_inertia) for m in info.desc.motors] if info.has_motors else 0.0,
-                           description=[f"reflected rotor inertia N^2 J_m on {j}" for j in joints])
+        declare_arm_parameters(self, info)
         self.add_parameter("integrator", unit="1", start=0.0, min=0.0, max=len(INTEGRATORS) - 1,
                            description="internal integrator: " + rt.codes_text(INTEGRATORS))
         self.add_parameter("internal_step", unit="s", start=rt.DEFAULT_INTERNAL_STEP[info.name],
                            description="largest internal integration step (each doStep uses equal substeps)")
-        self.add_parameter("backend", unit="1", start=0.0, min=0.0, max=len(BACKENDS) - 1,
-                           description="dynamics kernel: " + rt.codes_text(BACKENDS)
-                                       + " (auto: Pinocchio when installed, else lagrange)")
+        declare_backend(self)
 
         self.add_output("theta", size=nt, unit=tu, initial="calculated", description=[f"angle of {j}" for j in joints])
         self.add_output("theta_dot", size=nt, unit=info.rate_units(tu), initial="calculated",
@@ -133,41 +106,12 @@ class ArmPlant(FlexarmSlave):
         self.add_constant("_arm", None)  # plant.coupling.CoupledArm, rebuilt from the parameters at initialization
 
     def validate_parameters(self):
-        info = self._info
-        self.require_nonnegative("payload_mass", "armature")
-        rt.require_psd(self, "payload_inertia")
-        if info.slots:
-            self.require_positive("stiffness")
-        if info.flexible:
-            self.require_positive("EI")
-        if info.n_beta:
-            self.require_positive("stiffness_scale")
         self.require_positive("internal_step")
         method = rt.code(self.integrator, "integrator", INTEGRATORS)
-        backend = rt.code(self.backend, "backend", BACKENDS)
-        try:
-            desc = plant_description(
-                info, gravity=self.gravity, payload_mass=self.payload_mass, payload_com=self.payload_com,
-                payload_inertia=self.payload_inertia, stiffness=getattr(self, "stiffness", ()),
-                stiffness_scale=getattr(self, "stiffness_scale", 1.0), EI=getattr(self, "EI", None),
-                armature=self.armature)
-        except DescriptionError as exc:
-            raise ValueError(f"the parameters give no valid robot: {exc}") from None
-        dyn = Dynamics(desc, backend=backend)
-        q0 = self._initial_state()[:info.nq]
-        eig = np.linalg.eigvalsh(dyn.mass_matrix(q0))
-        if not eig[0] > 1e-12 * eig[-1]:
-            raise ValueError(f"the inertia matrix I*(q0) is not positive definite (smallest eigenvalue "
-                             f"{eig[0]:.3g}): check armature, payload_* and the initial pose")
-        self._arm = CoupledArm(dyn, method, self.internal_step)
-
-    def _initial_state(self) -> np.ndarray:
-        nb = self._info.n_beta
-        parts = [self.theta0, self.beta0 if nb else [], self.theta_dot0, self.beta_dot0 if nb else []]
-        return np.concatenate([np.asarray(p, dtype=float) for p in parts])
+        self._arm = CoupledArm(arm_dynamics(self, self._info), method, self.internal_step)
 
     def initialize(self):
-        self._x[:] = self._initial_state()
+        self._x[:] = arm_initial_state(self, self._info)
         self._publish()
 
     def step(self, t, h):

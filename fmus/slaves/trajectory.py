@@ -10,10 +10,10 @@ use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonf
 
 from pythonfmu import DefaultExperiment
 
-from controllers.trajectory import Quintic, table_trajectory
 from fmus import runtime as rt
 from fmus.fmi import FlexarmSlave
 from fmus.catalog import ROBOT_PREFIX, TRAJECTORY_TABLE
+from fmus.kinds import declare_quintic, quintic_of
 from plant.parameters import robot_info
 
 
@@ -23,17 +23,11 @@ class QuinticTrajectory(FlexarmSlave):
         info = robot_info(rt.robot_of(self))
         nt = info.n_theta
         table = TRAJECTORY_TABLE[info.name]
-        quintic, _ = table_trajectory(table)
         self.description = f"{ROBOT_PREFIX[info.name]}Trajectory: quintic reference of table '{table}' for preset {info.name}"
-        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=quintic.t_final, step_size=0.01)
         tu = list(info.theta_units)
         j = [f"joint {k + 1}" for k in range(nt)]
-        self.add_parameter("theta_r0", size=nt, unit=tu, start=quintic.theta_r0,
-                           description=[f"start of the reference of {x}" for x in j])
-        self.add_parameter("delta", size=nt, unit=tu, start=quintic.delta,
-                           description=[f"displacement of the reference of {x}" for x in j])
-        self.add_parameter("tf", size=nt, unit="s", start=quintic.tf,
-                           description=[f"duration of the motion of {x}" for x in j])
+        quintic = declare_quintic(self, info)
+        self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=quintic.t_final, step_size=0.01)
         self.add_output("theta_ref", size=nt, unit=tu, initial="calculated",
                         description=[f"reference angle of {x}" for x in j])
         self.add_output("theta_ref_dot", size=nt, unit=info.rate_units(tu), initial="calculated",
@@ -43,8 +37,7 @@ class QuinticTrajectory(FlexarmSlave):
         self.add_constant("_quintic", None)  # rebuilt from the parameters at initialization
 
     def validate_parameters(self):
-        self.require_positive("tf")
-        self._quintic = Quintic.from_deltas(self.theta_r0, self.delta, self.tf)
+        self._quintic = quintic_of(self)
 
     def initialize(self):
         self._publish(self._current_time)
