@@ -1,8 +1,9 @@
-"""Build the catalog FMUs (``flexarm build``): ``build(robot="all", out=DEFAULT_OUT) -> list[Path]``.
+"""Build the catalog FMUs (``flexarm build``): ``build(robot="all", out=DEFAULT_OUT, interface="all") -> list[Path]``.
 
-Each FMU bundles plant/, controllers/ and fmus/{base,runtime}.py, so it runs in any Python with numpy and
-scipy (pythonfmu's wrapper puts resources/ first on sys.path). Builds run in child processes
-(fmus.builder), ``jobs`` at a time.
+Each FMU bundles plant/, controllers/ and the part of fmus/ it runs (a co-simulation FMU: fmus/fmi and
+fmus/{runtime,catalog,glue,kinds}.py as ``fmus``; a Model Exchange FMU: fmus/builder_me.py ME_RUNTIME_FILES as
+``fmus_me``), so it runs in any Python with numpy and scipy (the wrappers put resources/ first on sys.path).
+Builds run in child processes (fmus.builder), ``jobs`` at a time.
 """
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from pathlib import Path
 from typing import Callable
 
 from .builder import FMUS_DIR, RUNTIME_FILES, build_fmu, read_manifest
+from .builder_me import ME_PACKAGE, me_runtime_sources
 from .catalog import RUNTIME_FMUS_FILES, Entry, entries
 from .fmi.bundle import package_manifest
 
@@ -33,17 +35,19 @@ def bundled_packages() -> list[Path]:
 
 
 def build_entry(e: Entry, out: str | os.PathLike = DEFAULT_OUT) -> Path:
-    """Build one catalog FMU into ``out``; returns its path (``<Robot><Kind>.fmu``)."""
+    """Build one catalog FMU into ``out``; returns its path (``<Robot><Kind>.fmu``, ``<Robot><Kind>ME.fmu``)."""
     return build_fmu(e.script, out, e.module_name, bundled_packages(), model_name=e.model_name,
-                     settings=e.settings, fmus_files=RUNTIME_FMUS_FILES)
+                     settings=e.settings, fmus_files=RUNTIME_FMUS_FILES if e.interface == "cs" else (),
+                     fmi_version=e.fmi_version)
 
 
 def build(robot: str = "all", out: str | os.PathLike = DEFAULT_OUT, jobs: int | None = None,
-          progress: Callable[[Entry, Path, float], None] | None = None) -> list[Path]:
-    """Build every catalog FMU of ``robot`` (a preset name or ``"all"``) into ``out``; returns the paths in
-    catalog order. ``jobs``: parallel builds (default: the CPU count, at most 4). ``progress(entry, path,
-    seconds)`` is called as each one finishes. Raises KeyError for an unknown robot."""
-    todo = entries(robot)
+          progress: Callable[[Entry, Path, float], None] | None = None, interface: str = "all") -> list[Path]:
+    """Build every catalog FMU of ``robot`` (a preset name or ``"all"``) and ``interface`` (``"cs"``, ``"me"``
+    or ``"all"``) into ``out``; returns the paths in catalog order. ``jobs``: parallel builds (default: the
+    CPU count, at most 4). ``progress(entry, path, seconds)`` is called as each one finishes. Raises KeyError
+    for an unknown robot or interface."""
+    todo = entries(robot, interface)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = jobs or min(4, os.cpu_count() or 1)
@@ -59,9 +63,12 @@ def build(robot: str = "all", out: str | os.PathLike = DEFAULT_OUT, jobs: int | 
         return list(pool.map(one, todo))
 
 
-def _live_sources() -> dict[str, dict[str, str]]:
-    """The sha256 of every source a catalog FMU bundles, as the build manifest records them."""
+def _live_sources(interface: str = "cs") -> dict[str, dict[str, str]]:
+    """The sha256 of every source a catalog FMU of ``interface`` bundles, as the build manifest records them."""
     out = {p.name: package_manifest(p) for p in bundled_packages()}
+    if interface == "me":
+        out[ME_PACKAGE] = me_runtime_sources()
+        return out
     out["fmus"] = {f: hashlib.sha256((FMUS_DIR / f).read_bytes()).hexdigest()
                    for f in list(RUNTIME_FILES) + [f for f in RUNTIME_FMUS_FILES if f not in RUNTIME_FILES]}
     return out
@@ -79,7 +86,7 @@ def stale_reason(path: str | os.PathLike, e: Entry) -> str | None:
     if manifest.get("settings") != json.loads(json.dumps(e.settings)):
         return "build settings changed"
     packages = manifest.get("packages", {})
-    for name, files in _live_sources().items():
+    for name, files in _live_sources(e.interface).items():
         if packages.get(name) != dict(files):
             return f"package {name}/ changed"
     return None

@@ -22,9 +22,7 @@ Python that has numpy (and scipy if the packages use it); flexarm need not be in
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import json
-import keyword
 import os
 import shutil
 import subprocess
@@ -34,18 +32,17 @@ import zipfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
+from .builder_me import build_me_fmu
 from .fmi.bundle import CONFIG_FILE, package_manifest
+from .staging import (FMUS_DIR, IGNORE as _IGNORE, BuildError, check_module_name as _check_module_name,
+                      checked_resources as _checked_resources, checked_script as _checked_script, read_manifest,
+                      sha256_file as _sha256)
 
 __all__ = ["build_fmu", "verify_fmu", "read_manifest", "BuildError", "RUNTIME_FILES"]
 
-FMUS_DIR = Path(__file__).resolve().parent
 RUNTIME_FILES = ("__init__.py",) + tuple(sorted(f"fmi/{p.name}" for p in (FMUS_DIR / "fmi").glob("*.py")))
 """Files of fmus/ that every FMU carries as its package ``fmus``: the FMI mechanics of fmus/fmi/ (keep
 fmus/__init__.py import-free)."""
-
-_RESERVED = {"pythonfmu", "fmus", "slavemodule.txt", CONFIG_FILE}
-_IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo", "*.fmu", ".pytest_cache", "*.egg-info",
-                                 "build")
 
 _BUILD_SNIPPET = """
 import json, sys
@@ -56,44 +53,15 @@ print(FmuBuilder.build_FMU(script, dest=dest, project_files=files))
 """
 
 
-class BuildError(RuntimeError):
-    """An FMU could not be built, or the built FMU lacks something it must contain."""
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def _inside_extracted_fmu(origin: str | None) -> bool:
-    """True for a module found in the resources/ of an extracted flexarm FMU (it carries our manifest):
-    pythonfmu puts that folder on sys.path when an FMU is loaded, so an FMU built and run earlier in this
-    process makes its module name importable; that is not a foreign module."""
-    if not origin:
-        return False
-    res = Path(origin).resolve().parent
-    return res.name == "resources" and (res / "flexarm_fmu.json").is_file()
-
-
-def _check_module_name(name: str, bundled: Iterable[str]) -> None:
-    if not name.isidentifier() or keyword.iskeyword(name):
-        raise ValueError(f"module name {name!r} is not a valid Python identifier")
-    if name in _RESERVED or name in set(bundled) or name in sys.stdlib_module_names:
-        raise ValueError(f"module name {name!r} collides with a bundled package or the standard library")
-    importlib.invalidate_caches()  # a deleted FMU extraction must not look importable from a stale cache
-    try:
-        spec = importlib.util.find_spec(name)
-    except (ImportError, ValueError):
-        spec = None
-    if spec is not None and spec.origin and Path(spec.origin).exists() and not _inside_extracted_fmu(spec.origin):
-        raise ValueError(f"module name {name!r} is importable here ({spec.origin}); an FMU with that module "
-                         "name would load that module instead of its own (pythonfmu issue #228)")
-
-
 def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, module_name: str | None = None,
               resources: Iterable[str | os.PathLike] = (), *, model_name: str | None = None,
               start_values: Mapping[str, Any] | None = None, settings: Mapping[str, Any] | None = None,
-              fmus_files: Iterable[str] = (), timeout: float = 600.0) -> Path:
+              fmus_files: Iterable[str] = (), timeout: float = 600.0, fmi_version: str = "2.0") -> Path:
     """Build ``<model_name>.fmu`` in ``out_dir`` from a slave script; returns its path.
+
+    fmi_version   "2.0": a co-simulation FMU of a FlexarmSlave script (pythonfmu 0.7.0, this module);
+                  "3.0": a Model Exchange FMU of an MeModel script (pythonfmu3, fmus/builder_me.py; it carries
+                  its own fixed set of fmus/ files, so ``fmus_files`` must be empty).
 
     slave_script  a file defining one FlexarmSlave subclass (it may import fmus.fmi and ``resources``)
     module_name   the Python module name inside the FMU; must be unique among FMUs loaded in one process,
@@ -107,6 +75,13 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
                   written to the manifest; the slave reads it as ``self.settings``.
     fmus_files    further files of fmus/ to carry in the FMU's ``fmus`` package besides RUNTIME_FILES.
     """
+    if fmi_version == "3.0":
+        if list(fmus_files):
+            raise ValueError("fmus_files: an FMI 3.0 FMU carries fmus_me (fmus/builder_me.py ME_RUNTIME_FILES)")
+        return build_me_fmu(slave_script, out_dir, module_name, resources, model_name=model_name,
+                            start_values=start_values, settings=settings, timeout=timeout)
+    if fmi_version != "2.0":
+        raise ValueError(f"fmi_version {fmi_version!r}: expected '2.0' (co-simulation) or '3.0' (Model Exchange)")
     script = _checked_script(slave_script)
     sources = _checked_resources(resources)
     if model_name is not None and not model_name.isidentifier():
@@ -137,25 +112,6 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
         shutil.copyfile(built, dest)
     verify_fmu(dest)
     return dest
-
-
-def _checked_script(slave_script) -> Path:
-    script = Path(slave_script).resolve()
-    if not script.is_file() or script.suffix != ".py":
-        raise ValueError(f"slave script {script} is not a .py file")
-    return script
-
-
-def _checked_resources(resources) -> list[Path]:
-    """The resource folders or files, each existing, none reserved or given twice."""
-    sources = [Path(r).resolve() for r in resources]
-    bundled = [p.name for p in sources]
-    for p, name in zip(sources, bundled):
-        if not p.exists():
-            raise ValueError(f"resource {p} does not exist")
-        if name in _RESERVED or bundled.count(name) > 1:
-            raise ValueError(f"resource name {name!r} is reserved or given twice")
-    return sources
 
 
 def _checked_runtime(fmus_files) -> list[str]:
@@ -193,12 +149,6 @@ def _run_pythonfmu(staged_script: Path, staging: Path, build_out: Path, timeout:
         tail = "\n".join(proc.stderr.strip().splitlines()[-15:])
         raise BuildError(f"pythonfmu could not build {what}:\n{tail}")
     return Path(proc.stdout.strip().splitlines()[-1])
-
-
-def read_manifest(fmu: str | os.PathLike) -> dict:
-    """The build manifest (resources/flexarm_fmu.json) of an FMU built by build_fmu."""
-    with zipfile.ZipFile(fmu) as z:
-        return json.loads(z.read(f"resources/{CONFIG_FILE}").decode("utf-8"))
 
 
 def verify_fmu(fmu: str | os.PathLike) -> dict:

@@ -7,6 +7,11 @@ baseline) for the T3-776 cases of Ch. 5; adaptive, non-adaptive and CTC for the 
 generic slave script in ``fmus/slaves/``, configured at build time by ``settings`` (the preset, and for the
 adaptive script whether it adapts), and each FMU gets its own Python module name
 ``flexarm_<robot>_<kind>`` (pythonfmu issue #228: two FMUs of one kind must load in one process).
+
+Every entry has two interfaces: ``"cs"``, the FMI 2.0 co-simulation FMU (``<Robot><Kind>``, the slave in
+``fmus/slaves/``), and ``"me"``, its FMI 3.0 Model Exchange twin (``<Robot><Kind>ME``, module
+``flexarm_<robot>_<kind>_me``, the slave of the same name in ``fmus/slaves_me/``), with the same parameters
+(fmus/kinds.py) for the continuous loops the Model Exchange master integrates (harness/engine/me.py).
 """
 from __future__ import annotations
 
@@ -20,11 +25,16 @@ from plant.coupling import INTEGRATORS as _INTEGRATORS
 from plant.errors import DescriptionError
 
 __all__ = ["Entry", "KINDS", "CONTROLLERS", "ROBOTS", "ROBOT_PREFIX", "TRAJECTORY_TABLE", "BACKENDS",
-           "INTEGRATORS", "entries", "entry", "kinds_of", "SLAVES_DIR", "RUNTIME_FMUS_FILES", "robot_facts",
+           "INTEGRATORS", "entries", "entry", "kinds_of", "SLAVES_DIR", "SLAVES_ME_DIR", "INTERFACES", "FMI_VERSION",
+           "RUNTIME_FMUS_FILES", "robot_facts",
            "presets", "preset_notes", "preset_options", "check_preset_options", "DescriptionError",
            "payload_parameters", "task_line"]
 
 SLAVES_DIR = Path(__file__).resolve().parent / "slaves"
+SLAVES_ME_DIR = Path(__file__).resolve().parent / "slaves_me"
+INTERFACES = ("cs", "me")
+"""The two FMU interfaces of every catalog entry: FMI 2.0 co-simulation, FMI 3.0 Model Exchange."""
+FMI_VERSION = {"cs": "2.0", "me": "3.0"}
 RUNTIME_FMUS_FILES = ("runtime.py", "catalog.py", "glue.py", "kinds.py")
 """Files of fmus/ every catalog FMU carries besides the FMI mechanics of fmus/fmi/."""
 
@@ -86,10 +96,11 @@ class Entry:
     robot: str
     kind: str
     settings: dict[str, Any] = field(hash=False, compare=False)
+    interface: str = "cs"
 
     @property
     def model_name(self) -> str:
-        return ROBOT_PREFIX[self.robot] + self.kind
+        return ROBOT_PREFIX[self.robot] + self.kind + ("ME" if self.interface == "me" else "")
 
     @property
     def file_name(self) -> str:
@@ -97,11 +108,15 @@ class Entry:
 
     @property
     def module_name(self) -> str:
-        return f"flexarm_{ROBOT_PREFIX[self.robot].lower()}_{self.kind.lower()}"
+        return f"flexarm_{ROBOT_PREFIX[self.robot].lower()}_{self.kind.lower()}" + ("_me" if self.interface == "me" else "")
 
     @property
     def script(self) -> Path:
-        return SLAVES_DIR / KINDS[self.kind][0]
+        return (SLAVES_ME_DIR if self.interface == "me" else SLAVES_DIR) / KINDS[self.kind][0]
+
+    @property
+    def fmi_version(self) -> str:
+        return FMI_VERSION[self.interface]
 
     @property
     def summary(self) -> str:
@@ -112,20 +127,26 @@ def kinds_of(robot: str) -> tuple[str, ...]:
     return ("Plant", "Motors", "Trajectory") + CONTROLLERS[robot]
 
 
-def entry(robot: str, kind: str) -> Entry:
+def entry(robot: str, kind: str, interface: str = "cs") -> Entry:
     if robot not in ROBOT_PREFIX:
         raise KeyError(f"unknown robot {robot!r}; valid: {', '.join(ROBOTS)}")
     if kind not in kinds_of(robot):
         raise KeyError(f"no {kind!r} FMU for {robot}; kinds: {', '.join(kinds_of(robot))}")
-    return Entry(robot, kind, {"robot": robot, **KINDS[kind][1]})
+    if interface not in INTERFACES:
+        raise KeyError(f"unknown interface {interface!r}; valid: {', '.join(INTERFACES)}")
+    return Entry(robot, kind, {"robot": robot, **KINDS[kind][1]}, interface)
 
 
-def entries(robot: str = "all") -> list[Entry]:
-    """Every catalog entry of one robot, or of all (``"all"``)."""
+def entries(robot: str = "all", interface: str = "cs") -> list[Entry]:
+    """Every catalog entry of one robot, or of all (``"all"``), of one interface (``"cs"``, ``"me"``) or of
+    both (``"all"``: each co-simulation FMU followed by its Model Exchange twin)."""
     if robot != "all" and robot not in ROBOT_PREFIX:
         raise KeyError(f"unknown robot {robot!r}; valid: all, {', '.join(ROBOTS)}")
+    if interface != "all" and interface not in INTERFACES:
+        raise KeyError(f"unknown interface {interface!r}; valid: all, {', '.join(INTERFACES)}")
     robots = ROBOTS if robot == "all" else (robot,)
-    return [entry(r, k) for r in robots for k in kinds_of(r)]
+    interfaces = INTERFACES if interface == "all" else (interface,)
+    return [entry(r, k, i) for r in robots for k in kinds_of(r) for i in interfaces]
 
 
 # ------------------------------------------------------------------------------------------------ robot facts

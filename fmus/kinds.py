@@ -38,6 +38,7 @@ from .glue import code, codes_text, declare_payload, measurement_types, require_
 
 __all__ = ["declare_arm_parameters", "declare_backend", "arm_dynamics", "arm_initial_state",
            "declare_motor_parameters", "motor_bank", "declare_quintic", "quintic_of", "declare_controller_inputs",
+           "declare_voltage_limit", "declare_command_outputs",
            "LawParameters", "CTCParameters", "PIDParameters", "CEDParameters", "LyapunovParameters", "AdaptiveParameters",
            "A_UNITS", "A_NAMES"]
 
@@ -197,6 +198,24 @@ def declare_controller_inputs(slave, info: RobotInfo) -> None:
                     description=[f"reference speed of {j}" for j in joints])
     slave.add_input("theta_ref_ddot", size=nt, unit=[u + "/s2" for u in tu], start=0.0,
                     description=[f"reference acceleration of {j}" for j in joints])
+
+
+def declare_voltage_limit(slave, info: RobotInfo) -> None:
+    """The controller's own symmetric clip of the armature voltages (robots with motors)."""
+    if info.has_motors:
+        slave.add_parameter("voltage_limit", unit="V", start=0.0, min=0.0,
+                            description="symmetric armature voltage limit (0: none)")
+
+
+def declare_command_outputs(slave, info: RobotInfo, **dependence) -> None:
+    """``voltage`` (robots with motors) and ``torque``: the command of the law. ``dependence``: the Model
+    Exchange twin's feedthrough (``depends_on``), none for the sampled co-simulation slave."""
+    nt = info.n_theta
+    if info.has_motors:
+        slave.add_output("voltage", size=nt, unit="V", initial="calculated", **dependence,
+                         description=[f"armature voltage of motor {j + 1} (clipped)" for j in range(nt)])
+    slave.add_output("torque", size=nt, unit=info.force_units, initial="calculated", **dependence,
+                     description=[f"generalized input u asked for at {info.joint(j)} (u = K_t u')" for j in range(nt)])
 
 
 class LawParameters:

@@ -30,7 +30,7 @@ from plant.parameters import robot_info
 
 from .catalog import ROBOT_PREFIX
 from .fmi import FlexarmSlave
-from .kinds import LawParameters, declare_controller_inputs
+from .kinds import LawParameters, declare_command_outputs, declare_controller_inputs, declare_voltage_limit
 from .glue import (CONTROLLER_STATE as _CTRL_STATE, code, codes_text, controller_state, controller_state_defaults,
                    declare_payload, require_psd, restore_controller,
                    robot_of)
@@ -85,7 +85,6 @@ class ControllerSlave(LawParameters, FlexarmSlave):
         info = robot_info(robot_of(self))
         self.add_constant("_info", info)
         nt = info.n_theta
-        joints = [info.joint(j) for j in range(nt)]
         kind = self.model_kind()
         self.description = f"{ROBOT_PREFIX[info.name]}{kind}: {kind} controller for preset {info.name}"
         from pythonfmu import DefaultExperiment
@@ -93,20 +92,14 @@ class ControllerSlave(LawParameters, FlexarmSlave):
         self.default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=1e-3)
         declare_controller_inputs(self, info)
         self.declare_parameters()
-        if info.has_motors:
-            self.add_parameter("voltage_limit", unit="V", start=0.0, min=0.0,
-                               description="symmetric armature voltage limit (0: none)")
+        declare_voltage_limit(self, info)
         self.add_parameter("sample_interval", unit="s", start=0.0, min=0.0,
                            description="sample interval of the command (0: every doStep; > 0: samples at "
                                        "t0 + k T only, states advanced over T, command held in between)")
         self.add_parameter("output_delay", unit="1", start=0.0, min=0.0, max=1.0,
                            description="samples between a command and its output: " + codes_text(OUTPUT_DELAYS)
                                        + " (command of the previous sample, design mode C)")
-        if info.has_motors:
-            self.add_output("voltage", size=nt, unit="V", initial="calculated",
-                            description=[f"armature voltage of motor {j + 1} (clipped)" for j in range(nt)])
-        self.add_output("torque", size=nt, unit=info.force_units, initial="calculated",
-                        description=[f"generalized input u asked for at {j} (u = K_t u')" for j in joints])
+        declare_command_outputs(self, info)
         self.declare_diagnostics()
         self.add_constant("_ctrl", None)  # rebuilt from the parameters at initialization
         for key, value in controller_state_defaults().items():

@@ -1,0 +1,84 @@
+"""What both FMU builders share (fmus/builder.py for FMI 2.0 co-simulation, fmus/builder_me.py for FMI 3.0
+Model Exchange): the checks of a slave script, its resources and its module name, the build error, the
+manifest reader."""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import keyword
+import os
+import shutil
+import sys
+import zipfile
+from pathlib import Path
+from typing import Iterable
+
+from .fmi.bundle import CONFIG_FILE
+
+__all__ = ["FMUS_DIR", "IGNORE", "RESERVED", "BuildError", "sha256_file", "checked_script", "checked_resources",
+           "check_module_name", "read_manifest"]
+
+FMUS_DIR = Path(__file__).resolve().parent
+
+RESERVED = {"pythonfmu", "pythonfmu3", "fmus", "fmus_me", "slavemodule.txt", "requirements.txt", CONFIG_FILE}
+"""Names a module or resource of an FMU may not take (what the builders put into resources/ themselves)."""
+IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo", "*.fmu", ".pytest_cache", "*.egg-info", "build")
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built, or the built FMU lacks something it must contain."""
+
+
+def sha256_file(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def inside_extracted_fmu(origin: str | None) -> bool:
+    """True for a module found in the resources/ of an extracted flexarm FMU (it carries our manifest):
+    pythonfmu puts that folder on sys.path when an FMU is loaded, so an FMU built and run earlier in this
+    process makes its module name importable; that is not a foreign module."""
+    if not origin:
+        return False
+    res = Path(origin).resolve().parent
+    return res.name == "resources" and (res / "flexarm_fmu.json").is_file()
+
+
+def check_module_name(name: str, bundled: Iterable[str]) -> None:
+    if not name.isidentifier() or keyword.iskeyword(name):
+        raise ValueError(f"module name {name!r} is not a valid Python identifier")
+    if name in RESERVED or name in set(bundled) or name in sys.stdlib_module_names:
+        raise ValueError(f"module name {name!r} collides with a bundled package or the standard library")
+    importlib.invalidate_caches()  # a deleted FMU extraction must not look importable from a stale cache
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        spec = None
+    if spec is not None and spec.origin and Path(spec.origin).exists() and not inside_extracted_fmu(spec.origin):
+        raise ValueError(f"module name {name!r} is importable here ({spec.origin}); an FMU with that module "
+                         "name would load that module instead of its own (pythonfmu issue #228)")
+
+
+def checked_script(slave_script) -> Path:
+    script = Path(slave_script).resolve()
+    if not script.is_file() or script.suffix != ".py":
+        raise ValueError(f"slave script {script} is not a .py file")
+    return script
+
+
+def checked_resources(resources) -> list[Path]:
+    """The resource folders or files, each existing, none reserved or given twice."""
+    sources = [Path(r).resolve() for r in resources]
+    bundled = [p.name for p in sources]
+    for p, name in zip(sources, bundled):
+        if not p.exists():
+            raise ValueError(f"resource {p} does not exist")
+        if name in RESERVED or bundled.count(name) > 1:
+            raise ValueError(f"resource name {name!r} is reserved or given twice")
+    return sources
+
+
+def read_manifest(fmu: str | os.PathLike) -> dict:
+    """The build manifest (resources/flexarm_fmu.json) of an FMU built by build_fmu."""
+    with zipfile.ZipFile(fmu) as z:
+        return json.loads(z.read(f"resources/{CONFIG_FILE}").decode("utf-8"))
