@@ -21,7 +21,7 @@ def test_import_contracts_are_kept(capsys):
     code = lint_imports(config_filename=str(ROOT / "pyproject.toml"), no_cache=True)
     out = capsys.readouterr().out
     assert code == 0, out
-    assert "0 broken" in out and "7 kept" in out, out
+    assert "0 broken" in out and "9 kept" in out, out
 
 
 def test_no_sys_path_insertions_in_the_package():

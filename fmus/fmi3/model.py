@@ -258,6 +258,8 @@ class MeModel(Declarations, SavedState, Fmi3SlaveBase, ModelExchange):
         if plan is None:
             plan = self._get_plan(key)
         idx, need_out, need_der = plan
+        if not d["_initialized"]:  # Initialization Mode: calculated states follow the parameters set so far
+            guarded(self, self._prepare, "initialization")
         if need_out and d["_stale_out"]:
             self._evaluate_outputs()
         if need_der and d["_stale_der"]:

@@ -5,7 +5,7 @@ harness/runs, harness/studies or fmus, and the ``register_*`` functions that add
 ::
 
     flexarm list [-v]
-    flexarm build [--robot NAME|all] [--out DIR] [--jobs N]
+    flexarm build [--robot NAME|all] [--interface cs|me|all] [--out DIR] [--jobs N]
     flexarm run SCENARIO [--out DIR] [--set k=v]... [--master fmpy|libcosim|ecos] [--quiet] [--build-dir DIR]
     flexarm sweep SCENARIO --param NAME --values a,b,c [--jobs N] [--out DIR] [--set k=v]... [--build-dir DIR]
                   [--executor local|dask --scheduler ADDRESS]
@@ -60,21 +60,23 @@ def cmd_list(args: argparse.Namespace) -> int:
     print("FMU kinds:")
     for kind, (_, _, summary) in KINDS.items():
         print(f"  {kind:<20} {summary}")
-    print("FMUs (flexarm build):")
+    print("FMUs (flexarm build): FMI 2.0 co-simulation | their FMI 3.0 Model Exchange twins (interface = \"me\")")
     for robot in ROBOTS:
         print(f"  {robot:<20} {', '.join(e.file_name for e in entries(robot))}")
+        print(f"  {'':<20} {', '.join(e.file_name for e in entries(robot, 'me'))}")
     print("scenarios (flexarm run NAME):")
     print("\n".join(list_scenarios_lines()))
     return 0
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    """Build the catalog FMUs of one robot, or of all."""
+    """Build the catalog FMUs of one robot, or of all: the FMI 2.0 co-simulation FMUs, their FMI 3.0 Model
+    Exchange twins, or both (default)."""
     if args.robot != "all" and args.robot not in ROBOTS:
         raise UsageError(f"unknown robot {args.robot!r}; valid: all, {', '.join(ROBOTS)}")
     out, t0 = args.out or DEFAULT_OUT, time.perf_counter()
     try:
-        paths = build(args.robot, out, jobs=args.jobs,
+        paths = build(args.robot, out, jobs=args.jobs, interface=args.interface,
                       progress=lambda entry, path, seconds: print(f"  {path}  ({seconds:.1f} s)", flush=True))
     except BuildError as exc:
         raise UsageError(f"build failed: {str(exc).splitlines()[0]}") from exc
@@ -173,6 +175,8 @@ def register_list(sub) -> None:
 def register_build(sub) -> None:
     p = _add(sub, "build", cmd_build, "build FMUs (default out: fmus/build)")
     p.add_argument("--robot", default="all", metavar="NAME|all", help="preset whose FMUs to build (default: all)")
+    p.add_argument("--interface", default="all", choices=("cs", "me", "all"),
+                   help="cs: FMI 2.0 co-simulation, me: FMI 3.0 Model Exchange twins, all: both (default)")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: fmus/build)")
     p.add_argument("--jobs", type=int, default=None, metavar="N", help="parallel builds (default: CPUs, max 4)")
 

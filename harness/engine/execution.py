@@ -437,6 +437,7 @@ class RunResult:
     warnings: list[str]
     error: BaseException | None = None
     fmu_log: dict[str, list[str]] = field(default_factory=dict)
+    stats: dict[str, Any] = field(default_factory=dict)  # the Model Exchange solver's work (harness/engine/me.py)
 
     @property
     def ok(self) -> bool:

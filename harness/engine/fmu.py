@@ -73,6 +73,9 @@ class FmuInfo:
     units: dict[str, dict[str, float]]  # unit name -> base-unit exponents, factor, offset
     can_get_set_state: bool
     default_step: float | None
+    interface: str = "cs"  # "cs": FMI 2.0 co-simulation; "me": FMI 3.0 Model Exchange (harness/engine/me.py)
+    n_states: int = 0  # continuous states (Model Exchange)
+    n_event_indicators: int = 0
 
     def names(self, causality: str) -> list[str]:
         return [n for n, v in self.variables.items() if v.causality == causality]
@@ -103,15 +106,17 @@ def fmu_info(path: str | os.PathLike) -> FmuInfo:
     if cached is not None:
         return cached
     md = read_model_description(str(p), validate=False)
-    if md.coSimulation is None:
-        raise ConfigError(f"{p.name} is not a co-simulation FMU")
+    fmi3_me = str(md.fmiVersion).startswith("3.") and md.modelExchange is not None and md.coSimulation is None
+    if md.coSimulation is None and not fmi3_me:
+        raise ConfigError(f"{p.name} is neither a co-simulation FMU nor an FMI 3.0 Model Exchange FMU")
     variables: dict[str, VariableInfo] = {}
     for v in md.modelVariables:
         unit = v.unit
         if unit is None and v.declaredType is not None:
             unit = getattr(v.declaredType, "unit", None)
-        variables[v.name] = VariableInfo(
-            name=v.name, value_reference=int(v.valueReference), type=v.type, causality=v.causality,
+        variables[v.name] = VariableInfo(  # FMI 3.0 Float64 is FMI 2.0 Real: one name for the master
+            name=v.name, value_reference=int(v.valueReference), type="Real" if v.type == "Float64" else v.type,
+            causality=v.causality,
             variability=v.variability, initial=v.initial, start=v.start, unit=unit,
             description=v.description, minimum=_bound(v, "min"), maximum=_bound(v, "max"))
     inputs = tuple(n for n, v in variables.items() if v.causality == "input")
@@ -141,11 +146,15 @@ def fmu_info(path: str | os.PathLike) -> FmuInfo:
             step = float(de.stepSize)
         except (TypeError, ValueError):
             step = None
+    interface = md.modelExchange if fmi3_me else md.coSimulation
+    can_state = getattr(interface, "canGetAndSetFMUState", None) if fmi3_me else interface.canGetAndSetFMUstate
     info = FmuInfo(
         path=p, sha256=_sha256_file(p), model_name=md.modelName,
-        model_identifier=md.coSimulation.modelIdentifier, guid=md.guid, fmi_version=md.fmiVersion,
+        model_identifier=interface.modelIdentifier, guid=md.guid, fmi_version=md.fmiVersion,
         variables=variables, feedthrough=feedthrough, units=units,
-        can_get_set_state=bool(md.coSimulation.canGetAndSetFMUstate), default_step=step)
+        can_get_set_state=bool(can_state), default_step=step, interface="me" if fmi3_me else "cs",
+        n_states=int(md.numberOfContinuousStates or 0) if fmi3_me else 0,
+        n_event_indicators=int(md.numberOfEventIndicators or 0) if fmi3_me else 0)
     _INFO_CACHE[key] = info
     return info
 

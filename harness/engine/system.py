@@ -15,7 +15,8 @@ FMU variable names keep their own dots and brackets (``plant.tip_position[3]``).
 What ``validate`` checks, before any FMU is instantiated (every problem is collected, then one
 :class:`ConfigError` lists them all, each naming the variables):
 
-- the FMU files exist and are FMI 2.0 co-simulation FMUs; instance names are unique identifiers;
+- the FMU files exist and are FMI 2.0 co-simulation FMUs (FMI 3.0 Model Exchange FMUs for a system of
+  ``interface = "me"``, which harness/engine/me.py runs as one ODE); instance names are unique identifiers;
 - base step > 0 and finite, integer step multipliers >= 1, integer connection delays >= 0;
 - parameters name variables of causality ``parameter`` (not constant); start values name other
   variables that may take one (inputs, or ``initial`` exact/approx, not constant, not calculated);
@@ -126,8 +127,9 @@ class System:
 
     def __init__(self, name: str = "system", *, base_step: float = 1e-3, start_time: float = 0.0,
                  stop_time: float | None = None, algorithm: str = "gauss-seidel",
-                 order: Sequence[str] | None = None, description: str = ""):
+                 order: Sequence[str] | None = None, description: str = "", interface: str = "cs"):
         self.name = name
+        self.interface = interface  # "cs": FMI 2.0 co-simulation (fixed step); "me": FMI 3.0 Model Exchange (one ODE)
         self.description = description
         self.base_step = base_step
         self.start_time = start_time
@@ -201,7 +203,7 @@ class System:
         return {
             "name": self.name, "description": self.description, "base_step": self.base_step,
             "start_time": self.start_time, "stop_time": self.stop_time, "algorithm": self.algorithm,
-            "order": self.order, "update_modes": self.update_modes,
+            "order": self.order, "update_modes": self.update_modes, "interface": self.interface,
             "instances": {
                 n: {"fmu_sha256": i.info.sha256, "parameters": i.parameters, "start_values": i.start_values,
                     "step_multiplier": i.step_multiplier, "required_inputs": sorted(i.required_inputs)}

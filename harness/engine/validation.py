@@ -64,14 +64,21 @@ def _read(name: str, inst: "Instance", f: _Findings) -> FmuInfo | None:
     except Exception as exc:  # any unreadable file (a bad zip, a broken XML)
         f.problems.append(f"instance '{name}': cannot read {inst.fmu}: {exc}")
         return None
-    if not str(info.fmi_version).startswith("2."):
-        f.problems.append(f"instance '{name}': FMI version {info.fmi_version} (only FMI 2.0 is supported)")
+    want = getattr(f.system, "interface", "cs")
+    if want == "me" and info.interface != "me":
+        f.problems.append(f"instance '{name}': {info.model_name} is not an FMI 3.0 Model Exchange FMU (the system's "
+                          "interface is \"me\")")
+        return None
+    if want != "me" and not str(info.fmi_version).startswith("2."):
+        f.problems.append(f"instance '{name}': FMI version {info.fmi_version} (only FMI 2.0 co-simulation is "
+                          "supported here; an FMI 3.0 Model Exchange FMU runs in a system of interface \"me\")")
         return None
     return info
 
 
 def check_instances(f: _Findings) -> None:
-    """Every FMU readable and FMI 2.0; integer step multipliers >= 1; parameters and start values that the
+    """Every FMU readable and of the system's interface (FMI 2.0 co-simulation, or FMI 3.0 Model Exchange
+    for ``interface = "me"``); integer step multipliers >= 1; parameters and start values that the
     variables may take; required inputs that are inputs."""
     for name, inst in f.system.instances.items():
         info = _read(name, inst, f)
@@ -200,12 +207,16 @@ def check_order(f: _Findings) -> None:
 
 
 def check_loops(f: _Findings) -> None:
-    """An algebraic loop: an error under Gauss-Seidel (no order resolves it), a warning under Jacobi."""
+    """An algebraic loop: an error under Gauss-Seidel (no order resolves it) and on the Model Exchange path
+    (one ODE: the loop would be an algebraic equation the master does not solve), a warning under Jacobi."""
     if len(f.infos) != len(f.system.instances):
         return  # an FMU could not be read: its feedthrough is unknown
     for cycle in f.system.algebraic_loops(f.valid):
         text = " -> ".join(cycle + [cycle[0]])
-        if f.algorithm == "gauss-seidel":
+        if getattr(f.system, "interface", "cs") == "me":
+            f.problems.append(f"algebraic loop through direct feedthrough: {text}; the Model Exchange master "
+                              "solves no algebraic equations: break it with an FMU whose output is a state")
+        elif f.algorithm == "gauss-seidel":
             f.problems.append(f"algebraic loop (direct feedthrough around a zero-delay cycle): {text}; "
                               "Gauss-Seidel cannot order it: add a delay to one connection or use Jacobi")
         else:

@@ -186,8 +186,13 @@ def build_ssd(system: System, sources: dict[str, str]) -> ET.Element:
 
 
 def export_ssp(system: System, path: str | os.PathLike, *, validate: bool = True) -> Path:
-    """Write ``system`` (validated first) as an SSP 1.0 archive; returns its path."""
-    system.validate()
+    """Write ``system`` (validated first) as an SSP 1.0 archive; returns its path. A system of interface
+    "me" (FMI 3.0 Model Exchange FMUs coupled into one ODE) is refused: SSP 1.0 references FMI 2.0 FMUs, and
+    the tools that run an SSP here (libcosim, Ecos) cannot run FMI 3.0 Model Exchange (docs/interop.md)."""
+    if getattr(system, "interface", "cs") == "me":
+        raise ConfigError(f"system '{system.name}' runs on the Model Exchange path (interface \"me\"), which SSP "
+                          "1.0 and the tools that run it (libcosim, Ecos: co-simulation only) cannot express; "
+                          "export its co-simulation form instead (--set interface=cs)", title="cannot export")
     path = Path(path)
     sources: dict[str, str] = {}
     files: dict[str, Path] = {}  # path in the archive -> file

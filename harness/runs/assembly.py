@@ -1,6 +1,11 @@
 """The System of one scenario (design §3.5): the catalog FMUs as instances ``plant``, ``trajectory``,
 ``controller``, ``motors``, the scenario's parameter values and initial state, the standard connections, the
 step load and the update mode; :class:`Prepared` keeps what recording, monitoring and the summary need.
+
+A scenario of ``interface = "me"`` gets the same instances, parameters and connections made of the FMUs'
+Model Exchange twins (same parameter names; the standard connections the twins do not declare, the linear
+torque law of design §3.4, simply do not arise), in a System of interface "me" that harness/engine/me.py
+integrates as one ODE.
 """
 from __future__ import annotations
 
@@ -20,7 +25,7 @@ from harness.engine.system import System
 
 from .fmu_cache import ensure_fmus
 from .scenarios import Scenario
-from .update_modes import apply_update_mode
+from .update_modes import apply_me_update_mode, apply_update_mode
 
 __all__ = ["Prepared", "build_system", "elements"]
 
@@ -145,10 +150,11 @@ def _instances(sc: Scenario, build_dir, log) -> tuple[System, dict[str, Path]]:
         kinds["trajectory"] = "Trajectory"
     if sc.motors:
         kinds["motors"] = "Motors"
-    paths = ensure_fmus(sc.robot, kinds.values(), build_dir, log=log)
+    paths = ensure_fmus(sc.robot, kinds.values(), build_dir, log=log, interface=sc.interface)
     system = System(sc.name if sc.variant is None else f"{sc.name}-{sc.variant}", base_step=sc.base_step,
                     stop_time=sc.duration, algorithm=sc.algorithm,
-                    description=f"{sc.description} [{sc.source}]" if sc.source else sc.description)
+                    description=f"{sc.description} [{sc.source}]" if sc.source else sc.description,
+                    interface=sc.interface)
     fmus = {role: paths[kinds[role]] for role in ADD_ORDER if role in kinds}
     for role, path in fmus.items():
         system.add(role, path)
@@ -253,7 +259,10 @@ def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None,
     _connect(sc, system)
     system.order = [r for r in GAUSS_SEIDEL_ORDER if r in system.instances]
     warnings = system.validate()  # names every bad parameter/connection before the update mode is applied
-    apply_update_mode(system, "controller", sc.update_mode, sc.update_interval)
+    if sc.interface == "me":  # the Model Exchange twins in one ODE: the controller evaluated continuously
+        apply_me_update_mode(system, "controller", sc.update_mode, sc.update_interval)
+    else:
+        apply_update_mode(system, "controller", sc.update_mode, sc.update_interval)
     record = [f"{role}.{n}" for role, inst in system.instances.items() for n, v in inst.info.variables.items()
               if v.causality == "output" and v.type == "Real"]
     if sc.disturbance is not None:

@@ -19,8 +19,9 @@ __all__ = ["ensure_fmus", "DEFAULT_BUILD_DIR"]
 
 
 def ensure_fmus(robot: str, kinds: Iterable[str], build_dir: str | os.PathLike | None = None, *,
-                log=None) -> dict[str, Path]:
-    """Paths of the catalog FMUs ``kinds`` of ``robot`` in ``build_dir``, building those missing or stale.
+                log=None, interface: str = "cs") -> dict[str, Path]:
+    """Paths of the catalog FMUs ``kinds`` of ``robot`` in ``build_dir`` (of ``interface``: the co-simulation
+    FMUs, or their Model Exchange twins), building those missing or stale.
 
     Each file is checked once per process. Building needs the FMU's module name not yet loaded in this
     process (pythonfmu issue #228): a stale FMU whose module another FMU file loaded here cannot be rebuilt
@@ -28,7 +29,7 @@ def ensure_fmus(robot: str, kinds: Iterable[str], build_dir: str | os.PathLike |
     build_dir = Path(build_dir) if build_dir is not None else DEFAULT_BUILD_DIR
     out: dict[str, Path] = {}
     for kind in dict.fromkeys(kinds):
-        e = entry(robot, kind)
+        e = entry(robot, kind, interface)
         path = build_dir / e.file_name
         key = str(path.resolve())
         if key in _CHECKED and path.is_file():  # checked (or built) earlier in this process: keep using it

@@ -1,18 +1,25 @@
 """When a scenario run counts as diverged: the :class:`DivergenceMonitor` observer (non-finite outputs, the
-scenario's bounds) and :func:`classify`, which names a run's status (ok, diverged, interrupted, error)."""
+scenario's bounds), the same bounds as solver events of the Model Exchange path (:func:`me_limits`), and
+:func:`classify`, which names a run's status (ok, diverged, interrupted, error)."""
 from __future__ import annotations
 
 import math
 from typing import Any
 
+import numpy as np
+
 from harness.engine.errors import Interrupted
 from harness.engine.execution import RunResult
+from harness.engine.me import Divergence, Limit
 from harness.engine.observers import Observer
 from harness.engine.system import steps_of
 
 from .assembly import Prepared
 
-__all__ = ["Diverged", "DivergenceMonitor", "classify"]
+__all__ = ["Diverged", "DivergenceMonitor", "classify", "me_limits", "STATE_BOUND"]
+
+STATE_BOUND = 1e6
+"""|plant state| beyond which a Model Exchange run has diverged (the continuous reference's ``bound``)."""
 
 
 class Diverged(Exception):
@@ -98,6 +105,33 @@ class DivergenceMonitor(Observer):
             self._check(time)
 
 
+def me_limits(prepared: Prepared) -> list[Limit]:
+    """The scenario's bounds as solver events of the Model Exchange path (harness.engine.me.Limit): the plant
+    state within :data:`STATE_BOUND`, the tracking error of every revolute joint, the deflections and the
+    voltages, each as one margin (the largest violation), as the continuous reference states them."""
+    p, b = prepared, prepared.scenario.bounds
+    nt, nb = p.n_theta, p.n_beta
+    states = [f"plant.{v}[{i + 1}]" for v, n in (("theta", nt), ("beta", nb), ("theta_dot", nt), ("beta_dot", nb))
+              for i in range(n)]
+    limits = [Limit(f"the plant state left the bound {STATE_BOUND:g}", tuple(states),
+                    lambda v: STATE_BOUND - float(np.max(np.abs(v))))]
+    joints = [j for j in range(nt) if p.theta_units[j] == "rad"]
+    if b.tracking_error_deg is not None and "trajectory" in p.system.instances and joints:
+        lim = math.radians(b.tracking_error_deg)
+        names = tuple([f"plant.theta[{j + 1}]" for j in joints] + [f"trajectory.theta_ref[{j + 1}]" for j in joints])
+        k = len(joints)
+        limits.append(Limit(f"a tracking error exceeded {b.tracking_error_deg:g} deg", names,
+                            lambda v, k=k, lim=lim: lim - float(np.max(np.abs(v[:k] - v[k:])))))
+    if b.deflection is not None and nb:
+        limits.append(Limit(f"a deflection exceeded {b.deflection:g}", tuple(f"plant.beta[{i + 1}]" for i in range(nb)),
+                            lambda v, lim=b.deflection: lim - float(np.max(np.abs(v)))))
+    volts = [f"controller.voltage[{j + 1}]" for j in range(nt)]
+    if b.voltage_V is not None and all(v in p.info("controller").variables for v in volts):
+        limits.append(Limit(f"a voltage exceeded {b.voltage_V:g} V", tuple(volts),
+                            lambda v, lim=b.voltage_V: lim - float(np.max(np.abs(v)))))
+    return limits
+
+
 def classify(result: RunResult) -> tuple[str, str]:
     """(status, message) of a run: ok, diverged (monitor, or an FMU whose state became non-finite or whose
     integration failed), interrupted (Ctrl-C or a KeyboardInterrupt in the loop) or error."""
@@ -109,6 +143,8 @@ def classify(result: RunResult) -> tuple[str, str]:
     cause = err.__cause__
     if isinstance(cause, Diverged):
         return "diverged", str(cause)
+    if isinstance(cause, Divergence):  # the Model Exchange path: a bound crossed, a non-finite state, the solver
+        return "diverged", str(err)
     text = str(err)
     if getattr(err, "status", None) == "fmi2Discard" and any(
             s in text for s in ("not finite", "non-finite", "IntegrationError", "did not converge", "overflow",

@@ -13,7 +13,9 @@
    motors), then the scenario's extra or replacing connections; Gauss-Seidel order controller, motors,
    plant, trajectory (the command computed from the samples at t_k is applied from t_k, and the controller
    reads the reference at t_k); the update mode applied with ``harness.runs.update_modes.apply_update_mode``;
-3. ``system.ssp`` is exported (SSP 1.0, harness/interop/ssp.py), the run is made by the FMPy master with a
+3. ``system.ssp`` is exported (SSP 1.0, harness/interop/ssp.py; not for ``interface = "me"``, which SSP 1.0
+   cannot express), the run is made by the FMPy master (``interface = "me"``: the Model Exchange master,
+   harness/engine/me.py, with the scenario's bounds as solver events, ``me_limits``) with a
    :class:`~harness.engine.Recorder` (every output of every FMU, plus the plant's disturbance inputs when
    a disturbance is set), a :class:`DivergenceMonitor` and, on a terminal, a :class:`ProgressBar`;
 4. ``results.csv``, ``summary.json`` and the plots are written (harness/runs/summary.py, harness/runs/plots.py).
@@ -48,6 +50,7 @@ from typing import Any, Iterable, Mapping
 
 from harness.engine.errors import ConfigError, SimulationError
 from harness.engine.execution import RunResult, StopRequest, simulate, stop_on_sigint
+from harness.engine.me import simulate_me
 from harness.engine.observers import Observer, ProgressBar, want_progress
 from harness.engine.pool import InstancePool, reuse_enabled, shared_pool
 from harness.interop.ssp import export_ssp
@@ -56,7 +59,7 @@ from harness.interop.thirdparty import UnsupportedByMaster, simulate_with
 from . import plots as plotting
 from . import summary as summaries_mod
 from .assembly import Prepared, build_system
-from .monitor import DivergenceMonitor, classify
+from .monitor import DivergenceMonitor, classify, me_limits
 from .scenarios import Scenario, ScenarioError, load_scenario
 
 __all__ = ["run_scenario", "run_one", "RunInterrupted", "MASTERS", "summary_lines", "fmt"]
@@ -97,6 +100,7 @@ def run_one(prepared: Prepared, out_dir: str | os.PathLike, *, quiet: bool = Tru
     stop = StopRequest()
     # Only our master checks the stop request between steps; a third-party one keeps Ctrl-C as it is.
     sigint = stop_on_sigint(stop) if master == "fmpy" else contextlib.nullcontext()
+    write_ssp = write_ssp and prepared.system.interface == "cs"  # SSP 1.0 carries FMI 2.0 co-simulation only
     with sigint:
         if write_ssp:
             export_ssp(prepared.system, out / "system.ssp")
@@ -117,6 +121,14 @@ def _simulate(prepared: Prepared, master: str, quiet: bool, progress_label: str 
     observers: list[Observer] = [DivergenceMonitor(prepared)]
     if want_progress(quiet):
         observers.append(ProgressBar(sc.n_steps, progress_label or sc.label))
+    if prepared.system.interface == "me":
+        if master != "fmpy":
+            raise UnsupportedByMaster(master, "an FMI 3.0 Model Exchange system runs on flexarm's own master only "
+                                              "(libcosim and Ecos run co-simulation FMUs): use --set interface=cs")
+        return simulate_me(prepared.system, sc.duration, record=prepared.record, record_interval=sc.record_interval,
+                           observers=observers, manipulators=prepared.manipulators, stop=stop,
+                           method=sc.solver.method, rtol=sc.solver.rtol, atol=sc.solver.atol_value,
+                           limits=me_limits(prepared))
     if master == "fmpy":
         return simulate(prepared.system, sc.duration, record=prepared.record, record_interval=sc.record_interval,
                         observers=observers, manipulators=prepared.manipulators, stop=stop, pool=pool)

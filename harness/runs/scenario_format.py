@@ -18,7 +18,8 @@ from harness.engine.update_modes import UPDATE_MODES
 __all__ = ["ScenarioError", "Disturbance", "Bounds", "ConnectionSpec", "Variant", "Checker", "INSTANCES",
            "PRESET_OPTIONS", "FIELDS", "SCALAR_FIELDS", "VARIANT_FIELDS", "VARIANT_SCALARS", "dumps_toml",
            "check_preset", "check_parameters", "check_initial", "check_disturbance", "check_bounds",
-           "check_connections", "check_variants", "catalog_kinds", "has_motors"]
+           "check_connections", "check_variants", "catalog_kinds", "has_motors", "INTERFACES", "SOLVERS",
+           "Solver", "check_solver"]
 
 INSTANCES = ("plant", "motors", "trajectory", "controller")
 """FMU instance names of a scenario's system (one per role)."""
@@ -35,12 +36,21 @@ from the default preset, so the other options (frame conventions, spring placeme
 time."""
 
 FIELDS = ("name", "description", "source", "robot", "controller", "motors", "trajectory", "base_step",
-          "duration", "record_interval", "update_mode", "update_interval", "algorithm", "preset",
-          "parameters", "initial", "disturbance", "bounds", "connections", "disconnect", "variants")
+          "duration", "record_interval", "update_mode", "update_interval", "algorithm", "interface", "solver",
+          "rtol", "atol", "preset", "parameters", "initial", "disturbance", "bounds", "connections", "disconnect",
+          "variants")
 """Top-level keys of a scenario file."""
 
 SCALAR_FIELDS = ("description", "source", "robot", "controller", "motors", "trajectory", "base_step",
-                  "duration", "record_interval", "update_mode", "update_interval", "algorithm")
+                  "duration", "record_interval", "update_mode", "update_interval", "algorithm", "interface",
+                  "solver", "rtol", "atol")
+
+INTERFACES = ("cs", "me")
+"""How a scenario runs: ``cs``, the FMI 2.0 co-simulation FMUs stepped by the fixed-step master (the controller
+sampled and held); ``me``, their FMI 3.0 Model Exchange twins coupled into one ODE (harness/engine/me.py: the
+controller evaluated continuously)."""
+SOLVERS = ("LSODA", "BDF", "Radau")
+"""scipy solvers of the Model Exchange path (harness.engine.me.METHODS)."""
 VARIANT_SCALARS = ("label", "description", "controller", "update_mode", "update_interval")
 """Fields a variant may set by ``--set variants.NAME.KEY=value`` (besides its tables)."""
 VARIANT_FIELDS = ("name", "label", "description", "controller", "update_mode", "update_interval",
@@ -74,6 +84,20 @@ class Bounds:
     deflection: float | None = None
     voltage_V: float | None = None
     check_interval: float | None = None
+
+
+@dataclass(frozen=True)
+class Solver:
+    """How the Model Exchange path integrates (``interface = "me"``): scipy's ``solver`` at ``rtol`` and
+    ``atol`` (default rtol / 1000)."""
+
+    method: str = "BDF"
+    rtol: float = 1e-6
+    atol: float | None = None
+
+    @property
+    def atol_value(self) -> float:
+        return self.rtol * 1e-3 if self.atol is None else self.atol
 
 
 @dataclass(frozen=True)
@@ -262,6 +286,27 @@ def check_bounds(v: Checker, table) -> Bounds:
             v.fail(f"[bounds] unknown key {k!r}{did_you_mean(k, _BOUND_KEYS)}; keys: {', '.join(_BOUND_KEYS)}")
     vals = {k: v.number(table, k, positive=True, label=f"bounds.{k}") for k in table}
     return Bounds(**{**{"tracking_error_deg": 90.0}, **vals})
+
+
+def check_solver(v: Checker, raw, base_step: float, update_mode: str, update_interval: float) -> tuple[str, Solver]:
+    """``interface`` (cs | me), and for me ``solver``, ``rtol``, ``atol``; the ME path evaluates the controller
+    continuously, so a sampled update mode (B or C slower than the base step, C at all) is refused there."""
+    interface = v.choice(raw, "interface", INTERFACES, default="cs")
+    method = raw.get("solver", "BDF")
+    if isinstance(method, str):
+        method = {s.lower(): s for s in SOLVERS}.get(method.lower(), method)
+    if method not in SOLVERS:
+        v.fail(f"solver must be one of {', '.join(SOLVERS)}, got {method!r}")
+    rtol = v.number(raw, "rtol", default=1e-6, positive=True)
+    atol = v.number(raw, "atol", default=None, positive=True)
+    if rtol >= 1:
+        v.fail(f"rtol must be < 1, got {rtol!r}")
+    if interface == "me" and (update_mode == "C" or (update_mode == "B" and abs(update_interval - base_step)
+                                                      > 1e-9 * base_step)):
+        v.fail(f'interface = "me" evaluates the controller continuously, so update_mode {update_mode} at '
+               f"update_interval {update_interval:g} s (a sampled controller) has no meaning there: use "
+               'interface = "cs", or update_mode = "A" (the parameter hold, kept by the controller itself)')
+    return interface, Solver(method, rtol, atol)
 
 
 def check_connections(v: Checker, items) -> list[ConnectionSpec]:

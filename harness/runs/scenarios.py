@@ -22,6 +22,12 @@ File format (every key but ``name``, ``robot``, ``controller``, ``base_step`` an
     update_mode = "B"                     # A (parameter hold), B (full hold), C (hold + latency)
     update_interval = 1e-4                # s (default: the base step)
     algorithm = "gauss-seidel"            # or "jacobi"
+    interface = "me"                      # "cs" (default): FMI 2.0 co-simulation, the controller sampled at
+                                          # the base step; "me": the FMI 3.0 Model Exchange twins in one ODE,
+                                          # the controller evaluated continuously (harness/engine/me.py)
+    solver = "BDF"                        # me: LSODA, BDF or Radau (scipy solve_ivp)
+    rtol = 1e-6                           # me: relative tolerance
+    atol = 1e-9                           # me: absolute tolerance (default rtol / 1000)
 
     [preset]                              # preset options that are FMU parameters (see PRESET_OPTIONS)
     payload_mass = 227.0
@@ -82,12 +88,12 @@ from harness.engine.system import ALGORITHMS, steps_of
 from harness.engine.update_modes import UPDATE_MODES
 
 from .scenario_format import (FIELDS, INSTANCES, PRESET_OPTIONS, Bounds, Checker, ConnectionSpec, Disturbance,
-                              ScenarioError, Variant, catalog_kinds, check_bounds, check_connections,
-                              check_disturbance, check_initial, check_parameters, check_preset, check_variants,
-                              dumps_toml, has_motors)
+                              ScenarioError, Solver, Variant, catalog_kinds, check_bounds, check_connections,
+                              check_disturbance, check_initial, check_parameters, check_preset, check_solver,
+                              check_variants, dumps_toml, has_motors)
 
 __all__ = [
-    "Scenario", "Variant", "Disturbance", "Bounds", "ConnectionSpec", "ScenarioError", "load_scenario",
+    "Scenario", "Variant", "Disturbance", "Bounds", "ConnectionSpec", "ScenarioError", "Solver", "load_scenario",
     "list_scenarios", "scenario_path", "parse_set", "parse_value", "SCENARIO_DIR", "SEED_SCENARIOS",
     "INSTANCES", "PRESET_OPTIONS", "FIELDS", "dumps_toml", "list_scenarios_lines",
 ]
@@ -130,6 +136,8 @@ class Scenario:
     connections: list[ConnectionSpec]
     disconnect: list[str]
     variants: list[Variant]
+    interface: str = "cs"
+    solver: Solver = field(default_factory=Solver)
     path: Path | None = None
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
     sets: list[str] = field(default_factory=list)
@@ -175,6 +183,7 @@ class Scenario:
         update_interval = v.number(raw, "update_interval", default=base_step, positive=True)
         v.multiple(update_interval, base_step, "update_interval")
         algorithm = v.choice(raw, "algorithm", ALGORITHMS, default="gauss-seidel")
+        interface, solver = check_solver(v, raw, base_step, update_mode, update_interval)
         preset_options = check_preset(v, raw.get("preset", {}), robot)
         parameters = check_parameters(v, raw.get("parameters", {}), "parameters")
         for opt, value in preset_options.items():  # preset options are FMU parameters of the true robot
@@ -200,7 +209,8 @@ class Scenario:
             duration=duration, record_interval=record_interval, update_mode=update_mode,
             update_interval=update_interval, algorithm=algorithm, preset_options=preset_options,
             parameters=parameters, initial=initial, disturbance=disturbance, bounds=bounds,
-            connections=connections, disconnect=disconnect, variants=variants, path=path, raw=raw)
+            connections=connections, disconnect=disconnect, variants=variants, interface=interface, solver=solver,
+            path=path, raw=raw)
 
     # ------------------------------------------------------------------ overrides
     def with_sets(self, sets: Iterable[str] | Mapping[str, Any]) -> "Scenario":
@@ -276,6 +286,9 @@ class Scenario:
     def summary_line(self) -> str:
         extra = f", variants {', '.join(v.name for v in self.variants)}" if self.variants else ""
         kinds = list(dict.fromkeys(v.raw.get("controller", self.controller) for v in self.variants)) or [self.controller]
+        if self.interface == "me":
+            return (f"{self.robot} {' vs '.join(kinds)}, {self.duration:g} s, Model Exchange ({self.solver.method} "
+                    f"rtol {self.solver.rtol:g}){extra}")
         return (f"{self.robot} {' vs '.join(kinds)}, {self.duration:g} s at {self.base_step * 1e3:g} ms, "
                 f"update {self.update_mode} {self.update_interval * 1e3:g} ms{extra}")
 

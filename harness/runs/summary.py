@@ -15,8 +15,10 @@ a value that is not finite is written as null:
   the plant's payload), ``final_estimate_error`` (final - true) and its norm;
 * two-link arms: ``max_tip_line_deviation_m`` (distance of the tool point from the task line y = 0.268 x + 0.5);
 * settings: ``robot``, ``controller``, ``base_step``, ``duration``, ``update_mode``, ``update_interval``,
-  ``algorithm``, ``record_interval``, ``sets`` (the --set overrides), ``source``, ``description``; and ``notes``,
-  ``warnings`` (the system's validation warnings), ``files``.
+  ``algorithm``, ``record_interval``, ``sets`` (the --set overrides), ``source``, ``description``, ``interface``
+  (``cs`` | ``me``); on the Model Exchange path also ``solver``, ``rtol``, ``atol`` and ``solver_stats`` (right-hand
+  sides, Jacobians, LU decompositions, segments, events); and ``notes``, ``warnings`` (the system's validation
+  warnings), ``files``.
 
 With variants the top-level summary has the same keys, each a mapping variant -> value (``status`` is the
 worst of them, ``t_end`` the smallest, ``wall_s`` the sum), plus ``variants`` (their names).
@@ -162,7 +164,11 @@ def summarize(prepared, series, result, status: str, message: str) -> dict[str, 
         "update_interval": sc.update_interval, "algorithm": sc.algorithm, "sets": list(sc.sets),
         "source": sc.source, "description": sc.description,
         "notes": list(prepared.notes), "warnings": list(result.warnings or prepared.warnings),
+        "interface": sc.interface,
     })
+    if sc.interface == "me":  # the Model Exchange path: how the one ODE was integrated, and at what cost
+        out.update({"solver": sc.solver.method, "rtol": sc.solver.rtol, "atol": sc.solver.atol_value,
+                    "solver_stats": dict(getattr(result, "stats", None) or {})})
     return _clean(out)
 
 

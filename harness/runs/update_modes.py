@@ -10,7 +10,7 @@ from harness.engine.errors import ConfigError
 from harness.engine.system import System, steps_of
 from harness.engine.update_modes import UpdateMode
 
-__all__ = ["apply_update_mode", "MODEL_UPDATE_PARAMETER"]
+__all__ = ["apply_update_mode", "apply_me_update_mode", "MODEL_UPDATE_PARAMETER"]
 
 MODEL_UPDATE_PARAMETER = "model_update_interval"
 """The controller FMU parameter of mode A: the report's parameter hold, kept by the controller itself."""
@@ -62,3 +62,24 @@ def _step_before_first_fed(system: System, controller: str) -> None:
         order.pop(pos)
         order.insert(first, controller)
         system.order = order
+
+
+def apply_me_update_mode(system: System, controller: str, mode: str | UpdateMode, update_interval: float, *,
+                         parameter: str = MODEL_UPDATE_PARAMETER) -> System:
+    """The update mode on the Model Exchange path (``system.interface == "me"``), where the controller is
+    evaluated continuously: A sets the controller's own parameter hold ``model_update_interval`` =
+    update_interval (its ``on_sample`` events then fall every interval); B at the base step is the continuous
+    law itself (nothing to set); a sampled mode (B slower than the base step, C) is refused (the scenario
+    check says so first). ``system.update_modes`` records A only (the other runs hold nothing)."""
+    mode = UpdateMode.of(mode)
+    inst = system._instance(controller)
+    if mode is UpdateMode.A:
+        if not (parameter in inst.info.variables and inst.info.variables[parameter].causality == "parameter"):
+            raise ConfigError(f"update mode A needs parameter '{controller}.{parameter}', which "
+                              f"{inst.info.model_name} does not declare")
+        inst.parameters[parameter] = float(update_interval)
+        system.update_modes[controller] = {"mode": mode.value, "update_interval": float(update_interval)}
+    elif mode is UpdateMode.C or abs(update_interval - system.base_step) > 1e-9 * system.base_step:
+        raise ConfigError(f"update mode {mode.value} at {update_interval!r} s samples '{controller}'; the Model "
+                          "Exchange path evaluates it continuously (use interface \"cs\")")
+    return system
