@@ -38,6 +38,10 @@ Outputs at a record are computed by the FMUs at the interpolated state (one eval
 :class:`Divergence` (status "diverged", the time and the limit named). A non-finite derivative stops it the
 same way, naming the FMU, the variable the FMU names and the time; a solver failure (step-size collapse) too.
 
+**One BLAS thread.** The implicit solvers factor an n x n iteration matrix (n = 246 on the Ch. 6 six-link
+loop); on a busy 2-core machine multithreaded OpenBLAS made one such LU 143 ms instead of 1 ms (its threads
+spin against the other processes), so the run holds BLAS to one thread (threadpoolctl) while it integrates.
+
 **Interruption.** A :class:`~harness.engine.execution.StopRequest` (``stop_on_sigint``: Ctrl-C) is checked at
 every right-hand side; the run then ends as an :class:`~harness.engine.errors.Interrupted`, every FMU freed,
 the rows recorded so far kept (the same contract as the co-simulation master).
@@ -444,10 +448,14 @@ class MeExecution:
     # ------------------------------------------------------------------ the run
     def run(self) -> None:
         """Integrate to the stop time, piecewise between events; tell the observers at every record instant."""
-        from scipy.integrate import solve_ivp
-
         if self.phase != "initialized":
             raise RuntimeError(f"execution is '{self.phase}'; run needs initialize")
+        with _one_blas_thread():
+            self._integrate()
+
+    def _integrate(self) -> None:
+        from scipy.integrate import solve_ivp
+
         h, t0 = self.system.base_step, self.system.start_time
         rec_steps = np.arange(self.every, self.n_steps + 1, self.every)
         rec_times = t0 + rec_steps * h
@@ -544,6 +552,17 @@ class MeExecution:
     def set_value(self, qualified: str, value) -> None:  # SetAt's interface (applied in _handle_event)
         inst, var = split_name(qualified)
         self.simulators[inst].set_values({var: value}, self.t)
+
+
+def _one_blas_thread():
+    """BLAS held to one thread (see the module docstring); a no-op without threadpoolctl."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a runtime dependency; without it the run is only slower
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def simulate_me(system: System, stop_time: float | None = None, *, record: Iterable[str] | None = None,
