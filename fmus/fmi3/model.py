@@ -72,6 +72,7 @@ class MeModel(Declarations, SavedState, Fmi3SlaveBase, ModelExchange):
         d["_vectors"] = {}   # vector group name -> (first VR, n)
         d["_scalars"] = {}   # scalar group name -> VR
         d["time"] = 0.0
+        d["_stale_init"] = True
         self._groups = {}
         self._internal = {}
         self._state_groups = []
@@ -258,7 +259,8 @@ class MeModel(Declarations, SavedState, Fmi3SlaveBase, ModelExchange):
         if plan is None:
             plan = self._get_plan(key)
         idx, need_out, need_der = plan
-        if not d["_initialized"]:  # Initialization Mode: calculated states follow the parameters set so far
+        if not d["_initialized"] and d["_stale_init"]:  # Initialization Mode: calculated states and outputs
+            d["_stale_init"] = False  # follow the parameters and start values set so far
             guarded(self, self._prepare, "initialization")
         if need_out and d["_stale_out"]:
             self._evaluate_outputs()
@@ -284,7 +286,7 @@ class MeModel(Declarations, SavedState, Fmi3SlaveBase, ModelExchange):
             plan = self._set_plan(key)
         idx, params = plan
         d["_buf"][idx] = values
-        d["_stale_out"] = d["_stale_der"] = True
+        d["_stale_out"] = d["_stale_der"] = d["_stale_init"] = True
         if params:
             d["_params_dirty"] = True
 

@@ -224,6 +224,9 @@ class Execution:
         """Validate, extract and instantiate every FMU, call setupExperiment. Returns the warnings."""
         self._require("building")
         sysm = self.system
+        if getattr(sysm, "interface", "cs") == "me":
+            raise ConfigError(f"system '{sysm.name}' is of interface \"me\" (FMI 3.0 Model Exchange): run it with "
+                              "harness.engine.me.simulate_me, not the co-simulation master")
         if stop_time is None and n_steps is None and sysm.stop_time is not None:
             stop_time = sysm.stop_time
         if stop_time is not None and n_steps is not None:

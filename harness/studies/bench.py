@@ -137,9 +137,14 @@ def _wrapper_cost_s() -> float:
     return max(0.0, (pc() - t0 - bare) / n)
 
 
+CO_SIMULATION = "interface=cs"
+"""The bench times the co-simulation path (the masters it compares run FMI 2.0 co-simulation FMUs); the
+scenarios whose seed runs are continuous default to the Model Exchange path."""
+
+
 def _breakdown(scenario: str, sets: list[str], build_dir) -> dict:
     """Where our master's stepping time goes (instrumented run, same settings as the timed one)."""
-    sc = load_scenario(scenario, sets)
+    sc = load_scenario(scenario, [CO_SIMULATION] + list(sets))
     prepared = build_system(sc.resolved_variants()[0], build_dir)
     timers = _Timers()
     t0 = time.perf_counter()
@@ -161,7 +166,7 @@ def _breakdown(scenario: str, sets: list[str], build_dir) -> dict:
 
 
 def _monolithic(scenario: str, sets: list[str], build_dir) -> dict:
-    sc = load_scenario(scenario, sets)
+    sc = load_scenario(scenario, [CO_SIMULATION] + list(sets))
     prepared = build_system(sc.resolved_variants()[0], build_dir)
     t0 = time.perf_counter()
     ref = reference_run(prepared)
@@ -170,7 +175,7 @@ def _monolithic(scenario: str, sets: list[str], build_dir) -> dict:
 
 
 def _run(scenario, master, sets, out, build_dir) -> dict:
-    s = run_scenario(scenario, out, master=master, sets=sets, quiet=True, build_dir=build_dir,
+    s = run_scenario(scenario, out, master=master, sets=[CO_SIMULATION] + list(sets), quiet=True, build_dir=build_dir,
                      write_csv=False, write_ssp=False, plots=False)
     return dict(wall_s=s["wall_s"], rtf=s["rtf"], status=s["status"])
 
@@ -181,7 +186,7 @@ def _cosim(out: Path, quick: bool, build_dir, log) -> dict:
     for name in SCENARIOS:
         base = (["duration=%g" % quick_duration[name]] if quick else
                 ["duration=%g" % FULL_DURATION[name]] if name in FULL_DURATION else [])
-        sc = load_scenario(name, base)
+        sc = load_scenario(name, [CO_SIMULATION] + base)
         jac = base + ["algorithm=jacobi"]
         row: dict[str, Any] = dict(duration=sc.duration, base_step=sc.base_step, n_steps=sc.n_steps)
         log(f"  cosim {name}: ours (jacobi)")

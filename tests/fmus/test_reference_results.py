@@ -1,7 +1,8 @@
 """The regression oracle of every catalog FMU, as in the Reference FMUs: a reference result at the FMU's
-default experiment, committed beside the slaves (``fmus/slaves/reference/<Model>_ref.csv``, the results.csv
-dialect of harness.engine.TimeSeries), against a fresh standalone FMPy simulation of the FMU built from the
-current sources (``fmpy.simulate_fmu`` with the default experiment, every output recorded).
+default experiment, committed beside the slaves (``fmus/slaves/reference/<Model>_ref.csv``; the Model
+Exchange twins' in ``fmus/slaves_me/reference/``; the results.csv dialect of harness.engine.TimeSeries),
+against a fresh standalone FMPy simulation of the FMU built from the current sources (``fmpy.simulate_fmu``
+with the default experiment, every output recorded; CVode for the Model Exchange FMUs).
 
 The tolerance (1e-7 relative, 1e-9 of the column's largest magnitude absolute) is far above round-off
 (the runs are deterministic; the dynamics kernels agree to ~1e-12) and far below any change of a model,
@@ -25,14 +26,15 @@ from fmus.catalog import entries  # noqa: E402
 from harness.engine.fmu import fmu_info  # noqa: E402
 from harness.engine.timeseries import TimeSeries  # noqa: E402
 
-REFERENCE_DIR = Path(__file__).resolve().parents[2] / "fmus" / "slaves" / "reference"
-ENTRIES = entries()
+REFERENCE_DIRS = {i: Path(__file__).resolve().parents[2] / "fmus" / d / "reference"
+                  for i, d in (("cs", "slaves"), ("me", "slaves_me"))}
+ENTRIES = entries(interface="all")
 IDS = [e.model_name for e in ENTRIES]
 RTOL, ATOL_SCALE = 1e-7, 1e-9
 
 
-def reference_file(model_name: str) -> Path:
-    return REFERENCE_DIR / f"{model_name}_ref.csv"
+def reference_file(e) -> Path:
+    return REFERENCE_DIRS[e.interface] / f"{e.model_name}_ref.csv"
 
 
 def standalone(fmu: Path) -> TimeSeries:
@@ -45,15 +47,15 @@ def standalone(fmu: Path) -> TimeSeries:
 
 
 def test_every_catalog_fmu_has_a_reference_result():
-    missing = [e.model_name for e in ENTRIES if not reference_file(e.model_name).is_file()]
+    missing = [e.model_name for e in ENTRIES if not reference_file(e).is_file()]
     assert not missing, missing
-    extra = {p.name for p in REFERENCE_DIR.glob("*_ref.csv")} - {reference_file(e.model_name).name for e in ENTRIES}
+    extra = {p for d in REFERENCE_DIRS.values() for p in d.glob("*_ref.csv")} - {reference_file(e) for e in ENTRIES}
     assert not extra, extra
 
 
 @pytest.mark.parametrize("e", ENTRIES, ids=IDS)
 def test_standalone_simulation_matches_the_reference_result(catalog_fmus, e):
-    ref = TimeSeries.from_csv(reference_file(e.model_name))
+    ref = TimeSeries.from_csv(reference_file(e))
     new = standalone(catalog_fmus[e.file_name])
     assert new.names == ref.names and new.units == ref.units
     np.testing.assert_array_equal(new.times, ref.times)
@@ -70,10 +72,10 @@ def main(argv=None) -> int:  # pragma: no cover - writes the reference results
     argv = sys.argv[1:] if argv is None else argv
     out = Path(argv[0]) if argv else Path("fmus") / "build"
     paths = {p.name: p for p in build("all", out)}
-    REFERENCE_DIR.mkdir(parents=True, exist_ok=True)
     for e in ENTRIES:
-        standalone(paths[e.file_name]).to_csv(reference_file(e.model_name))
-        print(f"wrote {reference_file(e.model_name)}")
+        reference_file(e).parent.mkdir(parents=True, exist_ok=True)
+        standalone(paths[e.file_name]).to_csv(reference_file(e))
+        print(f"wrote {reference_file(e)}")
     return 0
 
 

@@ -11,6 +11,7 @@ this ODE with the same numbers.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -58,9 +59,34 @@ def grid(t0: float, t_end: float, dt: float) -> np.ndarray:
     return np.append(g, t_end) if t_end - g[-1] > 1e-9 * dt else g
 
 
+@dataclass
+class Loop:
+    """The records of a run (the fields of the continuous reference's ContinuousResult the tests read)."""
+
+    time: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    xc: np.ndarray
+    controller: Controller
+    nfev: int = 0
+
+
+def scenario_run(prepared, *, method: str, rtol: float, atol: float, duration: float | None = None,
+                 record_interval: float | None = None) -> Loop:
+    """The continuous reference of a prepared run: harness.reference.continuous.scenario_run once that module
+    is on main, else :func:`run` (the same ODE, written here)."""
+    try:
+        from harness.reference.continuous import scenario_run as reference_run
+    except ImportError:
+        return run(prepared, method=method, rtol=rtol, atol=atol, duration=duration, record_interval=record_interval)
+    r = reference_run(prepared, method=method, rtol=rtol, atol=atol, duration=duration,
+                      record_interval=record_interval)
+    return Loop(r.time, r.q, r.qd, r.xc, None, r.nfev)
+
+
 def run(prepared, *, method: str, rtol: float, atol: float, duration: float | None = None,
-        record_interval: float | None = None):
-    """(times, z records [q; qd; xc], controller) of the loop, t0 = 0."""
+        record_interval: float | None = None) -> Loop:
+    """The loop from t0 = 0 (records every record_interval, the segment ends exact)."""
     sc = prepared.scenario
     dyn, traj, x0 = plant_of(prepared)
     ctrl = reference_controller(prepared)
@@ -99,7 +125,7 @@ def run(prepared, *, method: str, rtol: float, atol: float, duration: float | No
     rec = grid(0.0, t_end, sc.record_interval if record_interval is None else record_interval)
     ctrl.reset()
     z = np.concatenate([x0, ctrl.xc])
-    T_out, Z_out = [], []
+    T_out, Z_out, nfev = [], [], 0
     for i in range(len(cuts) - 1):
         ta, tb = float(cuts[i]), float(cuts[i + 1])
         last = i == len(cuts) - 2
@@ -111,8 +137,9 @@ def run(prepared, *, method: str, rtol: float, atol: float, duration: float | No
         t_eval = keep if keep.size and keep[-1] >= tb else np.append(keep, tb)
         sol = solve_ivp(rhs, (ta, tb), z, method=method, t_eval=t_eval, rtol=rtol, atol=atol)
         assert sol.success, sol.message
-        run.stats = (sol.nfev, sol.njev, sol.nlu)
+        nfev += sol.nfev
         T_out.extend(sol.t[:keep.size])
         Z_out.extend(sol.y.T[:keep.size])
         z = sol.y[:, -1].copy()
-    return np.array(T_out), np.array(Z_out), ctrl
+    Z = np.array(Z_out)
+    return Loop(np.array(T_out), Z[:, :nq], Z[:, nq:2 * nq], Z[:, 2 * nq:], ctrl, nfev)

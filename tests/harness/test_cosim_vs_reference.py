@@ -29,6 +29,9 @@ import pytest
 pytest.importorskip("fmpy")
 
 from harness.runs.scenarios import load_scenario  # noqa: E402
+
+CS = ["interface=cs"]
+"""These tests are about the co-simulation path (the seeds' continuous scenarios default to Model Exchange)."""
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -77,7 +80,7 @@ def build_dir(scenario_fmus):
 
 
 def _compare(name, duration, build_dir, sets=()):
-    sc = load_scenario(name, [f"duration={duration}", *sets])
+    sc = load_scenario(name, CS + [f"duration={duration}", *sets])
     prepared, result = cosim_run(sc, build_dir)
     assert result.status == "ok", result.message
     ref = reference_run(prepared)
@@ -132,7 +135,7 @@ def test_eq_5_60_deviation_is_the_loops_own_sensitivity(build_dir):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["twolink-rigid-ctc", "ch6-6link-adaptive-zero"])  # t3776-case2 diverges at ~8 s
 def test_joint_trajectories_agree_over_the_full_run(build_dir, name):
-    sc = load_scenario(name)
+    sc = load_scenario(name, CS)
     prepared, result, ref, dev, motion = _compare(name, sc.duration, build_dir)
     assert dev < TOL, dev
 
@@ -145,15 +148,15 @@ def deviation_table(build_dir, names=CASES, steps_ms=STEPS_MS, durations=None, l
     included), (c) the reference sampled at H with theta0[1] changed by 1e-15 rad (the loop's sensitivity)."""
     rows = []
     for name in names:
-        base = load_scenario(name)
+        base = load_scenario(name, CS)
         dur = (durations or {}).get(name, base.duration)
-        default = load_scenario(name, [f"duration={dur}"])
+        default = load_scenario(name, CS + [f"duration={dur}"])
         from harness.runs.assembly import build_system
 
         ref0 = reference_run(build_system(default, build_dir))
         for H_ms in steps_ms:
             H = H_ms * 1e-3
-            sc = load_scenario(name, [f"duration={dur}", f"base_step={H}", f"update_interval={H}"])
+            sc = load_scenario(name, CS + [f"duration={dur}", f"base_step={H}", f"update_interval={H}"])
             t0 = time.perf_counter()
             prepared, result = cosim_run(sc, build_dir)
             wall = time.perf_counter() - t0
@@ -246,7 +249,7 @@ def main(argv=None) -> int:  # pragma: no cover - documentation generator
     import json
 
     for name in names:
-        sc = load_scenario(name)
+        sc = load_scenario(name, CS)
         ensure_fmus(sc.robot, ["Plant", "Motors", "Trajectory", sc.controller], args.build_dir, log=print)
     rows = deviation_table(args.build_dir, names, durations=durations)
     if args.rows:

@@ -59,7 +59,7 @@ def _prepared(name: str, sets: list[str]):
     from harness.runs.assembly import build_system
     from harness.runs.scenarios import load_scenario
 
-    return build_system(load_scenario(name, sets), _BUILD_DIR[0])
+    return build_system(load_scenario(name, ["interface=cs"] + list(sets)), _BUILD_DIR[0])  # the co-simulation path
 
 
 @pytest.fixture(scope="module")

@@ -42,7 +42,8 @@ def assert_one_line_error(proc, *fragments):
 
 # ----------------------------------------------------------------------------------------- run
 def test_run_writes_every_file_and_summary_key(scenario_fmus, tmp_path):
-    s = run_scenario("twolink-rigid-ctc", tmp_path, quiet=True, build_dir=scenario_fmus, sets=["duration=1"])
+    s = run_scenario("twolink-rigid-ctc", tmp_path, quiet=True, build_dir=scenario_fmus,
+                     sets=["duration=1", "interface=cs"])  # the ME run's files: tests/harness/test_me_path.py
     assert s["status"] == "ok" and s["message"] == "ok" and s["t_end"] == 1.0
     for f in ("results.csv", "summary.json", "system.ssp", "tracking.png", "voltage.png", "torque.png", "tip_path.png"):
         assert (tmp_path / f).is_file() and (tmp_path / f).stat().st_size > 0, f
@@ -149,13 +150,15 @@ def test_cli_run_and_export_ssp(scenario_fmus, tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("twolink-rigid-ced: ok") and proc.stderr == ""
     assert (tmp_path / "r" / "summary.json").is_file()
-    proc = cli("export-ssp", "t3776-case2", "--out", tmp_path / "x" / "case2.ssp", "--build-dir", scenario_fmus)
+    proc = cli("export-ssp", "t3776-case2", "--out", tmp_path / "x" / "case2.ssp", "--build-dir", scenario_fmus,
+               "--set", "interface=cs")  # its co-simulation form (the ME one is refused: test_me_path.py)
     assert proc.returncode == 0, proc.stderr
     from harness.interop.ssp import load_ssp
 
     system = load_ssp(tmp_path / "x" / "case2.ssp")
     assert system.base_step == 1e-4 and system.stop_time == 10.0 and len(system.instances) == 4
-    proc = cli("export-ssp", "twolink-rigid-step-pid", "--out", tmp_path / "v.ssp", "--build-dir", scenario_fmus)
+    proc = cli("export-ssp", "twolink-rigid-step-pid", "--out", tmp_path / "v.ssp", "--build-dir", scenario_fmus,
+               "--set", "interface=cs")
     assert proc.returncode == 0 and "variant ced" in proc.stdout, proc.stdout + proc.stderr
 
 

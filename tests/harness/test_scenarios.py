@@ -26,8 +26,9 @@ import json, sys
 from concurrent.futures import ThreadPoolExecutor
 from harness.runs.fmu_cache import ensure_fmus
 out, todo = sys.argv[1], json.loads(sys.argv[2])
-with ThreadPoolExecutor(2) as pool:
-    list(pool.map(lambda item: ensure_fmus(item[0], item[1], out), todo.items()))
+with ThreadPoolExecutor(2) as pool:  # both interfaces: a scenario runs on either (--set interface=cs|me)
+    list(pool.map(lambda item: ensure_fmus(item[0][0], item[1], out, interface=item[0][1]),
+                  [((robot, i), kinds) for robot, kinds in todo.items() for i in ("cs", "me")]))
 """
 
 
@@ -44,7 +45,8 @@ def needed_fmus() -> dict[str, list[str]]:
 
 @pytest.fixture(scope="session")
 def scenario_fmus(tmp_path_factory) -> Path:
-    """Folder with every catalog FMU the shipped scenarios use (built in a child process, once)."""
+    """Folder with every catalog FMU the shipped scenarios use, co-simulation and Model Exchange (built in a
+    child process, once)."""
     pytest.importorskip("fmpy")
     out = tmp_path_factory.getbasetemp() / "scenario_fmus"
     out.mkdir(exist_ok=True)

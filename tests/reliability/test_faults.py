@@ -29,7 +29,7 @@ from harness.runs.scenarios import load_scenario  # noqa: E402
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
 from tests.reliability.common import ROOT, cli_inproc  # noqa: E402
 
-SCENARIO, SETS = "twolink-rigid-ctc", ["duration=0.2"]
+SCENARIO, SETS = "twolink-rigid-ctc", ["duration=0.2", "interface=cs"]  # faults: the co-simulation path
 T_FAULT = 0.105  # between two recorded rows (record interval 0.01 s)
 
 

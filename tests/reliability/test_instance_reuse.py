@@ -22,7 +22,7 @@ from tests.reliability.common import rss_kib  # noqa: E402
 
 
 def _run(build_dir, out, scenario, sets, pool=None, want="ok"):
-    s = run_one(build_system(load_scenario(scenario, sets), build_dir), out, plots=False, write_ssp=False,
+    s = run_one(build_system(load_scenario(scenario, ["interface=cs"] + list(sets)), build_dir), out, plots=False, write_ssp=False,
                 pool=pool)
     assert want is None or s["status"] == want, s["message"]
     return (out / "results.csv").read_bytes()
@@ -60,7 +60,7 @@ def test_run_scenario_reuses_the_process_pool_and_the_variable_turns_it_off(scen
 
     own = InstancePool()
     monkeypatch.setattr(pool_module, "_SHARED", own)
-    kw = dict(build_dir=scenario_fmus, sets=["duration=0.1"], plots=False, write_ssp=False, quiet=True)
+    kw = dict(build_dir=scenario_fmus, sets=["duration=0.1", "interface=cs"], plots=False, write_ssp=False, quiet=True)
     run_scenario("twolink-rigid-ctc", tmp_path / "1", **kw)
     run_scenario("twolink-rigid-ctc", tmp_path / "2", **kw)
     assert own.given == 8 and own.taken == 4 and len(own) == 4
@@ -73,7 +73,7 @@ def test_run_scenario_reuses_the_process_pool_and_the_variable_turns_it_off(scen
 
 
 def test_a_failed_instance_is_freed_and_the_others_are_kept(scenario_fmus, tmp_path):
-    p = build_system(load_scenario("twolink-rigid-ctc", ["duration=0.2"]), scenario_fmus)
+    p = build_system(load_scenario("twolink-rigid-ctc", ["duration=0.2", "interface=cs"]), scenario_fmus)
     fresh = _run(scenario_fmus, tmp_path / "fresh", "twolink-rigid-ctc", ["duration=0.2"])
     with InstancePool() as pool:
         r = simulate(p.system, 0.2, manipulators=[FaultAt(0.105, "plant", "discard")], pool=pool)
@@ -89,7 +89,7 @@ def test_a_failed_instance_is_freed_and_the_others_are_kept(scenario_fmus, tmp_p
 
 
 def test_an_interrupted_run_frees_every_instance(scenario_fmus):
-    p = build_system(load_scenario("twolink-rigid-ctc", ["duration=0.2"]), scenario_fmus)
+    p = build_system(load_scenario("twolink-rigid-ctc", ["duration=0.2", "interface=cs"]), scenario_fmus)
     with InstancePool() as pool:
         assert simulate(p.system, 0.2, pool=pool).status == "ok" and len(pool) == 4
         fault = FaultAt(0.105, "plant", "interrupt")
@@ -120,8 +120,8 @@ def test_messages_of_a_reused_instance_reach_the_run_using_it(scenario_fmus):
     execution's log (here: the plant refusing a non-finite torque on its second run), also after other FMUs
     were instantiated in between (FMPy's printf proxy keeps one target per process: the logger of the last
     callbacks it saw)."""
-    p = build_system(load_scenario("twolink-rigid-ctc", ["duration=0.2"]), scenario_fmus)
-    other = build_system(load_scenario("ch6-6link-adaptive-zero", ["duration=0.01"]), scenario_fmus)
+    p = build_system(load_scenario("twolink-rigid-ctc", ["duration=0.2", "interface=cs"]), scenario_fmus)
+    other = build_system(load_scenario("ch6-6link-adaptive-zero", ["duration=0.01", "interface=cs"]), scenario_fmus)
     with InstancePool() as pool:
         first = simulate(p.system, 0.2, pool=pool)
         assert first.ok and simulate(other.system, 0.01, pool=pool).ok
@@ -136,7 +136,7 @@ def test_two_executions_alive_at_once_keep_their_own_messages(scenario_fmus):
     """Without a pool as well: instances of an execution set up before another keep logging to their own."""
     from harness.engine import Execution
 
-    p = build_system(load_scenario("twolink-rigid-ctc", ["duration=0.2"]), scenario_fmus)
+    p = build_system(load_scenario("twolink-rigid-ctc", ["duration=0.2", "interface=cs"]), scenario_fmus)
     a, b = Execution(p.system), Execution(p.system)
     a.add_manipulator(_nan_torque_after(0.05))
     with a, b:

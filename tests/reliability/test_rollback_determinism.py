@@ -52,7 +52,7 @@ def _trace(ex, n):
     ("t3776-case2", [], [5, 120], 30),
 ])
 def test_rollback_is_bitwise_after_any_number_of_steps(scenario_fmus, scenario, sets, save_after, replay):
-    p = build_system(load_scenario(scenario, sets), scenario_fmus)
+    p = build_system(load_scenario(scenario, ["interface=cs"] + sets), scenario_fmus)  # the co-simulation path
     assert all(i.info.can_get_set_state for i in p.system.instances.values())
     with Execution(p.system) as ex:
         ex.setup(stop_time=p.scenario.duration)
@@ -72,7 +72,8 @@ def test_rollback_is_bitwise_after_any_number_of_steps(scenario_fmus, scenario, 
 def test_same_scenario_twice_is_bitwise_identical(scenario_fmus, tmp_path):
     from harness.runs.run import run_scenario
 
-    for name, sets in (("twolink-rigid-ctc", ["duration=1"]), ("ch6-6link-adaptive-zero", ["duration=0.02"])):
+    for name, sets in (("twolink-rigid-ctc", ["duration=1", "interface=cs"]),
+                       ("ch6-6link-adaptive-zero", ["duration=0.02", "interface=cs"])):
         a = run_scenario(name, tmp_path / name / "a", quiet=True, build_dir=scenario_fmus, sets=sets, plots=False)
         b = run_scenario(name, tmp_path / name / "b", quiet=True, build_dir=scenario_fmus, sets=sets, plots=False)
         assert a["status"] == b["status"] == "ok"
