@@ -478,6 +478,9 @@ class MeExecution:
                 n_keep = min(sol.t.size, keep.size)
                 for tk, step, xk in zip(sol.t[:n_keep], rec_steps[lo:lo + n_keep], sol.y.T[:n_keep]):
                     self._observe(int(step), float(tk), xk)
+                    if self.stop.reason is not None:  # asked by an observer: end at this record, as the
+                        self.t = float(tk)  # co-simulation master ends before its next step
+                        raise Interrupted(float(tk), int(step), self.stop.reason)
                 if sol.status == 1:
                     k = next(j for j, te_ in enumerate(sol.t_events) if len(te_))
                     t_stop = float(sol.t_events[k][0])

@@ -193,6 +193,7 @@ def export_ssp(system: System, path: str | os.PathLike, *, validate: bool = True
         raise ConfigError(f"system '{system.name}' runs on the Model Exchange path (interface \"me\"), which SSP "
                           "1.0 and the tools that run it (libcosim, Ecos: co-simulation only) cannot express; "
                           "export its co-simulation form instead (--set interface=cs)", title="cannot export")
+    system.validate()
     path = Path(path)
     sources: dict[str, str] = {}
     files: dict[str, Path] = {}  # path in the archive -> file

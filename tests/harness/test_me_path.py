@@ -48,7 +48,8 @@ def test_interface_solver_and_tolerances_are_settable():
     sc = load_scenario("t3776-case1", ["solver=radau", "rtol=1e-7", "atol=1e-11"])
     assert (sc.solver.method, sc.solver.rtol, sc.solver.atol_value) == ("Radau", 1e-7, 1e-11)
     assert load_scenario("ch6-6link-100hz-zero", ["interface=me"]).interface == "me"  # mode A: the law's own hold
-    assert load_scenario("t3776-case2", ["rtol=1e-5"]).solver.atol_value == pytest.approx(1e-8)  # rtol / 1000
+    assert load_scenario("ch6-6link-100hz-zero", ["interface=me", "rtol=1e-5"]).solver.atol_value == \
+        pytest.approx(1e-8)  # atol not given: rtol / 1000
 
 
 @pytest.mark.parametrize("override, words", [
@@ -129,14 +130,18 @@ def test_an_invalid_parameter_names_fmu_variable_and_time(scenario_fmus):
 
 
 def test_a_divergence_is_a_solver_event_at_the_crossing(scenario_fmus):
-    """A PD loop destabilised (negative derivative gain) leaves the tracking bound; the run stops where the
-    margin crosses 0, located by the solver between two records, and the message names the bound and time."""
-    s = _twolink(scenario_fmus, "controller.Kv=[-40,-30]")
+    """A loop too weak for its payload (gains 1e-2, 5 kg the controller does not know) leaves the tracking bound;
+    the run stops where the margin crosses 0, located by the solver between two records, and the message names
+    the bound and the time."""
+    s = _twolink(scenario_fmus, "controller.Kp=[0.01, 0.01]", "controller.Kv=[0.2, 0.2]", "plant.payload_mass=5")
     lim = math.radians(5.0)
     limit = Limit("a tracking error exceeded 5 deg", ("plant.theta[1]", "trajectory.theta_ref[1]"),
                   lambda v: lim - abs(v[0] - v[1]))
     r = simulate_me(s, record=["plant.theta[1]", "trajectory.theta_ref[1]"], record_interval=0.01, limits=[limit])
-    assert r.status == "error" and "tracking error exceeded 5 deg at t = " in r.message, r.message
+    assert r.status == "error" and "diverged: a tracking error exceeded 5 deg at t = " in r.message, r.message
+    from harness.runs.monitor import classify
+
+    assert classify(r)[0] == "diverged"
     err = np.abs(r.series["plant.theta[1]"] - r.series["trajectory.theta_ref[1]"])
     assert err.max() < lim and 0 < r.t_end - r.series.times[-1] < 0.01  # stopped between the last record and the next
 

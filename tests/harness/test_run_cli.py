@@ -78,7 +78,8 @@ def test_adaptive_run_has_the_estimation_keys_and_plots(scenario_fmus, tmp_path)
 
 
 def test_variants_run_one_after_the_other_and_are_compared(scenario_fmus, tmp_path):
-    s = run_scenario("twolink-rigid-step-pd", tmp_path, quiet=True, build_dir=scenario_fmus, sets=["duration=0.5"])
+    s = run_scenario("twolink-rigid-step-pd", tmp_path, quiet=True, build_dir=scenario_fmus,
+                     sets=["duration=0.5", "interface=cs"])
     assert s["status"] == "ok" and s["variants"] == ["ced", "ctc"]
     assert set(SUMMARY_KEYS) <= set(s)
     assert set(s["max_tracking_error_deg"]) == {"ced", "ctc"}
@@ -106,18 +107,19 @@ def test_a_late_step_load_is_applied_by_the_master(scenario_fmus, tmp_path):
 
 
 def test_forced_divergence_is_a_status_not_a_traceback(scenario_fmus, tmp_path):
+    # the sampled loop (the continuous one with these gains is stable: tests/harness/test_me_path.py)
     s = run_scenario("twolink-rigid-ctc", tmp_path / "a", quiet=True, build_dir=scenario_fmus,
-                     sets=["duration=1", "controller.Kp=[1e9, 1e9]"])
+                     sets=["duration=1", "controller.Kp=[1e9, 1e9]", "interface=cs"])
     assert s["status"] == "diverged" and "t = " in s["message"] and s["t_end"] < 0.1, s["message"]
     assert read_summary(tmp_path / "a" / "summary.json")["status"] == "diverged"
     assert (tmp_path / "a" / "results.csv").is_file()
     # a bound of the scenario, checked by the monitor
     s = run_scenario("twolink-rigid-ctc", tmp_path / "b", quiet=True, build_dir=scenario_fmus,
-                     sets=["duration=1", "bounds.tracking_error_deg=1e-6"])
+                     sets=["duration=1", "bounds.tracking_error_deg=1e-6", "interface=cs"])
     assert s["status"] == "diverged" and "tracking error of joint" in s["message"]
     assert 0 < s["t_end"] < 1.0 and f"t = {s['t_end']:.6g} s" in s["message"]
     proc = cli("run", "twolink-rigid-ctc", "--out", tmp_path / "c", "--build-dir", scenario_fmus,
-               "--set", "duration=0.5", "--set", "controller.Kp=[1e9,1e9]")
+               "--set", "duration=0.5", "--set", "controller.Kp=[1e9,1e9]", "--set", "interface=cs")
     assert proc.returncode == 1 and "diverged" in proc.stdout, proc.stdout + proc.stderr
     assert "Traceback" not in proc.stderr + proc.stdout
 
@@ -178,7 +180,7 @@ def test_sweep_runs_in_parallel_and_writes_one_table_and_plot(scenario_fmus, tmp
     from harness.runs.sweep import sweep
 
     rows = sweep("twolink-rigid-ctc", "controller.Kp", "[100, 50],[289, 121],[1e9, 1e9]", 2, tmp_path / "p",
-                 build_dir=scenario_fmus, sets=["duration=0.2"])
+                 build_dir=scenario_fmus, sets=["duration=0.2", "interface=cs"])
     assert [r["controller.Kp"] for r in rows] == ["[100, 50]", "[289, 121]", "[1e9, 1e9]"]
     assert [r["status"] for r in rows] == ["ok", "ok", "diverged"]
     assert (tmp_path / "p" / "sweep.csv").is_file() and (tmp_path / "p" / "sweep.png").is_file()
@@ -236,7 +238,8 @@ def test_cli_errors_that_need_the_fmus(scenario_fmus, tmp_path):
     assert_one_line_error(cli("run", "ch6-6link-adaptive-zero", "--set", "controller.Kp=[1,2]", *b, cwd=tmp_path),
                           "controller.Kp has 9 elements, got 2 values")
     for master in ("libcosim", "ecos"):  # scenarios default to Gauss-Seidel, which these tools cannot run
-        assert_one_line_error(cli("run", "twolink-rigid-ctc", "--master", master, *b, cwd=tmp_path),
+        assert_one_line_error(cli("run", "twolink-rigid-ctc", "--master", master, "--set", "interface=cs", *b,
+                                  cwd=tmp_path),
                               "Gauss-Seidel", "--set algorithm=jacobi")
     assert_one_line_error(cli("run", "twolink-rigid-ctc", "--set", "update_mode=A", *b, cwd=tmp_path),
                           "update mode A needs parameter 'controller.model_update_interval'")

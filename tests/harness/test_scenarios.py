@@ -108,6 +108,11 @@ def test_every_scenario_builds_a_valid_system(scenario_fmus):
             p = build_system(part, scenario_fmus)
             s = p.system
             assert set(s.instances) == {"plant", "trajectory", "controller"} | ({"motors"} if part.motors else set())
+            if part.interface == "me":  # the ME twins: no torque law to pass, the controller not sampled
+                assert s.interface == "me" and s.update_modes == ({} if part.update_mode == "B" else
+                                                                  {"controller": {"mode": "A", "update_interval": part.update_interval}})
+                assert all(i.step_multiplier == 1 for i in s.instances.values())
+                continue
             assert s.order[0] == "controller" and s.update_modes["controller"]["mode"] == part.update_mode
             nt, nb = p.n_theta, p.n_beta
             # plant -> controller (theta, theta_dot, beta, beta_dot), trajectory -> controller (3 nt),

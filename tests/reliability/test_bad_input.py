@@ -263,7 +263,7 @@ def test_truncated_fmu_in_the_build_folder_is_rebuilt(scenario_fmus, tmp_path):
     cache = tmp_path / "cache"
     shutil.copytree(scenario_fmus, cache)
     _truncated(scenario_fmus / "TwoLinkRigidPlant.fmu", cache / "TwoLinkRigidPlant.fmu")
-    proc = cli_child("run", "twolink-rigid-ctc", "--set", "duration=0.05", "--quiet", "--build-dir", cache,
+    proc = cli_child("run", "twolink-rigid-ctc", "--set", "duration=0.05", "--set", "interface=cs", "--quiet", "--build-dir", cache,
                      "--out", tmp_path / "out", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert zipfile.is_zipfile(cache / "TwoLinkRigidPlant.fmu")
@@ -285,6 +285,6 @@ def test_fmu_for_another_platform_cli(scenario_fmus, tmp_path):
     cache = tmp_path / "cache"
     shutil.copytree(scenario_fmus, cache)
     _other_platform(scenario_fmus / "TwoLinkRigidPlant.fmu", cache / "TwoLinkRigidPlant.fmu")
-    proc = cli_child("run", "twolink-rigid-ctc", "--set", "duration=0.05", "--quiet", "--build-dir", cache,
+    proc = cli_child("run", "twolink-rigid-ctc", "--set", "duration=0.05", "--set", "interface=cs", "--quiet", "--build-dir", cache,
                      "--out", tmp_path / "out", cwd=tmp_path)
     assert_one_line(proc.returncode, proc.stderr, "TwoLinkRigidPlant")

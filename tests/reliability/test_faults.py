@@ -176,7 +176,8 @@ def _sigint_run(build_dir, out):
 
     env = dict(os.environ, **env)
     proc = subprocess.Popen([sys.executable, "-m", "harness.cli", "run", SCENARIO, "--quiet", "--build-dir",
-                             str(build_dir), "--out", str(out), "--set", "duration=25"], cwd=out.parent, env=env,
+                             str(build_dir), "--out", str(out), "--set", "duration=25", "--set", "interface=cs"],
+                            cwd=out.parent, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while not (out / "system.ssp").is_file() and time.monotonic() < deadline:  # written just before the run

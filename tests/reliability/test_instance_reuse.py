@@ -183,7 +183,7 @@ BOUND_BLOCKS_PER_RUN = 10
 def test_runs_on_kept_instances_leave_no_memory_behind(scenario_fmus, tmp_path):
     """The CI form of the soak: 180 runs of the 6-link study on kept instances, Python blocks and RSS level
     after a 60-run warm-up (the 10-minute soak of benchmarks/soak.py levels off after ~50 runs)."""
-    p = build_system(load_scenario("ch6-6link-adaptive-zero", ["duration=0.02"]), scenario_fmus)
+    p = build_system(load_scenario("ch6-6link-adaptive-zero", ["duration=0.02", "interface=cs"]), scenario_fmus)
     samples = []
     with InstancePool() as pool:
         for i in range(180):

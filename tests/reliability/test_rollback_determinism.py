@@ -89,7 +89,7 @@ def test_sweep_with_two_jobs_equals_the_serial_sweep(scenario_fmus, tmp_path):
     values = ["0.001", "0.002", "0.005"]
     for jobs in (1, 2):
         sweep("twolink-rigid-ctc", "update_interval", values, jobs, tmp_path / f"j{jobs}", build_dir=scenario_fmus,
-              sets=["duration=0.3"])
+              sets=["duration=0.3", "interface=cs"])
 
     def table(d):
         rows = list(csv.DictReader((d / "sweep.csv").open()))
