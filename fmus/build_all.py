@@ -1,8 +1,9 @@
-"""Build the catalog FMUs (``flexarm build``): ``build(robot="all", out=DEFAULT_OUT) -> list[Path]``.
+"""Build the catalog FMUs (``flexarm build``): ``build(robot="all", out=DEFAULT_OUT, interface="all") -> list[Path]``.
 
-Each FMU bundles plant/, controllers/ and fmus/{base,runtime}.py, so it runs in any Python with numpy and
-scipy (pythonfmu's wrapper puts resources/ first on sys.path). Builds run in child processes
-(fmus.builder), ``jobs`` at a time.
+Each FMU bundles plant/, controllers/ and the part of fmus/ it runs (a co-simulation FMU: fmus/fmi and
+fmus/{runtime,catalog,glue,kinds}.py as ``fmus``; a Model Exchange FMU: fmus/builder_me.py ME_RUNTIME_FILES as
+``fmus_me``), so it runs in any Python with numpy and scipy (the wrappers put resources/ first on sys.path).
+Builds run in child processes (fmus.builder), ``jobs`` at a time.
 
 The build folder is a cache the runs reuse (harness/runs/fmu_cache.py), so it records what it holds: the
 cache manifest ``fmu-cache.json`` has, per FMU file, the sha256 of the file, its GUID, model identifier
@@ -29,6 +30,7 @@ from pathlib import Path
 from typing import Callable
 
 from .builder import FMUS_DIR, RUNTIME_FILES, BuildError, build_fmu, read_manifest, replace_atomically, verify_fmu
+from .builder_me import ME_PACKAGE, me_runtime_sources
 from .catalog import RUNTIME_FMUS_FILES, Entry, entries
 from .fmi.bundle import package_manifest
 
@@ -56,14 +58,15 @@ def bundled_packages() -> list[Path]:
 
 
 def build_entry(e: Entry, out: str | os.PathLike = DEFAULT_OUT) -> Path:
-    """Build one catalog FMU into ``out``; returns its path (``<Robot><Kind>.fmu``). Built in a private
+    """Build one catalog FMU into ``out``; returns its path (``<Robot><Kind>.fmu``, ``<Robot><Kind>ME.fmu``). Built in a private
     folder, then moved into ``out`` and recorded in its cache manifest under the folder's lock."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".build-{os.getpid()}-", dir=out))
     try:
         built = build_fmu(e.script, staging, e.module_name, bundled_packages(), model_name=e.model_name,
-                          settings=e.settings, fmus_files=RUNTIME_FMUS_FILES)
+                          settings=e.settings, fmus_files=RUNTIME_FMUS_FILES if e.interface == "cs" else (),
+                          fmi_version=e.fmi_version)
         dest = out / built.name
         facts = fmu_facts(built)
         with _cache_lock(out):
@@ -77,13 +80,14 @@ def build_entry(e: Entry, out: str | os.PathLike = DEFAULT_OUT) -> Path:
 
 
 def build(robot: str = "all", out: str | os.PathLike = DEFAULT_OUT, jobs: int | None = None,
-          progress: Callable[[Entry, Path, float], None] | None = None) -> list[Path]:
-    """Build every catalog FMU of ``robot`` (a preset name or ``"all"``) into ``out``; returns the paths in
-    catalog order. ``jobs``: parallel builds (default: the CPU count, at most 4). ``progress(entry, path,
-    seconds)`` is called as each one finishes. Raises KeyError for an unknown robot."""
+          progress: Callable[[Entry, Path, float], None] | None = None, interface: str = "all") -> list[Path]:
+    """Build every catalog FMU of ``robot`` (a preset name or ``"all"``) and ``interface`` (``"cs"``, ``"me"``
+    or ``"all"``) into ``out``; returns the paths in catalog order. ``jobs``: parallel builds (default: the
+    CPU count, at most 4). ``progress(entry, path, seconds)`` is called as each one finishes. Raises KeyError
+    for an unknown robot or interface."""
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
-    todo = entries(robot)
+    todo = entries(robot, interface)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = jobs or min(4, os.cpu_count() or 1)
@@ -141,13 +145,16 @@ def _sha256_file(path: Path) -> str:
 
 
 def fmu_facts(path: str | os.PathLike) -> dict:
-    """What the cache manifest records of an FMU file: sha256, GUID, model identifier, binaries."""
+    """What the cache manifest records of an FMU file: sha256, GUID (FMI 3.0: the instantiation token), model
+    identifier, binaries."""
     path = Path(path)
     with zipfile.ZipFile(path) as z:
         md = ET.fromstring(z.read("modelDescription.xml"))
         binaries = sorted(n for n in z.namelist() if n.startswith("binaries/") and not n.endswith("/"))
     cs = md.find("CoSimulation")
-    return {"sha256": _sha256_file(path), "guid": md.get("guid"),
+    if cs is None:
+        cs = md.find("ModelExchange")
+    return {"sha256": _sha256_file(path), "guid": md.get("guid", md.get("instantiationToken")),
             "model_identifier": cs.get("modelIdentifier") if cs is not None else None, "binaries": binaries}
 
 
@@ -172,9 +179,12 @@ def cache_problem(path: str | os.PathLike) -> str | None:
     return None
 
 
-def _live_sources() -> dict[str, dict[str, str]]:
-    """The sha256 of every source a catalog FMU bundles, as the build manifest records them."""
+def _live_sources(interface: str = "cs") -> dict[str, dict[str, str]]:
+    """The sha256 of every source a catalog FMU of ``interface`` bundles, as the build manifest records them."""
     out = {p.name: package_manifest(p) for p in bundled_packages()}
+    if interface == "me":
+        out[ME_PACKAGE] = me_runtime_sources()
+        return out
     out["fmus"] = {f: hashlib.sha256((FMUS_DIR / f).read_bytes()).hexdigest()
                    for f in list(RUNTIME_FILES) + [f for f in RUNTIME_FMUS_FILES if f not in RUNTIME_FILES]}
     return out
@@ -202,7 +212,7 @@ def stale_reason(path: str | os.PathLike, e: Entry) -> str | None:
     if manifest.get("settings") != json.loads(json.dumps(e.settings)):
         return "build settings changed"
     packages = manifest.get("packages", {})
-    for name, files in _live_sources().items():
+    for name, files in _live_sources(e.interface).items():
         if packages.get(name) != dict(files):
             return f"package {name}/ changed"
     return None

@@ -1,6 +1,8 @@
 """What a flexarm FMU carries and how it finds it (docs/pythonfmu-quirks.md Q9): the build manifest in
 resources/ (:data:`CONFIG_FILE`, :func:`package_manifest`), and the checks that the slave module and the
-bundled packages (plant/, controllers/, fmus/) resolve to this FMU's copies in a process that may hold others."""
+bundled packages (plant/, controllers/, fmus/) resolve to this FMU's copies in a process that may hold others.
+Standard library only: the FMI 3.0 Model
+Exchange FMUs carry this module too (fmus/fmi3, docs/pythonfmu3-quirks.md M13)."""
 from __future__ import annotations
 
 import hashlib
@@ -9,7 +11,6 @@ import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
-
 
 if TYPE_CHECKING:
     from .slave import FlexarmSlave
@@ -110,6 +111,8 @@ def check_origins(self: "FlexarmSlave") -> None:
     ``__path__``: its submodules not imported yet are then found even when the folder it was
     first imported from is gone (fmpy.simulate_fmu deletes its extraction after the run, and a
     later FMU may need a module of the package that the first one never imported).
+
+    ``self`` needs ``resources`` and ``_config`` (an FMI 3.0 model passes itself too).
     """
     module = type(self).__module__
     checks = [(module, {f"{module}.py": self._config.get("module_sha256")}, True)]

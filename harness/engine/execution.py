@@ -182,6 +182,9 @@ class Execution:
         """Validate, extract and instantiate every FMU, call setupExperiment. Returns the warnings."""
         self._require("building")
         sysm = self.system
+        if getattr(sysm, "interface", "cs") == "me":
+            raise ConfigError(f"system '{sysm.name}' is of interface \"me\" (FMI 3.0 Model Exchange): run it with "
+                              "harness.engine.me.simulate_me, not the co-simulation master")
         if stop_time is None and n_steps is None and sysm.stop_time is not None:
             stop_time = sysm.stop_time
         if stop_time is not None and n_steps is not None:
@@ -397,6 +400,7 @@ class RunResult:
     error: BaseException | None = None
     fmu_log: dict[str, list[str]] = field(default_factory=dict)
     rows: int | None = None  # rows recorded (those in results.csv when the run streamed them there)
+    stats: dict[str, Any] = field(default_factory=dict)  # the Model Exchange solver's work (harness/engine/me.py)
 
     @property
     def ok(self) -> bool:

@@ -26,8 +26,9 @@ import json, sys
 from concurrent.futures import ThreadPoolExecutor
 from harness.runs.fmu_cache import ensure_fmus
 out, todo = sys.argv[1], json.loads(sys.argv[2])
-with ThreadPoolExecutor(2) as pool:
-    list(pool.map(lambda item: ensure_fmus(item[0], item[1], out), todo.items()))
+with ThreadPoolExecutor(2) as pool:  # both interfaces: a scenario runs on either (--set interface=cs|me)
+    list(pool.map(lambda item: ensure_fmus(item[0][0], item[1], out, interface=item[0][1]),
+                  [((robot, i), kinds) for robot, kinds in todo.items() for i in ("cs", "me")]))
 """
 
 
@@ -44,7 +45,8 @@ def needed_fmus() -> dict[str, list[str]]:
 
 @pytest.fixture(scope="session")
 def scenario_fmus(tmp_path_factory) -> Path:
-    """Folder with every catalog FMU the shipped scenarios use (built in a child process, once)."""
+    """Folder with every catalog FMU the shipped scenarios use, co-simulation and Model Exchange (built in a
+    child process, once)."""
     pytest.importorskip("fmpy")
     out = tmp_path_factory.getbasetemp() / "scenario_fmus"
     out.mkdir(exist_ok=True)
@@ -106,6 +108,11 @@ def test_every_scenario_builds_a_valid_system(scenario_fmus):
             p = build_system(part, scenario_fmus)
             s = p.system
             assert set(s.instances) == {"plant", "trajectory", "controller"} | ({"motors"} if part.motors else set())
+            if part.interface == "me":  # the ME twins: no torque law to pass, the controller not sampled
+                assert s.interface == "me" and s.update_modes == ({} if part.update_mode == "B" else
+                                                                  {"controller": {"mode": "A", "update_interval": part.update_interval}})
+                assert all(i.step_multiplier == 1 for i in s.instances.values())
+                continue
             assert s.order[0] == "controller" and s.update_modes["controller"]["mode"] == part.update_mode
             nt, nb = p.n_theta, p.n_beta
             # plant -> controller (theta, theta_dot, beta, beta_dot), trajectory -> controller (3 nt),
