@@ -48,6 +48,20 @@ class ControlOutput:
     u: np.ndarray  # generalized joint-side torque (N m or N) the law asks for
     voltage: np.ndarray | None = None  # armature voltages u' = Kt^-1 u (after clipping), None without motors
     info: dict[str, Any] = field(default_factory=dict)  # diagnostics (e.g. guard active, trace R)
+    # The derivative hand-off (Controller.derivative_to_plant): d u / d theta_dot (nt x nt) and d u' / d theta_dot
+    # (rows of clipped voltages zero) at the sample, and the theta_dot they are taken about; None: u held.
+    speed_gain: np.ndarray | None = None
+    voltage_speed_gain: np.ndarray | None = None
+    theta_dot_sample: np.ndarray | None = None
+
+    def input_at(self, theta_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(u, u') the plant receives at the speed theta_dot between samples: the held command, plus the
+        handed-over derivative part G (theta_dot - theta_dot_k) when the controller hands it to the plant."""
+        if self.speed_gain is None:
+            return self.u, self.voltage
+        d = np.asarray(theta_dot, dtype=float) - self.theta_dot_sample
+        v = None if self.voltage is None else self.voltage + self.voltage_speed_gain @ d
+        return self.u + self.speed_gain @ d, v
 
 
 @dataclass(frozen=True)
@@ -71,6 +85,7 @@ class Controller:
         self.Kt = None if Kt is None else np.asarray(Kt, dtype=float)
         self.voltage_limit = voltage_limit
         self.parameters: dict[str, Parameter] = {}
+        self.derivative_to_plant = False  # see speed_feedback
         self.xc = self.initial_state()
         self._t_last_sample: float | None = None
 
@@ -90,6 +105,18 @@ class Controller:
 
     def on_sample(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
         return xc
+
+    def speed_feedback(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> np.ndarray | None:
+        """G = d u / d theta_dot (nt x nt) of the law's linear feedback on the joint speeds at the sample, or
+        None when the law has none to hand over.
+
+        Why: sampled with a zero-order hold, a derivative gain acts on the fast hub dynamics explicitly, and
+        on a flexible arm (hub inertia 8e-5 kg m^2 against Kv ~ 10 N m s/rad, Mishra 2022 Table 4) that
+        is stable only for steps of tens of microseconds. With ``derivative_to_plant`` set, :meth:`step`
+        attaches G to its output and the plant integrates u_k + G (theta_dot - theta_dot_k) inside its own
+        step (the plant FMU's ``torque_speed_derivative`` bond, design §3.4): the derivative acts
+        continuously, the rest of the law stays sampled. Laws that support it override this."""
+        return None
 
     def prepare(self, m: Measurement | None, r: Reference | None) -> None:
         """Hook of :meth:`step`: called with the measurement and reference the step holds before its
@@ -127,11 +154,27 @@ class Controller:
         try:
             self.xc = self.on_sample(t, self.xc, m, r)
             out = self.output(t, self.xc, m, r)
+            if self.derivative_to_plant:
+                self.hand_over_derivative(out, self.speed_feedback(t, self.xc, m, r), m)
             if self.n_states:
                 self.xc = self.advance_states(t, h, self.xc, m, r)
         finally:
             self.prepare(None, None)
         return out
+
+    def hand_over_derivative(self, out: ControlOutput, G: np.ndarray | None, m: Measurement) -> None:
+        """Attach G = d u / d theta_dot to ``out`` (see :meth:`speed_feedback`): in voltage, Kt^-1 G with the
+        rows of clipped voltages zero (a clipped voltage does not move with the speed)."""
+        if G is None:
+            raise ValueError(f"derivative_to_plant: the {self.name} law has no derivative gain to hand to the plant")
+        G = np.asarray(G, dtype=float)
+        out.speed_gain, out.theta_dot_sample = G, np.array(m.theta_dot, dtype=float)
+        if out.voltage is not None:
+            Gv = G / self.Kt[:, None]
+            if self.voltage_limit is not None:
+                lim = np.broadcast_to(np.asarray(self.voltage_limit, dtype=float), out.voltage.shape)
+                Gv[np.abs(out.voltage) >= lim] = 0.0
+            out.voltage_speed_gain = Gv
 
     def advance_states(self, t: float, h: float, x: np.ndarray, m: Measurement, r: Reference) -> np.ndarray:
         """The states at t + h from x at t with m and r held: one classical RK4 step of ``derivative``

@@ -203,6 +203,10 @@ class CEDController(Controller):
             return np.zeros(0)
         return np.asarray(r.theta, dtype=float) - np.asarray(m.theta, dtype=float)
 
+    def speed_feedback(self, t, xc, m: Measurement, r: Reference) -> np.ndarray:
+        """d u / d theta_dot = -Kv, the full CED derivative matrix (eq 8; Controller.speed_feedback)."""
+        return -self.Kv
+
     def desired_torque(self, r: Reference) -> np.ndarray:
         """tau_d of eq 6b from the controller's model: inverse dynamics at the reference (exact form)."""
         dyn = self.dyn if self.dyn is not None else make_dynamics(rigid_part(self.description), self._backend)

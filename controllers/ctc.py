@@ -169,6 +169,12 @@ class CTCController(Controller):
             rows.append(np.roots(coeffs))
         return np.array(rows)
 
+    def speed_feedback(self, t, xc, m: Measurement, r: Reference) -> np.ndarray:
+        """d u / d theta_dot of the derivative feedback, -M(theta) Kv at the sample (Controller.speed_feedback;
+        a full matrix through M). The Coriolis part of n(theta, theta') and the motor terms stay in the held
+        command: they are not the stiff feedback."""
+        return -self.dyn.mass_matrix(np.asarray(m.theta, dtype=float)) * self.kv[None, :]
+
     def output(self, t, xc, m: Measurement, r: Reference) -> ControlOutput:
         theta = np.asarray(m.theta, dtype=float)
         theta_dot = np.asarray(m.theta_dot, dtype=float)

@@ -207,6 +207,15 @@ def declare_voltage_limit(slave, info: RobotInfo) -> None:
                             description="symmetric armature voltage limit (0: none)")
 
 
+def declare_derivative_handoff(slave) -> None:
+    """``derivative_to_plant``: hand the law's derivative gain to the plant (controllers.base
+    Controller.speed_feedback). Declared by both twins so that a scenario runs on either; the Model Exchange
+    twin evaluates the law continuously, where the switch changes nothing."""
+    slave.add_parameter("derivative_to_plant", unit="1", start=0.0, min=0.0, max=1.0,
+                        description="0: command held over the step; 1: the law's d u/d theta_dot goes to the "
+                                    "plant, which integrates u_k + G (theta_dot - theta_dot_k) in its step (CTC, CED)")
+
+
 def declare_command_outputs(slave, info: RobotInfo, **dependence) -> None:
     """``voltage`` (robots with motors) and ``torque``: the command of the law. ``dependence``: the Model
     Exchange twin's feedthrough (``depends_on``), none for the sampled co-simulation slave."""

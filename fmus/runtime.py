@@ -33,7 +33,9 @@ from plant.parameters import robot_info
 
 from .catalog import ROBOT_PREFIX
 from .fmi import FlexarmSlave
-from .kinds import LawParameters, declare_command_outputs, declare_controller_inputs, declare_voltage_limit
+from .fmi.errors import ParameterError
+from .kinds import (LawParameters, declare_command_outputs, declare_controller_inputs, declare_derivative_handoff,
+                    declare_voltage_limit)
 from .glue import (CONTROLLER_STATE as _CTRL_STATE, code, codes_text, controller_state, controller_state_defaults,
                    declare_payload, require_psd, restore_controller,
                    robot_of)
@@ -107,7 +109,21 @@ class ControllerSlave(LawParameters, FlexarmSlave):
         self.add_parameter("output_delay", unit="1", start=0.0, min=0.0, max=1.0,
                            description="samples between a command and its output: " + codes_text(OUTPUT_DELAYS)
                                        + " (command of the previous sample, design mode C)")
+        declare_derivative_handoff(self)
         declare_command_outputs(self, info)
+        # the derivative hand-off (derivative_to_plant): d u'/d theta_dot to the motors, or d u/d theta_dot to
+        # a plant without motors, row-major nt x nt; zero while the switch is off
+        tu = list(info.theta_units)
+        if info.has_motors:
+            self.add_output("voltage_speed_derivative", size=nt * nt, unit=[f"V.s/{a}" for _ in range(nt) for a in tu],
+                            initial="calculated", description=[
+                                f"d voltage of motor {i + 1} / d theta_dot of joint {j + 1} (derivative_to_plant)"
+                                for i in range(nt) for j in range(nt)])
+        else:
+            self.add_output("torque_speed_derivative", size=nt * nt,
+                            unit=[f"{u}.s/{a}" for u in info.force_units for a in tu], initial="calculated",
+                            description=[f"d u at {info.joint(i)} / d theta_dot of {info.joint(j)} "
+                                         f"(derivative_to_plant)" for i in range(nt) for j in range(nt)])
         self.declare_diagnostics()
         self.add_constant("_ctrl", None)  # rebuilt from the parameters at initialization
         for key, value in controller_state_defaults().items():
@@ -117,6 +133,7 @@ class ControllerSlave(LawParameters, FlexarmSlave):
         self.add_state("_t0", 0.0)  # start time: samples fall on t0 + k sample_interval
         self.add_state("_cmd", np.zeros(2 * nt))  # [u; u'] held on the outputs
         self.add_state("_pending", np.zeros(2 * nt))  # output_delay 1: the command of the last sample
+        self.add_state("_handed", np.zeros(nt * nt))  # the derivative gain handed over with the command
 
     # ------------------------------------------------------------------ the law's parameters (fmus.kinds)
     def parameter_values(self) -> dict[str, Any]:
@@ -129,6 +146,12 @@ class ControllerSlave(LawParameters, FlexarmSlave):
     def validate_parameters(self):
         code(self.output_delay, "output_delay", OUTPUT_DELAYS)
         self.check_parameters()
+        if code(self.derivative_to_plant, "derivative_to_plant", ("off", "on")) == "on" and (
+                self.sample_interval > 0.0 or int(self.output_delay) == 1):
+            # the plant linearises about the state at its own step start: the gain must come with a fresh
+            # command at every exchange (between samples the held command would restart the derivative part)
+            raise ParameterError("derivative_to_plant", float(self.derivative_to_plant),
+                                 "needs the command sampled at every doStep (sample_interval 0, output_delay 0)")
         self._ctrl = self.make_controller()
 
     def initialize(self):
@@ -197,6 +220,9 @@ class ControllerSlave(LawParameters, FlexarmSlave):
         self.torque[:] = self._cmd[:nt]
         if self._info.has_motors:
             self.voltage[:] = self._cmd[nt:]
+            self.voltage_speed_derivative[:] = self._handed
+        else:
+            self.torque_speed_derivative[:] = self._handed
 
     def _pull(self, ctrl) -> None:
         state = controller_state(ctrl)
@@ -230,6 +256,8 @@ class ControllerSlave(LawParameters, FlexarmSlave):
         new[nt:] = 0.0 if out.voltage is None else out.voltage
         if new is not cmd and self._samples == 1:
             cmd[:] = new
+        if out.speed_gain is not None:
+            self._handed[:] = np.ravel(out.speed_gain if out.voltage_speed_gain is None else out.voltage_speed_gain)
         self._publish()
         return True
 

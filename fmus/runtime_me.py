@@ -38,7 +38,8 @@ from .catalog import ROBOT_PREFIX
 from .fmi3 import MeModel
 from .fmi3.declarations import ALL_INPUTS, ALL_STATES
 from .glue import CONTROLLER_STATE, controller_state, controller_state_defaults, restore_controller, robot_of
-from .kinds import LawParameters, declare_command_outputs, declare_controller_inputs, declare_voltage_limit
+from .kinds import (LawParameters, declare_command_outputs, declare_controller_inputs, declare_derivative_handoff,
+                    declare_voltage_limit)
 
 __all__ = ["MeController", "event_interval", "has_events", "me_description"]
 
@@ -88,6 +89,7 @@ class MeController(LawParameters, MeModel):
         declare_controller_inputs(self, info)
         self.declare_parameters()
         declare_voltage_limit(self, info)
+        declare_derivative_handoff(self)
         self.add_parameter("event_interval", unit="s", start=0.0, min=0.0,
                            description="interval of the law's discrete events (on_sample: the parameter hold, "
                                        "the estimation termination); 0: the law's own update interval")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .dynamics import Dynamics
+from .dynamics import Dynamics, speed_gain_matrix
 from .integrators import Stepper, rk4_advance
 from .kinematics import forward_kinematics, tool_jacobian, tool_pose
 
@@ -27,7 +27,9 @@ class CoupledArm:
         tau(theta, theta_dot) = torque_k + dtau_dthd (theta_dot - theta_dot_k)
                                          + dtau_dth (theta - theta_k) + disturbance
 
-    (the motor FMU's torque and its derivatives at the step start), integrated together with
+    (the motor FMU's torque and its derivatives at the step start; dtau_dthd per joint, or an nt x nt matrix
+    when a controller hands its derivative gain over too, :func:`plant.dynamics.speed_gain_matrix`),
+    integrated together with
     I*(q) q_dd + f(q, q_d) + [0; K beta] = [tau; 0] (plant.dynamics, rotor inertia J in I*) by a fixed-step
     method in equal substeps of at most ``internal_step``.
 
@@ -64,17 +66,17 @@ class CoupledArm:
 
         def f(t, x):
             q, qd = x[:nq], x[nq:]
-            tau = tau0 + dthd * qd[:nt] + dth * q[:nt]
+            tau = tau0 + dthd @ qd[:nt] + dth * q[:nt]
             return np.concatenate((qd, fd(q, qd, tau=tau)))
         return f
 
     def advance(self, t: float, x: np.ndarray, h: float, torque, dtau_dthd, dtau_dth, disturbance) -> np.ndarray:
         nt, nq = self.nt, self.nq
-        dthd = np.asarray(dtau_dthd, dtype=float)
+        dthd = speed_gain_matrix(dtau_dthd, nt)
         dth = np.asarray(dtau_dth, dtype=float)
         # tau0 collects everything constant over the step, so tau(x) = tau0 + dthd theta_dot + dth theta
         tau0 = np.asarray(torque, dtype=float) + np.asarray(disturbance, dtype=float) \
-            - dthd * x[nq:nq + nt] - dth * x[:nt]
+            - dthd @ x[nq:nq + nt] - dth * x[:nt]
         if self._lean:
             bp, f = self._lean_law(dthd, dth)
             bp[self._law_rows] = tau0

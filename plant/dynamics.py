@@ -54,6 +54,19 @@ _F64 = np.dtype(np.float64)
 COND_MAX = 1e12  # condition number above which I* (or a block of it) is treated as singular
 
 
+def speed_gain_matrix(dtau_dtheta_dot, nt: int) -> np.ndarray:
+    """d tau / d theta_dot of a linear torque law as the nt x nt matrix G (tau_i depends on theta_dot_j through
+    G_ij): a vector is the diagonal (a motor's damping acts on its own joint), an nt x nt array or its nt*nt
+    row-major ravel (the plant FMU's input) is taken as it is (a controller's coupled derivative gain,
+    e.g. the CED Kv of Mishra 2022 eq 25)."""
+    g = np.asarray(dtau_dtheta_dot, dtype=float)
+    if g.shape == (nt,):
+        return np.diag(g)
+    if g.size == nt * nt:
+        return g.reshape(nt, nt)
+    raise ValueError(f"torque_speed_derivative: expected {nt} or {nt} x {nt} values, got shape {g.shape}")
+
+
 def available_backends() -> tuple[str, ...]:
     names = ["lagrange", "rnea"]
     try:
@@ -324,7 +337,8 @@ class Dynamics:
         A = self._Ap_torque_state.copy()
         rows = self._law_rows
         A[rows, self._law_theta] += np.asarray(dtau_dtheta, dtype=float)
-        A[rows, self._law_theta_dot] += np.asarray(dtau_dtheta_dot, dtype=float)
+        # d tau / d theta_dot: per joint (the motors' damping) or a full matrix (a controller's derivative gain)
+        A[np.ix_(rows, self._law_theta_dot)] += speed_gain_matrix(dtau_dtheta_dot, self.nt)
         return A, rows
 
     def inverse_dynamics(self, q, qd, qdd, motors: bool = False) -> np.ndarray:

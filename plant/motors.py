@@ -317,6 +317,22 @@ class MotorBank:
         fraction[k] = -np.expm1(-interval * self.resistance[k] / self.inductance[k])
         return -self._mech_damping - electrical * fraction
 
+    def torque_voltage_derivative(self, voltage, interval: float = 0.0) -> np.ndarray:
+        """d tau / d u' per joint at the voltage ``voltage``: N K_t / R (eq 3.52 with L = 0; for L > 0 the
+        end-of-step sensitivity over ``interval``, times 1 - exp(-h R / L), as in
+        :meth:`torque_speed_derivative`), 0 where the voltage is clipped. It carries a controller's
+        d u' / d theta_dot through the motor to the plant (the derivative hand-off, design §3.4)."""
+        if interval < 0 or not math.isfinite(interval):
+            raise ValueError(f"interval must be finite and >= 0, got {interval}")
+        fraction = np.ones(self.n)
+        k = self.inductive
+        fraction[k] = -np.expm1(-interval * self.resistance[k] / self.inductance[k])
+        gain = self._torque_gain / self.resistance * fraction
+        if self._limited:
+            v = np.asarray(voltage, dtype=float)
+            gain = np.where((v >= self.voltage_limit) | (v <= self._neg_limit), 0.0, gain)
+        return gain
+
     def torque_angle_derivative(self) -> np.ndarray:
         """d tau / d theta = -N^2 S = -K_c (eq 3.56)."""
         return -self.Kc

@@ -51,6 +51,9 @@ class MotorBankSlave(FlexarmSlave):
                        description=[f"angle of joint {j + 1} (shaft spring)" for j in range(nt)])
         self.add_input("theta_dot", size=nt, unit=info.rate_units(tu),
                        description=[f"speed of joint {j + 1}" for j in range(nt)])
+        self.add_input("voltage_speed_derivative", size=nt * nt, unit=[f"V.s/{a}" for _ in range(nt) for a in tu],
+                       description=[f"d voltage of motor {i + 1} / d theta_dot of joint {j + 1} handed over by the "
+                                    f"controller (0: voltage held over the step)" for i in range(nt) for j in range(nt)])
 
         declare_motor_parameters(self, info)
 
@@ -60,8 +63,13 @@ class MotorBankSlave(FlexarmSlave):
         self.add_output("torque", size=nt, unit=fu, initial="calculated", elementwise=True,
                         depends_on=["voltage", "theta", "theta_dot"],
                         description=[f"joint-side torque of {x} (rotor inertia excluded)" for x in m])
-        self.add_output("torque_speed_derivative", size=nt, unit=[f"{u}.s/{a}" for u, a in zip(fu, tu)],
-                        initial="calculated", description=[f"d torque / d theta_dot of {x}" for x in m])
+        # row-major nt x nt: the motors' own damping on the diagonal, plus the controller's handed-over
+        # derivative gain d u'/d theta_dot carried through d torque / d u' (fmus/slaves/plant.py)
+        self.add_output("torque_speed_derivative", size=nt * nt,
+                        unit=[f"{u}.s/{a}" for u in fu for a in tu], initial="calculated",
+                        depends_on=["voltage", "voltage_speed_derivative"],
+                        description=[f"d torque of {m[i]} / d theta_dot of joint {j + 1}"
+                                     for i in range(nt) for j in range(nt)])
         self.add_output("torque_angle_derivative", size=nt, unit=[f"{u}/{a}" for u, a in zip(fu, tu)],
                         initial="calculated", description=[f"d torque / d theta of {x}" for x in m])
         self.add_state("_current", np.zeros(nt))  # armature currents (used where L > 0)
@@ -93,4 +101,13 @@ class MotorBankSlave(FlexarmSlave):
                 self._derivatives.clear()
             derivatives = self._derivatives[h] = (bank.torque_speed_derivative(interval=h),
                                                   bank.torque_angle_derivative())
-        self.torque_speed_derivative[:], self.torque_angle_derivative[:] = derivatives
+        own, self.torque_angle_derivative[:] = derivatives
+        nt = self._info.n_theta
+        handed = self.voltage_speed_derivative
+        if handed.any():
+            G = bank.torque_voltage_derivative(self.voltage, interval=h)[:, None] * handed.reshape(nt, nt)
+            G[np.diag_indices(nt)] += own
+            self.torque_speed_derivative[:] = G.ravel()
+        else:
+            self.torque_speed_derivative[:] = 0.0
+            self.torque_speed_derivative[::nt + 1] = own

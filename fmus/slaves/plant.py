@@ -18,8 +18,10 @@ is the explicit Euler method on that pole: unstable as soon as H D / J > 2, whic
 1 ms exchange diverges on the report's arms.
 
 Method: a linear torque law (design §3.4, option 1). At each communication point the motor FMU sends,
-besides the torque ``torque[j]`` at the step start, its derivatives ``torque_speed_derivative[j]``
-(d tau / d theta_dot) and ``torque_angle_derivative[j]`` (d tau / d theta), and the plant integrates
+besides the torque ``torque[j]`` at the step start, its derivatives ``torque_speed_derivative``
+(d tau / d theta_dot, an nt x nt matrix in row-major order: the motors' damping on its diagonal, plus a
+controller's derivative gain when the controller hands it over, ``derivative_to_plant``) and
+``torque_angle_derivative[j]`` (d tau / d theta), and the plant integrates
 
     tau(theta, theta_dot) = torque_k + dtau/dtheta_dot (theta_dot - theta_dot_k)
                                      + dtau/dtheta (theta - theta_k) + disturbance
@@ -76,8 +78,11 @@ class ArmPlant(FlexarmSlave):
 
         self.add_input("torque", size=nt, unit=fu, description=[
             f"joint-side motor torque on {j} at the step start (linear torque law, design 3.4)" for j in joints])
-        self.add_input("torque_speed_derivative", size=nt, unit=[f"{u}.s/{a}" for u, a in zip(fu, tu)],
-                       description=[f"d torque / d theta_dot of {j} (0: torque held over the step)" for j in joints])
+        # row-major nt x nt (plant.dynamics.speed_gain_matrix): the motors' damping on the diagonal, a
+        # controller's handed-over derivative gain anywhere (Mishra 2022's CED Kv is a full matrix)
+        self.add_input("torque_speed_derivative", size=nt * nt, unit=[f"{u}.s/{a}" for u in fu for a in tu],
+                       description=[f"d torque on {joints[i]} / d theta_dot of {joints[j]} (0: torque held over "
+                                    f"the step)" for i in range(nt) for j in range(nt)])
         self.add_input("torque_angle_derivative", size=nt, unit=[f"{u}/{a}" for u, a in zip(fu, tu)],
                        description=[f"d torque / d theta of {j} (motor shaft spring)" for j in joints])
         self.add_input("disturbance", size=nt, unit=fu, description=[f"external torque on {j}" for j in joints])

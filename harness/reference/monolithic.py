@@ -89,6 +89,9 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
     m_ctrl = 1 if mode in ("A", "continuous") else _ratio(update_interval or h, h, "update_interval")
     m_rec = _ratio(record_interval or h, h, "record_interval")
     folded = dyn.model.description.has_actuators
+    if getattr(controller, "derivative_to_plant", False) and mode != "continuous" and (m_ctrl != 1 or mode == "C"):
+        raise ValueError("derivative_to_plant needs the controller sampled at every base step, undelayed "
+                         "(what the co-simulation can carry: harness.runs.assembly)")
 
     def measure(x):
         return Measurement.from_state(x, nt, nb)
@@ -102,9 +105,11 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
         if disturbance is not None:
             ext = np.zeros(nq)
             ext[:nt] = disturbance(t)
+        # a sampled command with a handed-over derivative gain acts as u_k + G (theta_dot - theta_dot_k)
+        u, voltage = (cmd.u, cmd.voltage) if cmd.speed_gain is None else cmd.input_at(x[nq:nq + nt])
         if folded:
-            return dyn.state_derivative(x, voltage=cmd.voltage, tau_ext=ext)
-        return dyn.state_derivative(x, tau=cmd.u, tau_ext=ext)
+            return dyn.state_derivative(x, voltage=voltage, tau_ext=ext)
+        return dyn.state_derivative(x, tau=u, tau_ext=ext)
 
     controller.reset()
     x = np.asarray(x0, dtype=float).copy()

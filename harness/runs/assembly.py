@@ -138,7 +138,10 @@ STANDARD_CONNECTIONS: tuple[tuple[str, str, str, str | None], ...] = (
     ("plant", "theta_dot", "motors", "motors"),
     ("motors", "torque", "plant", "motors"),  # the linear torque law of design §3.4: torque and its derivatives
     ("motors", "torque_speed_derivative", "plant", "motors"), ("motors", "torque_angle_derivative", "plant", "motors"),
+    # a controller's handed-over derivative gain (derivative_to_plant): through the motors, or straight on
+    ("controller", "voltage_speed_derivative", "motors", "motors"),
     ("controller", "torque", "plant", "no motors"),  # without motors the controller's u drives the arm
+    ("controller", "torque_speed_derivative", "plant", "no motors"),
 )
 """The connections every scenario gets, element by element where both ends declare the variable."""
 
@@ -227,6 +230,20 @@ def standard_connections(system: System) -> list[tuple[str, str]]:
     return out
 
 
+def _check_handoff(sc: Scenario, system: System) -> None:
+    """A controller that hands its derivative gain to the plant (``derivative_to_plant``) must send a fresh
+    command at every exchange, undelayed: the plant linearises the torque law about its own step start, so
+    a command held over several plant steps would restart the derivative part at each of them."""
+    inst = system.instances["controller"]
+    if not float(inst.parameters.get("derivative_to_plant", 0.0)):
+        return
+    delayed = any(c.delay for c in system.connections_from("controller"))
+    if inst.step_multiplier != 1 or delayed:
+        raise ConfigError(f"{sc.where}: controller.derivative_to_plant = 1 needs the controller stepped at the base "
+                          f"step without delay (update mode {sc.update_mode}, update_interval "
+                          f"{sc.update_interval:g} s, base_step {sc.base_step:g} s)")
+
+
 def _connect(sc: Scenario, system: System) -> None:
     """The standard connections less those the scenario removes or replaces, then the scenario's own."""
     conns = standard_connections(system)
@@ -263,6 +280,7 @@ def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None,
         apply_me_update_mode(system, "controller", sc.update_mode, sc.update_interval)
     else:
         apply_update_mode(system, "controller", sc.update_mode, sc.update_interval)
+        _check_handoff(sc, system)
     record = [f"{role}.{n}" for role, inst in system.instances.items() for n, v in inst.info.variables.items()
               if v.causality == "output" and v.type == "Real"]
     if sc.disturbance is not None:

@@ -1,0 +1,140 @@
+"""The flexible two-link study re-posed (Mishra 2022 §V; issue 15 item 3): what the arm is before it is run.
+
+* :func:`static_equilibrium`: the static deflection beta_s of the arm held at theta (K beta + g_beta(theta,
+  beta) = 0 solved by Newton from the first-order sag of plant.analysis.quasi_static_deflection) and the
+  joint torques that hold it there;
+* :func:`link_frequencies`: locked-joint structural frequencies (plant.analysis.natural_frequencies) at the
+  static deflection;
+* :func:`tip_sag`: how far the tool point hangs below the rigid arm's tip there;
+* :func:`sampled_loop_radius`: the spectral radius of the linearised sampled loop (plant linearised at the
+  static equilibrium, controller linearised there by differences of its own ``output``), with the command held
+  over each step of length h, or with the controller's derivative gain handed to the plant (the
+  ``torque_speed_derivative`` bond: the plant integrates u_k + G (theta_dot - theta_dot_k) within its step,
+  Controller.speed_feedback). A radius below 1 means the sampled loop is stable about that point.
+
+The sampled map, one step of h with x the plant state, z the controller's integral (z' = theta_r - theta,
+advanced with the measurement held)::
+
+    x' = (A + B G Cv) x + B (u_k - G Cv x_k) over [t_k, t_k + h],   u_k = F x_k + H z_k,
+    z_{k+1} = z_k - h Cp x_k
+
+with A, B the plant's Jacobians, F = du/dx and H = du/dz of the law, Cp, Cv the rows picking theta and
+theta_dot (G = 0: the command held). Its transition matrix uses the exact exponential (scipy.linalg.expm), so
+the radius is that of the sampled loop itself, not of a plant integrator.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from controllers.base import Controller, Measurement, Reference
+from plant.analysis import linearize, natural_frequencies, quasi_static_deflection
+from plant.dynamics import Dynamics
+from plant.kinematics import tip_position
+
+__all__ = ["static_equilibrium", "link_frequencies", "tip_sag", "sampled_loop_radius", "sampled_loop_matrix"]
+
+
+def static_equilibrium(dyn: Dynamics, theta, tol: float = 1e-13, max_iter: int = 50) -> tuple[np.ndarray, np.ndarray]:
+    """(beta_s, tau_s): the deflection at rest with the joints held at ``theta`` and the joint torques holding
+    it. Newton on r(beta) = [generalized gravity + K beta] on the vibratory rows, Jacobian by differences."""
+    nt, nb = dyn.nt, dyn.nb
+    theta = np.asarray(theta, dtype=float)
+    if nb == 0:
+        return np.zeros(0), dyn.nonlinear_effects(theta, np.zeros(nt))
+    zero = np.zeros(nt + nb)
+    K = dyn.model.K
+
+    def load(beta):
+        q = np.concatenate([theta, beta])
+        return dyn.nonlinear_effects(q, zero) + np.concatenate([np.zeros(nt), K @ beta])
+
+    beta = quasi_static_deflection(dyn, theta)
+    for _ in range(max_iter):
+        r = load(beta)[nt:]
+        if np.max(np.abs(r)) < tol * max(1.0, np.max(np.abs(K @ beta))):
+            break
+        J = np.empty((nb, nb))
+        for i in range(nb):
+            e = 1e-7 * max(1.0, abs(beta[i]))
+            bp, bm = beta.copy(), beta.copy()
+            bp[i] += e
+            bm[i] -= e
+            J[:, i] = (load(bp)[nt:] - load(bm)[nt:]) / (2 * e)
+        beta = beta - np.linalg.solve(J, r)
+    else:
+        raise RuntimeError(f"static deflection at theta = {theta} did not converge (residual {np.max(np.abs(r)):.3g})")
+    return beta, load(beta)[:nt]
+
+
+def link_frequencies(dyn: Dynamics, theta, beta=None) -> np.ndarray:
+    """Locked-joint structural frequencies in Hz, ascending (at ``beta``: default the static deflection)."""
+    if beta is None:
+        beta, _ = static_equilibrium(dyn, theta)
+    omega, _ = natural_frequencies(dyn, theta, beta)
+    return omega / (2.0 * np.pi)
+
+
+def tip_sag(dyn: Dynamics, theta) -> float:
+    """Distance (m) between the tool point of the arm sagging statically at ``theta`` and the rigid tip."""
+    beta, _ = static_equilibrium(dyn, theta)
+    theta = np.asarray(theta, dtype=float)
+    bent = tip_position(dyn.model, np.concatenate([theta, beta]))
+    straight = tip_position(dyn.model, np.concatenate([theta, np.zeros(dyn.nb)]))
+    return float(np.linalg.norm(bent - straight))
+
+
+def _law_jacobians(controller: Controller, x: np.ndarray, z: np.ndarray, nt: int, nb: int, theta_r: np.ndarray,
+                   eps: float = 1e-7) -> tuple[np.ndarray, np.ndarray]:
+    """(F, H) = (du/dx, du/dz) of the law's output at the measured state x and integral z, reference at rest."""
+    r = Reference(theta_r, np.zeros(nt), np.zeros(nt))
+
+    def u(xx, zz):
+        return np.asarray(controller.output(0.0, zz, Measurement.from_state(xx, nt, nb), r).u, dtype=float)
+
+    F = np.column_stack([(u(x + e, z) - u(x - e, z)) / (2 * eps) for e in np.eye(x.size) * eps])
+    H = np.column_stack([(u(x, z + e) - u(x, z - e)) / (2 * eps) for e in np.eye(z.size) * eps]) \
+        if z.size else np.zeros((nt, 0))
+    return F, H
+
+
+def sampled_loop_matrix(dyn: Dynamics, controller: Controller, theta, h: float, handoff: bool) -> np.ndarray:
+    """Transition matrix of [x; z] over one step h of the sampled loop linearised at the static equilibrium at
+    ``theta`` (module docstring). ``handoff``: the derivative gain integrated by the plant (else held)."""
+    nt, nb, nq = dyn.nt, dyn.nb, dyn.nq
+    theta = np.asarray(theta, dtype=float)
+    beta, tau = static_equilibrium(dyn, theta)
+    x = np.concatenate([theta, beta, np.zeros(nq)])
+    A, B = linearize(dyn, x, u0=tau, input="torque")
+    nz = controller.n_states
+    r = Reference(theta, np.zeros(nt), np.zeros(nt))
+    m = Measurement.from_state(x, nt, nb)
+    # the integral that holds the arm there (the law is affine in z)
+    z = np.zeros(nz)
+    F, H = _law_jacobians(controller, x, z, nt, nb, theta)
+    if nz:
+        u0 = np.asarray(controller.output(0.0, z, m, r).u, dtype=float)
+        z = np.linalg.lstsq(H, tau - u0, rcond=None)[0]
+        F, H = _law_jacobians(controller, x, z, nt, nb, theta)
+    Cp = np.zeros((nt, 2 * nq))
+    Cp[:, :nt] = np.eye(nt)
+    Cv = np.zeros((nt, 2 * nq))
+    Cv[:, nq:nq + nt] = np.eye(nt)
+    G = np.asarray(controller.speed_feedback(0.0, z, m, r), dtype=float) if handoff else np.zeros((nt, nt))
+    Ac = A + B @ G @ Cv
+    n = 2 * nq
+    aug = np.zeros((n + nt, n + nt))
+    aug[:n, :n], aug[:n, n:] = Ac, B
+    E = scipy.linalg.expm(aug * h)
+    Phi, Gamma = E[:n, :n], E[:n, n:]
+    T = np.zeros((n + nz, n + nz))
+    T[:n, :n] = Phi + Gamma @ (F - G @ Cv)
+    T[:n, n:] = Gamma @ H
+    T[n:, :n] = -h * Cp
+    T[n:, n:] = np.eye(nz)
+    return T
+
+
+def sampled_loop_radius(dyn: Dynamics, controller: Controller, theta, h: float, handoff: bool) -> float:
+    """Spectral radius of :func:`sampled_loop_matrix` (< 1: the linearised sampled loop is stable)."""
+    return float(np.max(np.abs(np.linalg.eigvals(sampled_loop_matrix(dyn, controller, theta, h, handoff)))))
