@@ -49,7 +49,10 @@ DEFAULT_INTERNAL_STEP = {
     # report integrated Ch. 5 at 0.1 ms and Ch. 6 at 1 ms.
     "t3776-case1": 1e-4, "t3776-case2": 1e-4, "t3776-case3": 1e-4,
     "ch6-3link": 1e-3, "ch6-6link": 5e-4,
-    "twolink-rigid": 1e-3, "twolink-flexible": 1e-3,
+    # twolink-flexible: a controller's derivative gain handed to the plant (derivative_to_plant) acts on the
+    # hub inertia inside the step, |lambda| up to 1.1e5 1/s for the CED Kv of Table 4 (6.5e4 CTC;
+    # harness.studies.flexible: 1.1e5 1/s undeflected, 4.9e4 at the static sag), so RK4 needs h < 2.4e-5 s
+    "twolink-rigid": 1e-3, "twolink-flexible": 2e-5,
 }
 """Default internal RK4 step of each plant FMU (s)."""
 

@@ -18,6 +18,8 @@ a value that is not finite is written as null:
   while estimating), ``final_trace_R``, ``final_estimate`` (a = [m, m r, I_p], eq 6.14), ``true_payload`` (a of
   the plant's payload), ``final_estimate_error`` (final - true) and its norm;
 * two-link arms: ``max_tip_line_deviation_m`` (distance of the tool point from the task line y = 0.268 x + 0.5);
+  ``max_tip_path_error_m``, ``rms_tip_path_error_m`` (distance from the desired tip, the rigid arm's tool point
+  at theta_ref(t): the eq-28 joint path itself bows off the line, so this is the tracking error at the tip);
 * settings: ``robot``, ``controller``, ``base_step``, ``duration``, ``update_mode``, ``update_interval``,
   ``algorithm``, ``record_interval``, ``sets`` (the --set overrides), ``source``, ``description``, ``interface``
   (``cs`` | ``me``); on the Model Exchange path also ``solver``, ``rtol``, ``atol`` and ``solver_stats`` (right-hand
@@ -149,7 +151,28 @@ def _tip_line(prepared, s: TimeSeries) -> dict[str, Any]:
     if task is None or not len(s) or "plant.tip_position[1]" not in s:
         return {}
     d = task.distance(s["plant.tip_position[1]"], s["plant.tip_position[2]"])
-    return {"max_tip_line_deviation_m": float(np.max(np.abs(d)))}
+    out = {"max_tip_line_deviation_m": float(np.max(np.abs(d)))}
+    refs = [f"trajectory.theta_ref[{j + 1}]" for j in range(prepared.n_theta)]
+    if all(r in s for r in refs):
+        # the desired tip: the rigid arm's tool point at theta_ref(t) (eq 28's joint path, which itself bows
+        # off the straight line: the tip error is measured against it, issue 15 item 5)
+        e = tip_path_error(prepared.scenario.robot, s.matrix(refs), s.matrix(["plant.tip_position[1]",
+                                                                             "plant.tip_position[2]"]))
+        out["max_tip_path_error_m"] = float(np.max(e))
+        out["rms_tip_path_error_m"] = float(np.sqrt(np.mean(e ** 2)))
+    return out
+
+
+def tip_path_error(robot: str, theta_ref: np.ndarray, tip_xy: np.ndarray) -> np.ndarray:
+    """Distance (m) of the tool point (x, y per row) from the desired tip, the rigid arm's tool point at the
+    reference angles of the same row."""
+    from plant.kinematics import tip_position
+    from plant.model import Model
+    from plant.presets import preset
+
+    model = Model(preset(robot).rigid() if preset(robot).n_beta else preset(robot))
+    want = np.array([tip_position(model, th)[:2] for th in np.asarray(theta_ref, dtype=float)])
+    return np.linalg.norm(np.asarray(tip_xy, dtype=float) - want, axis=1)
 
 
 _METRICS = (_tracking, _peaks, _estimation, _tip_line)
@@ -186,7 +209,8 @@ def _metrics(prepared, s: TimeSeries, csv: Path | None) -> dict[str, Any]:
 
 _NO_DATA_KEYS = ("rms_tracking_error_deg", "max_tracking_error_deg", "final_tracking_error_deg", "max_deflection",
                  "max_voltage_V", "max_torque", "estimation_stop_time_s", "trace_R_at_stop", "final_trace_R",
-                 "final_estimate", "final_estimate_error", "final_estimate_error_norm", "max_tip_line_deviation_m")
+                 "final_estimate", "final_estimate_error", "final_estimate_error_norm", "max_tip_line_deviation_m",
+                 "max_tip_path_error_m", "rms_tip_path_error_m")
 """Metrics that say something about the run after t_0, null when no row after t_0 was recorded."""
 
 

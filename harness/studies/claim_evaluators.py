@@ -489,10 +489,21 @@ def a6_18(runs):
 
 # ---- CED paper
 def ced_fig3(runs):
-    a = runs.summary("twolink-rigid-ced").get("max_tip_line_deviation_m")
-    b = runs.summary("twolink-rigid-ctc").get("max_tip_line_deviation_m")
-    return agree(bool(a < 0.01 and b < 0.01), f"max tip distance from the line: CED {f(a)} m, CTC {f(b)} m",
-                  "both within 1 cm of the line", "threshold 1 cm")
+    """Fig. 3's "close to the line" judged where it can be: against the desired tip path. The eq-28 joint path
+    is a quintic in joint space, so the desired tip itself bows off the straight line (by 0.065 m); a tip
+    perfectly tracking it is as far from the line, and only the error from the desired path measures the
+    controller (issue 15 item 5)."""
+    s = {c: runs.summary(f"twolink-rigid-{c}") for c in ("ced", "ctc")}
+    err = {c: s[c].get("max_tip_path_error_m") for c in s}
+    rms = {c: s[c].get("rms_tip_path_error_m") for c in s}
+    line = {c: s[c].get("max_tip_line_deviation_m") for c in s}
+    if any(v is None for v in err.values()):
+        raise CannotEvaluate("no tip path error in the summaries (theta_ref not recorded)")
+    return agree(bool(err["ced"] < 0.01 and err["ctc"] < 0.01),
+                 f"max / RMS tip distance from the desired path: CED {f(err['ced'])} / {f(rms['ced'])} m, CTC "
+                 f"{f(err['ctc'])} / {f(rms['ctc'])} m (from the straight line: CED {f(line['ced'])}, CTC "
+                 f"{f(line['ctc'])} m, the desired path's own bow)",
+                 "both within 1 cm of the desired path", "threshold 1 cm on the desired tip path (eq 28)")
 
 
 def ced_fig4(runs):
