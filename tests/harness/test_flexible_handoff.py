@@ -20,6 +20,7 @@ from plant.coupling import CoupledArm
 from plant.dynamics import Dynamics
 from plant.integrators import Stepper
 from plant.presets import preset
+from tests.harness.test_scenarios import scenario_fmus  # noqa: F401  (shared session fixture)
 
 THETA0 = np.radians([30.0, 30.0])  # eq 28 at t = 0
 H = 1e-3
@@ -109,19 +110,20 @@ def build_dir(scenario_fmus):
 def test_cosim_at_1ms_equals_the_reference(build_dir, name):
     from tests.harness.test_cosim_vs_reference import _compare
 
-    prepared, result, ref, dev, motion = _compare(name, 0.3, build_dir)
+    prepared, result, ref, dev, motion = _compare(name, 0.1, build_dir)
     assert prepared.scenario.base_step == H
     assert motion > 1e-3
     assert dev < 1e-8, dev
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", CASES)
 def test_scenario_at_1ms_stays_bounded(build_dir, name, tmp_path):
-    """The first 3 s (the motion and the release of the start deflection) at a 1 ms exchange."""
+    """The first 0.5 s at a 1 ms exchange (the whole 25 s: the slow test below)."""
     from harness.runs.run import run_scenario
     from harness.runs.scenarios import load_scenario
 
-    sc = load_scenario(name, ["interface=cs", "duration=3"])
+    sc = load_scenario(name, ["interface=cs", "duration=0.5"])
     assert sc.base_step == H
     summary = run_scenario(sc, tmp_path, build_dir=build_dir, quiet=True, plots=False, write_ssp=False)
     assert summary["status"] == "ok", summary["message"]

@@ -36,8 +36,10 @@ def _run(build_dir, out, scenario, sets, pool=None, want="ok"):
     ("t3776-case1", ["duration=0.2"], ["duration=0.1", "update_mode=B", "update_interval=0.002"], "ok"),
     # in between, a run whose plant fails (singular mass matrix at 8.4 ms): the plant is freed, the
     # controller, motors and trajectory are kept with what that run left in them
-    ("twolink-flexible-ced", ["duration=0.2"], ["duration=0.3", "update_mode=C", "update_interval=0.001"],
-     "diverged"),
+    # (at the 20 us exchange without the derivative hand-off, whose held derivative diverges in mode C)
+    ("twolink-flexible-ced", ["duration=0.2", "base_step=2e-5", "controller.derivative_to_plant=0"],
+     ["duration=0.3", "base_step=2e-5", "controller.derivative_to_plant=0", "update_mode=C",
+      "update_interval=0.001"], "diverged"),
 ])
 def test_a_reused_instance_gives_the_bytes_of_a_fresh_one(scenario_fmus, tmp_path, scenario, sets, other,
                                                          other_status):
