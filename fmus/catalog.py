@@ -208,3 +208,16 @@ def task_line(robot: str):
     from controllers.trajectory import straight_line_task
 
     return straight_line_task()
+
+
+def desired_tip(robot: str, theta_ref) -> np.ndarray:
+    """The desired tool point (x, y, z per row) of reference angles ``theta_ref`` (one row per sample): the rigid
+    arm's tool point there (plant.kinematics on the preset without springs or modes; the tip geometry does not
+    depend on the masses)."""
+    from plant.kinematics import tip_position
+    from plant.model import Model
+    from plant.presets import preset
+
+    desc = preset(robot)
+    model = Model(desc.rigid() if desc.n_beta else desc)
+    return np.array([tip_position(model, th) for th in np.atleast_2d(np.asarray(theta_ref, dtype=float))])

@@ -51,7 +51,7 @@ DEFAULT_INTERNAL_STEP = {
     "ch6-3link": 1e-3, "ch6-6link": 5e-4,
     # twolink-flexible: a controller's derivative gain handed to the plant (derivative_to_plant) acts on the
     # hub inertia inside the step, |lambda| up to 1.1e5 1/s for the CED Kv of Table 4 (6.5e4 CTC;
-    # harness.studies.flexible: 1.1e5 1/s undeflected, 4.9e4 at the static sag), so RK4 needs h < 2.4e-5 s
+    # harness.reference.flexible: 1.1e5 1/s undeflected, 4.9e4 at the static sag), so RK4 needs h < 2.4e-5 s
     "twolink-rigid": 1e-3, "twolink-flexible": 2e-5,
 }
 """Default internal RK4 step of each plant FMU (s)."""

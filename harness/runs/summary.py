@@ -39,7 +39,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from fmus.catalog import payload_parameters, task_line
+from fmus.catalog import desired_tip, payload_parameters, task_line
 from harness.engine.files import write_atomic
 from harness.engine.signals import signal_name
 from harness.engine.timeseries import TimeSeries
@@ -165,13 +165,8 @@ def _tip_line(prepared, s: TimeSeries) -> dict[str, Any]:
 
 def tip_path_error(robot: str, theta_ref: np.ndarray, tip_xy: np.ndarray) -> np.ndarray:
     """Distance (m) of the tool point (x, y per row) from the desired tip, the rigid arm's tool point at the
-    reference angles of the same row."""
-    from plant.kinematics import tip_position
-    from plant.model import Model
-    from plant.presets import preset
-
-    model = Model(preset(robot).rigid() if preset(robot).n_beta else preset(robot))
-    want = np.array([tip_position(model, th)[:2] for th in np.asarray(theta_ref, dtype=float)])
+    reference angles of the same row (fmus.catalog.desired_tip)."""
+    want = desired_tip(robot, theta_ref)[:, :2]
     return np.linalg.norm(np.asarray(tip_xy, dtype=float) - want, axis=1)
 
 

@@ -1,7 +1,7 @@
 """The flexible two-link arm exchanged at 1 ms (issue 15 items 1 and 3): a controller's derivative gain handed to
 the plant as a full matrix (the ``torque_speed_derivative`` bond, Controller.speed_feedback).
 
-* the linearised sampled loop (harness.studies.flexible): with the command held the loop is unstable at 1 ms
+* the linearised sampled loop (harness.reference.flexible): with the command held the loop is unstable at 1 ms
   (the derivative gain acts on the 8e-5 kg m2 hubs explicitly); with the gain integrated by the plant its
   spectral radius is the continuous loop's exp(h max Re lambda) to within 1e-7;
 * the plant integrates a full d tau / d theta_dot matrix exactly as a monolithic integration of
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harness.studies.flexible import (link_frequencies, sampled_loop_matrix, sampled_loop_radius, static_equilibrium,
+from harness.reference.flexible import (link_frequencies, sampled_loop_matrix, sampled_loop_radius, static_equilibrium,
                                       tip_sag)
 from plant.coupling import CoupledArm
 from plant.dynamics import Dynamics
@@ -139,3 +139,26 @@ def test_full_scenario_at_1ms_stays_bounded(build_dir, name, tmp_path):
     summary = run_scenario(load_scenario(name, ["interface=cs"]), tmp_path, build_dir=build_dir, quiet=True,
                            plots=False, write_ssp=False)
     assert summary["status"] == "ok", summary["message"]
+
+
+def test_the_desired_tip_path_itself_bows_off_the_line_so_fig3_is_judged_against_it():
+    """The eq-28 joint path is a quintic in joint space: its rigid tip leaves the straight line by ~6.5 cm, so
+    a perfectly tracking tip is that far from the line and only the error from the desired path measures a
+    controller (CED-Fig3, harness.studies.claim_evaluators.ced_fig3)."""
+    from controllers.trajectory import table_trajectory
+    from fmus.catalog import desired_tip, task_line
+    from harness.runs.summary import tip_path_error
+    from harness.studies.claim_evaluators import ced_fig3
+
+    traj, _ = table_trajectory("twolink")
+    refs = np.array([traj.evaluate(t)[0] for t in np.linspace(0.0, traj.t_final, 401)])
+    tip = desired_tip("twolink-rigid", refs)
+    bow = float(np.max(np.abs(task_line("twolink-rigid").distance(tip[:, 0], tip[:, 1]))))
+    assert 0.05 < bow < 0.08, bow
+    assert np.max(tip_path_error("twolink-rigid", refs, tip[:, :2])) < 1e-12
+
+    class Runs:  # perfect tracking for both controllers: as far from the line as the path, zero path error
+        def summary(self, name):
+            return {"max_tip_path_error_m": 0.0, "rms_tip_path_error_m": 0.0, "max_tip_line_deviation_m": bow}
+
+    assert ced_fig3(Runs()).verdict == "agrees"
