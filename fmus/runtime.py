@@ -123,7 +123,7 @@ class ControllerSlave(LawParameters, FlexarmSlave):
                                 f"d voltage of motor {i + 1} / d theta_dot of joint {j + 1} (derivative_to_plant)"
                                 for i in range(nt) for j in range(nt)])
         else:
-            self.add_output("torque_speed_derivative", size=nt * nt,
+            self.add_output("handed_speed_derivative", size=nt * nt,
                             unit=[f"{u}.s/{a}" for u in info.force_units for a in tu], initial="calculated",
                             description=[f"d u at {info.joint(i)} / d theta_dot of {info.joint(j)} "
                                          f"(derivative_to_plant)" for i in range(nt) for j in range(nt)])
@@ -225,7 +225,7 @@ class ControllerSlave(LawParameters, FlexarmSlave):
             self.voltage[:] = self._cmd[nt:]
             self.voltage_speed_derivative[:] = self._handed
         else:
-            self.torque_speed_derivative[:] = self._handed
+            self.handed_speed_derivative[:] = self._handed
 
     def _pull(self, ctrl) -> None:
         state = controller_state(ctrl)

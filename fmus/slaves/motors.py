@@ -63,13 +63,14 @@ class MotorBankSlave(FlexarmSlave):
         self.add_output("torque", size=nt, unit=fu, initial="calculated", elementwise=True,
                         depends_on=["voltage", "theta", "theta_dot"],
                         description=[f"joint-side torque of {x} (rotor inertia excluded)" for x in m])
-        # row-major nt x nt: the motors' own damping on the diagonal, plus the controller's handed-over
-        # derivative gain d u'/d theta_dot carried through d torque / d u' (fmus/slaves/plant.py)
-        self.add_output("torque_speed_derivative", size=nt * nt,
+        self.add_output("torque_speed_derivative", size=nt, unit=[f"{u}.s/{a}" for u, a in zip(fu, tu)],
+                        initial="calculated", description=[f"d torque / d theta_dot of {x}" for x in m])
+        # the controller's handed-over d u'/d theta_dot carried through d torque / d u' (row-major nt x nt)
+        self.add_output("handed_speed_derivative", size=nt * nt,
                         unit=[f"{u}.s/{a}" for u in fu for a in tu], initial="calculated",
                         depends_on=["voltage", "voltage_speed_derivative"],
-                        description=[f"d torque of {m[i]} / d theta_dot of joint {j + 1}"
-                                     for i in range(nt) for j in range(nt)])
+                        description=[f"d torque of {m[i]} / d theta_dot of joint {j + 1} handed over by the "
+                                     f"controller" for i in range(nt) for j in range(nt)])
         self.add_output("torque_angle_derivative", size=nt, unit=[f"{u}/{a}" for u, a in zip(fu, tu)],
                         initial="calculated", description=[f"d torque / d theta of {x}" for x in m])
         self.add_state("_current", np.zeros(nt))  # armature currents (used where L > 0)
@@ -101,13 +102,11 @@ class MotorBankSlave(FlexarmSlave):
                 self._derivatives.clear()
             derivatives = self._derivatives[h] = (bank.torque_speed_derivative(interval=h),
                                                   bank.torque_angle_derivative())
-        own, self.torque_angle_derivative[:] = derivatives
-        nt = self._info.n_theta
+        self.torque_speed_derivative[:], self.torque_angle_derivative[:] = derivatives
         handed = self.voltage_speed_derivative
         if handed.any():
-            G = bank.torque_voltage_derivative(self.voltage, interval=h)[:, None] * handed.reshape(nt, nt)
-            G[np.diag_indices(nt)] += own
-            self.torque_speed_derivative[:] = G.ravel()
+            nt = self._info.n_theta
+            self.handed_speed_derivative[:] = np.ravel(bank.torque_voltage_derivative(self.voltage, interval=h)[:, None]
+                                                       * handed.reshape(nt, nt))
         else:
-            self.torque_speed_derivative[:] = 0.0
-            self.torque_speed_derivative[::nt + 1] = own
+            self.handed_speed_derivative[:] = 0.0

@@ -18,10 +18,8 @@ is the explicit Euler method on that pole: unstable as soon as H D / J > 2, whic
 1 ms exchange diverges on the report's arms.
 
 Method: a linear torque law (design §3.4, option 1). At each communication point the motor FMU sends,
-besides the torque ``torque[j]`` at the step start, its derivatives ``torque_speed_derivative``
-(d tau / d theta_dot, an nt x nt matrix in row-major order: the motors' damping on its diagonal, plus a
-controller's derivative gain when the controller hands it over, ``derivative_to_plant``) and
-``torque_angle_derivative[j]`` (d tau / d theta), and the plant integrates
+besides the torque ``torque[j]`` at the step start, its derivatives ``torque_speed_derivative[j]``
+(d tau / d theta_dot) and ``torque_angle_derivative[j]`` (d tau / d theta), and the plant integrates
 
     tau(theta, theta_dot) = torque_k + dtau/dtheta_dot (theta_dot - theta_dot_k)
                                      + dtau/dtheta (theta - theta_k) + disturbance
@@ -38,6 +36,10 @@ checks it). With L > 0 the motor sends the sensitivity of its end-of-step torque
 (plant.motors.MotorBank.torque_speed_derivative(interval=H)), which is no longer exact: the current lags the
 speed by L/R; the error is first order in H. The rotor inertia stays in the arm (``armature``), where the
 report puts it (Lambda1 = Lambda1' + J, eq 3.58).
+
+A controller may hand its own derivative gain over with its command (``derivative_to_plant``, Mishra's
+flexible arm): ``handed_speed_derivative``, a full nt x nt matrix (row-major) added to the diagonal
+dtau/dtheta_dot, so the law above holds with a full matrix (docs/flexible-twolink.md).
 
 The inputs default to 0, so a plant without a motor FMU takes ``torque`` directly (the two-link presets'
 ideal direct-drive motors: torque = voltage, no damping, nothing stiff to couple).
@@ -78,11 +80,13 @@ class ArmPlant(FlexarmSlave):
 
         self.add_input("torque", size=nt, unit=fu, description=[
             f"joint-side motor torque on {j} at the step start (linear torque law, design 3.4)" for j in joints])
-        # row-major nt x nt (plant.dynamics.speed_gain_matrix): the motors' damping on the diagonal, a
-        # controller's handed-over derivative gain anywhere (Mishra 2022's CED Kv is a full matrix)
-        self.add_input("torque_speed_derivative", size=nt * nt, unit=[f"{u}.s/{a}" for u in fu for a in tu],
-                       description=[f"d torque on {joints[i]} / d theta_dot of {joints[j]} (0: torque held over "
-                                    f"the step)" for i in range(nt) for j in range(nt)])
+        self.add_input("torque_speed_derivative", size=nt, unit=[f"{u}.s/{a}" for u, a in zip(fu, tu)],
+                       description=[f"d torque / d theta_dot of {j} (0: torque held over the step)" for j in joints])
+        # a controller's derivative gain handed over with its command (derivative_to_plant), row-major nt x nt
+        # (Mishra 2022's CED Kv is a full matrix); added to the diagonal above
+        self.add_input("handed_speed_derivative", size=nt * nt, unit=[f"{u}.s/{a}" for u in fu for a in tu],
+                       description=[f"d torque on {joints[i]} / d theta_dot of {joints[j]} handed over by the "
+                                    f"controller (0: none)" for i in range(nt) for j in range(nt)])
         self.add_input("torque_angle_derivative", size=nt, unit=[f"{u}/{a}" for u, a in zip(fu, tu)],
                        description=[f"d torque / d theta of {j} (motor shaft spring)" for j in joints])
         self.add_input("disturbance", size=nt, unit=fu, description=[f"external torque on {j}" for j in joints])
@@ -122,7 +126,13 @@ class ArmPlant(FlexarmSlave):
         self.update_derived_outputs()
 
     def step(self, t, h):
-        self._x[:] = self._arm.advance(t, self._x, h, self.torque, self.torque_speed_derivative,
+        nt = self._info.n_theta
+        handed = self.handed_speed_derivative
+        gain = self.torque_speed_derivative
+        if handed.any():  # the full matrix: the motors' damping on the diagonal plus the handed gain
+            gain = handed.reshape(nt, nt).copy()
+            gain[np.diag_indices(nt)] += self.torque_speed_derivative
+        self._x[:] = self._arm.advance(t, self._x, h, self.torque, gain,
                                        self.torque_angle_derivative, self.disturbance)
         self._publish()
 

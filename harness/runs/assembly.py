@@ -140,8 +140,9 @@ STANDARD_CONNECTIONS: tuple[tuple[str, str, str, str | None], ...] = (
     ("motors", "torque_speed_derivative", "plant", "motors"), ("motors", "torque_angle_derivative", "plant", "motors"),
     # a controller's handed-over derivative gain (derivative_to_plant): through the motors, or straight on
     ("controller", "voltage_speed_derivative", "motors", "motors"),
+    ("motors", "handed_speed_derivative", "plant", "motors"),
     ("controller", "torque", "plant", "no motors"),  # without motors the controller's u drives the arm
-    ("controller", "torque_speed_derivative", "plant", "no motors"),
+    ("controller", "handed_speed_derivative", "plant", "no motors"),
 )
 """The connections every scenario gets, element by element where both ends declare the variable."""
 
@@ -230,6 +231,10 @@ def standard_connections(system: System) -> list[tuple[str, str]]:
     return out
 
 
+HANDOFF_SIGNALS = ("voltage_speed_derivative", "handed_speed_derivative")
+"""The derivative hand-off's wires (a gain matrix per exchange, constant for the CED law): not recorded."""
+
+
 def _check_handoff(sc: Scenario, system: System) -> None:
     """A controller that hands its derivative gain to the plant (``derivative_to_plant``) must send a fresh
     command at every exchange, undelayed: the plant linearises the torque law about its own step start, so
@@ -282,7 +287,7 @@ def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None,
         apply_update_mode(system, "controller", sc.update_mode, sc.update_interval)
         _check_handoff(sc, system)
     record = [f"{role}.{n}" for role, inst in system.instances.items() for n, v in inst.info.variables.items()
-              if v.causality == "output" and v.type == "Real"]
+              if v.causality == "output" and v.type == "Real" and n.split("[")[0] not in HANDOFF_SIGNALS]
     if sc.disturbance is not None:
         record += [f"plant.{n}" for n in elements(system.instances["plant"].info, "disturbance")]
     return Prepared(scenario=sc, system=system, manipulators=manipulators, record=record, fmus=fmus,

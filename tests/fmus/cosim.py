@@ -129,9 +129,8 @@ def catalog_system(fmus: dict, robot: str, kind: str | None, H: float, linear_la
                       ("controller.voltage", "motors.voltage")]
     per_joint += [("plant.theta", "motors.theta"), ("plant.theta_dot", "motors.theta_dot"), ("motors.torque", "plant.torque")]
     if linear_law:
-        per_joint += [("motors.torque_angle_derivative", "plant.torque_angle_derivative")]
-        for k in range(nt * nt):  # d torque / d theta_dot: an nt x nt matrix, row-major
-            s.connect(f"motors.torque_speed_derivative[{k + 1}]", f"plant.torque_speed_derivative[{k + 1}]")
+        per_joint += [("motors.torque_speed_derivative", "plant.torque_speed_derivative"),
+                      ("motors.torque_angle_derivative", "plant.torque_angle_derivative")]
     for src, dst in per_joint:
         for j in range(nt):
             s.connect(f"{src}[{j + 1}]", f"{dst}[{j + 1}]")

@@ -101,9 +101,7 @@ def test_model_descriptions(catalog_fmus):
     deps = {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}
     assert deps["torque[3]"] == ["theta[3]", "theta_dot[3]", "voltage[3]"]
     assert deps["current[3]"] == ["theta_dot[3]", "voltage[3]"]
-    # the motors' damping does not depend on an input, the handed-over controller gain does (through d tau/d u')
-    assert deps["torque_speed_derivative[1]"] == sorted([f"voltage[{j}]" for j in range(1, 7)]
-                                                        + [f"voltage_speed_derivative[{k}]" for k in range(1, 37)])
+    assert deps["torque_speed_derivative[1]"] == []
 
     md = read_model_description(str(catalog_fmus["Ch66LinkAdaptive.fmu"]))
     v = {x.name: x for x in md.modelVariables}
@@ -328,11 +326,10 @@ def test_inductive_motor_current_and_torque_law(catalog_fmus, catalog_dirs):
         s.step(h)
     np.testing.assert_allclose(s.get("current"), (10.0 - bank.back_emf_constant * bank.gear_ratio * 0.05)
                                / bank.resistance, rtol=1e-9)
-    np.testing.assert_allclose(s.get("torque_speed_derivative"), np.diag(bank.torque_speed_derivative(interval=h)).ravel(),
-                               rtol=1e-12)
+    np.testing.assert_allclose(s.get("torque_speed_derivative"), bank.torque_speed_derivative(interval=h), rtol=1e-12)
     s.free()
     r = slave(catalog_fmus, catalog_dirs, "T3776Case2Motors").init()  # L = 0: the exact linear law
-    np.testing.assert_allclose(r.get("torque_speed_derivative"), np.diag(-bank.D).ravel(), rtol=1e-12)
+    np.testing.assert_allclose(r.get("torque_speed_derivative"), -bank.D, rtol=1e-12)
     r.free()
 
 

@@ -116,8 +116,9 @@ def test_every_scenario_builds_a_valid_system(scenario_fmus):
             assert s.order[0] == "controller" and s.update_modes["controller"]["mode"] == part.update_mode
             nt, nb = p.n_theta, p.n_beta
             # plant -> controller (theta, theta_dot, beta, beta_dot), trajectory -> controller (3 nt),
-            # controller -> motors (nt), plant -> motors (2 nt), motors -> plant (3 nt)
-            assert len(s.connections) == 2 * nt + 2 * nb + 3 * nt + nt + 2 * nt + 3 * nt, name
+            # controller -> motors (nt), plant -> motors (2 nt), motors -> plant (3 nt), and the derivative
+            # hand-off: controller -> motors and motors -> plant (nt x nt each)
+            assert len(s.connections) == 2 * nt + 2 * nb + 3 * nt + nt + 2 * nt + 3 * nt + 2 * nt * nt, name
             assert all(f"plant.disturbance[{j + 1}]" not in {c.dst for c in s.connections} for j in range(nt))
             interval = part.update_interval
             ctrl = s.instances["controller"]
