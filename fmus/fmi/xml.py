@@ -33,9 +33,11 @@ class ModelDescription:
 
         elements: list[tuple[str, Group]] = []
         unit_of: dict[str, str] = {}
+        element_of: dict[str, int | None] = {}  # element name -> its index in the group's array (None: scalar)
         for g in self._groups.values():
             elements.extend((e, g) for e in g.element_names())
             unit_of.update(zip(g.element_names(), g.units()))
+            element_of.update(zip(g.element_names(), [None] if g.size is None else range(g.size)))
         by_name = dict(elements)
         index = {}
         variables = root.find("ModelVariables")
@@ -51,6 +53,10 @@ class ModelDescription:
                 real.set("max", f"{g.maximum:.16g}")
             if g.initial == "calculated" and "start" in real.attrib:
                 del real.attrib["start"]
+            elif "start" in real.attrib:  # Q18: pythonfmu writes %.16g, which changes about a quarter of all
+                value = getattr(self, g.name)  # doubles; the shortest repr reads back to the same double
+                k = element_of[name]
+                real.set("start", repr(float(value if k is None else value[k])))
 
         used_units = sorted(set(unit_of.values()))
         if used_units:

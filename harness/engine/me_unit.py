@@ -71,8 +71,10 @@ class MeUnit:
         self._logger = None
 
     # ------------------------------------------------------------------ observers' view
-    def expose(self, variable: str) -> int:
-        """Have ``variable`` (Real) read at every observation instant; its index in ``values``."""
+    def expose(self, variable: str, lazy: bool = False) -> int:
+        """Have ``variable`` (Real) read at every observation instant; its index in ``values``. (``lazy``, the
+        co-simulation unit's read-on-recording-steps, means nothing here: every exposed value is read at each
+        observation instant, which is a recording instant.)"""
         if variable in self.index_of:
             return self.index_of[variable]
         v = self.info.variables.get(variable)
@@ -83,6 +85,9 @@ class MeUnit:
         self.index_of[variable] = len(self.exposed)
         self.exposed.append(variable)
         return self.index_of[variable]
+
+    def refresh(self, t: float | None = None, step: int | None = None) -> None:
+        """Nothing to read (the values are current at each observation instant): the observers' interface."""
 
     def finalize(self) -> None:
         self._exp_vrs = vr_array([self.vr(v) for v in self.exposed])

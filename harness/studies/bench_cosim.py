@@ -48,8 +48,13 @@ class StepClock(Observer):
         return [(b - a) * 1e6 for a, b in zip(s, s[1:])]
 
 
+CO_SIMULATION = "interface=cs"
+"""The bench times the co-simulation path (the masters it compares run FMI 2.0 co-simulation FMUs); the
+scenarios whose seed runs are continuous default to the Model Exchange path."""
+
+
 def prepare(scenario: str, sets: list[str], build_dir) -> Prepared:
-    sc = load_scenario(scenario, sets)
+    sc = load_scenario(scenario, [CO_SIMULATION] + list(sets))
     return build_system(sc.resolved_variants()[0], build_dir)
 
 

@@ -22,6 +22,7 @@ from harness.engine.system import System
 from harness.runs.assembly import build_system
 from harness.runs.scenarios import ScenarioError, load_scenario
 from tests.harness.test_scenarios import scenario_fmus  # noqa: F401  (shared session fixture)
+from tests.reliability.common import default_signal_handlers
 
 fmpy = pytest.importorskip("fmpy")
 ROOT = Path(__file__).resolve().parents[2]
@@ -171,7 +172,7 @@ def test_sigint_stops_a_run_at_the_next_evaluation(scenario_fmus, tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "harness.cli", "run", "ch6-3link-adaptive", "--out", str(out),
                              "--build-dir", str(scenario_fmus), "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=default_signal_handlers)
     time.sleep(10.0)  # started and integrating (the 10 s run takes minutes)
     assert proc.poll() is None, proc.communicate()[1]
     proc.send_signal(signal.SIGINT)

@@ -112,11 +112,23 @@ STARTED: list[subprocess.Popen] = []
 their descendants, by pid) after each test, whatever the test found."""
 
 
+def default_signal_handlers() -> None:
+    """preexec_fn of a child the tests signal: SIGINT and SIGQUIT as a terminal gives them. A shell without
+    job control starts background commands with SIGINT ignored, and the test process passes that on; a
+    child that ignores SIGINT rightly keeps ignoring it (harness/engine/signals.py), which is not the case
+    under test."""
+    import signal
+
+    for s in (signal.SIGINT, signal.SIGQUIT):
+        signal.signal(s, signal.SIG_DFL)
+
+
 def start_cli(*args, cwd=None) -> subprocess.Popen:
     """``flexarm ARGS`` as a child process (stdout/stderr piped), for tests that signal or kill it."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     proc = subprocess.Popen([sys.executable, "-m", "harness.cli", *map(str, args)], cwd=cwd or ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_signal_handlers)
     STARTED.append(proc)
     return proc
 

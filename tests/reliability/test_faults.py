@@ -27,7 +27,7 @@ from harness.runs.run import RunInterrupted, run_one  # noqa: E402
 from harness.runs.assembly import build_system
 from harness.runs.scenarios import load_scenario  # noqa: E402
 from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shared session fixture)
-from tests.reliability.common import ROOT, cli_inproc  # noqa: E402
+from tests.reliability.common import ROOT, cli_inproc, default_signal_handlers  # noqa: E402
 
 SCENARIO, SETS = "twolink-rigid-ctc", ["duration=0.2", "interface=cs"]  # faults: the co-simulation path
 T_FAULT = 0.105  # between two recorded rows (record interval 0.01 s)
@@ -178,7 +178,8 @@ def _sigint_run(build_dir, out):
     proc = subprocess.Popen([sys.executable, "-m", "harness.cli", "run", SCENARIO, "--quiet", "--build-dir",
                              str(build_dir), "--out", str(out), "--set", "duration=25", "--set", "interface=cs"],
                             cwd=out.parent, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_signal_handlers)
     deadline = time.monotonic() + 60
     while not (out / "system.ssp").is_file() and time.monotonic() < deadline:  # written just before the run
         time.sleep(0.05)
