@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Callable
 
 from .builder import FMUS_DIR, RUNTIME_FILES, BuildError, build_fmu, read_manifest, replace_atomically, verify_fmu
-from .builder_me import ME_PACKAGE, me_runtime_sources
+from .builder_me import ME_PACKAGE, me_runtime_sources, verify_me_fmu
 from .catalog import RUNTIME_FMUS_FILES, Entry, entries
 from .fmi.bundle import package_manifest
 
@@ -199,7 +199,7 @@ def stale_reason(path: str | os.PathLike, e: Entry) -> str | None:
     except Exception as exc:  # unreadable or not ours: rebuild
         return f"cannot read its manifest ({exc})"
     try:
-        verify_fmu(path)
+        (verify_me_fmu if e.interface == "me" else verify_fmu)(path)
     except BuildError as exc:  # e.g. a shared library removed: incomplete, not a platform problem
         return f"incomplete: {str(exc).split(': ', 1)[-1]}"
     except Exception as exc:

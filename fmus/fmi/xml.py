@@ -54,9 +54,9 @@ class ModelDescription:
             if g.initial == "calculated" and "start" in real.attrib:
                 del real.attrib["start"]
             elif "start" in real.attrib:  # Q18: pythonfmu writes %.16g, which changes about a quarter of all
-                value = getattr(self, g.name)  # doubles; the shortest repr reads back to the same double
+                value = getattr(self, g.name)  # doubles: then the shortest repr, which reads back the same
                 k = element_of[name]
-                real.set("start", repr(float(value if k is None else value[k])))
+                real.set("start", exact_text(float(value if k is None else value[k])))
 
         used_units = sorted(set(unit_of.values()))
         if used_units:
@@ -108,3 +108,10 @@ class ModelDescription:
                 deps.append((index[n], kind))
         deps.sort()
         return [str(i) for i, _ in deps], [k for _, k in deps]
+
+
+def exact_text(x: float) -> str:
+    """``x`` as pythonfmu writes it (``%.16g``) when that reads back to the same double, else its shortest
+    ``repr`` (Q18)."""
+    text = f"{x:.16g}"
+    return text if float(text) == x else repr(x)

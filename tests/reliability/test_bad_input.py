@@ -184,9 +184,9 @@ def test_set_values_that_do_not_parse_or_are_not_finite(scenario_fmus, tmp_path,
 
 
 def test_debug_shows_the_traceback(scenario_fmus, tmp_path):
-    plain = cli_child("run", "twolink-rigid-ctc", "--set", "duration=nan", cwd=tmp_path)
+    plain = cli_child("run", "twolink-rigid-ctc", "--set", "interface=cs", "--set", "duration=nan", cwd=tmp_path)
     assert_one_line(plain.returncode, plain.stderr, "duration")
-    debug = cli_child("--debug", "run", "twolink-rigid-ctc", "--set", "duration=nan", cwd=tmp_path)
+    debug = cli_child("--debug", "run", "twolink-rigid-ctc", "--set", "interface=cs", "--set", "duration=nan", cwd=tmp_path)
     assert debug.returncode != 0 and "Traceback" in debug.stderr and "ScenarioError" in debug.stderr
 
 
@@ -263,7 +263,7 @@ def test_truncated_fmu_in_the_build_folder_is_rebuilt(scenario_fmus, tmp_path):
     cache = tmp_path / "cache"
     shutil.copytree(scenario_fmus, cache)
     _truncated(scenario_fmus / "TwoLinkRigidPlant.fmu", cache / "TwoLinkRigidPlant.fmu")
-    proc = cli_child("run", "twolink-rigid-ctc", "--set", "duration=0.05", "--set", "interface=cs", "--quiet", "--build-dir", cache,
+    proc = cli_child("run", "twolink-rigid-ctc", "--set", "interface=cs", "--set", "duration=0.05", "--quiet", "--build-dir", cache,
                      "--out", tmp_path / "out", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert zipfile.is_zipfile(cache / "TwoLinkRigidPlant.fmu")
@@ -287,7 +287,7 @@ def test_fmu_for_another_platform_in_the_cache_is_rebuilt(scenario_fmus, tmp_pat
     cache = tmp_path / "cache"
     shutil.copytree(scenario_fmus, cache)
     _other_platform(scenario_fmus / "TwoLinkRigidPlant.fmu", cache / "TwoLinkRigidPlant.fmu")
-    proc = cli_child("run", "twolink-rigid-ctc", "--set", "duration=0.05", "--set", "interface=cs", "--build-dir", cache,
+    proc = cli_child("run", "twolink-rigid-ctc", "--set", "interface=cs", "--set", "duration=0.05", "--build-dir", cache,
                      "--out", tmp_path / "out", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "building TwoLinkRigidPlant.fmu (incomplete: missing binaries/linux64/TwoLinkRigidPlant.so)" in proc.stderr

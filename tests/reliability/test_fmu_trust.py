@@ -74,11 +74,11 @@ def test_the_cache_rebuilds_what_changed_after_the_build(scenario_fmus, tmp_path
     """Two value references swapped, a GUID changed, a shared library removed: each FMU is rebuilt, the log
     saying why, and the run gives the clean run's rows (2e-5 deg, not 2.3)."""
     clean = tmp_path / "clean"
-    assert cli_inproc("run", SCENARIO, "--set", "duration=0.3", "--quiet", "--build-dir", scenario_fmus,
+    assert cli_inproc("run", SCENARIO, "--set", "interface=cs", "--set", "duration=0.3", "--quiet", "--build-dir", scenario_fmus,
                       "--out", clean)[0] == 0
     cache = _tampered_cache(scenario_fmus, tmp_path / "cache")
     out = tmp_path / "out"
-    proc = cli_child("run", SCENARIO, "--set", "duration=0.3", "--build-dir", cache, "--out", out, cwd=tmp_path)
+    proc = cli_child("run", SCENARIO, "--set", "interface=cs", "--set", "duration=0.3", "--build-dir", cache, "--out", out, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     log = proc.stderr
     assert "building TwoLinkRigidPlant.fmu (its content changed after the build" in log, log
@@ -92,12 +92,12 @@ def test_the_cache_rebuilds_what_changed_after_the_build(scenario_fmus, tmp_path
 def test_a_changed_fmu_that_cannot_be_rebuilt_here_is_refused_with_one_line(scenario_fmus, tmp_path):
     """This process already runs the plant's module (pythonfmu issue #228: it cannot build that module name
     again), so the changed plant is refused, naming the FMU and why, instead of run."""
-    run_scenario(SCENARIO, tmp_path / "first", quiet=True, build_dir=scenario_fmus, sets=["duration=0.01"],
+    run_scenario(SCENARIO, tmp_path / "first", quiet=True, build_dir=scenario_fmus, sets=["interface=cs", "duration=0.01"],
                  plots=False)
     cache = tmp_path / "cache"
     shutil.copytree(scenario_fmus, cache)
     _rewrite(cache / "TwoLinkRigidPlant.fmu", _swap_value_references)
-    rc, _, err = cli_inproc("run", SCENARIO, "--set", "duration=0.01", "--quiet", "--build-dir", cache,
+    rc, _, err = cli_inproc("run", SCENARIO, "--set", "interface=cs", "--set", "duration=0.01", "--quiet", "--build-dir", cache,
                             "--out", tmp_path / "out")
     assert_one_line(rc, err, "TwoLinkRigidPlant.fmu", "its content changed after the build", "run flexarm build")
     assert not (tmp_path / "out").exists()

@@ -51,7 +51,7 @@ def test_a_scenario_name_is_one_path_component(scenario_fmus, tmp_path, name):
 @pytest.fixture(scope="module")
 def ssp(scenario_fmus, tmp_path_factory) -> Path:
     """The exported twolink-rigid-ctc system in mode C (so it has delayed connections and an update mode)."""
-    p = build_system(load_scenario("twolink-rigid-ctc", ["duration=0.1", "update_mode=C",
+    p = build_system(load_scenario("twolink-rigid-ctc", ["interface=cs", "duration=0.1", "update_mode=C",
                                                          "update_interval=0.002"]), scenario_fmus)
     return export_ssp(p.system, tmp_path_factory.mktemp("ssp") / "system.ssp")
 

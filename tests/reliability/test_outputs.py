@@ -36,7 +36,8 @@ VARIANTS = "twolink-rigid-step-pd"  # variants ced, ctc
 
 
 def _quiet(scenario_fmus, *sets):
-    return ["--quiet", "--build-dir", scenario_fmus] + [a for s in sets for a in ("--set", s)]
+    # the co-simulation path (twolink-rigid-ctc defaults to the Model Exchange path, which streams no rows)
+    return ["--quiet", "--build-dir", scenario_fmus] + [a for s in ("interface=cs",) + sets for a in ("--set", s)]
 
 
 # ----------------------------------------------------------------------------------------- full disk, I/O errors
@@ -61,7 +62,7 @@ def test_a_full_disk_cuts_results_at_a_row_boundary_and_names_the_file(scenario_
     import harness.engine.files as files
     from harness.engine.files import OutputError
 
-    p = build_system(load_scenario(SCENARIO, ["duration=2"]), scenario_fmus)
+    p = build_system(load_scenario(SCENARIO, ["interface=cs", "duration=2"]), scenario_fmus)
     monkeypatch.setattr(files, "os_write", _DiskFull(60_000))  # results.csv rows are ~500 bytes
     monkeypatch.setattr(Recorder, "block_bytes", 4096)  # a write every few rows
     out = tmp_path / "out"
@@ -214,10 +215,10 @@ def test_outputs_written_through_the_api_are_atomic(scenario_fmus, tmp_path, mon
     from harness.engine.files import OutputError
 
     out = tmp_path / "out"
-    run_scenario(SCENARIO, out, quiet=True, build_dir=scenario_fmus, sets=["duration=0.1"])
+    run_scenario(SCENARIO, out, quiet=True, build_dir=scenario_fmus, sets=["interface=cs", "duration=0.1"])
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     monkeypatch.setattr(files, "os_write", _DiskFull(100))
-    p = build_system(load_scenario(SCENARIO, ["duration=0.1"]), scenario_fmus)
+    p = build_system(load_scenario(SCENARIO, ["interface=cs", "duration=0.1"]), scenario_fmus)
     with pytest.raises(OutputError) as err:
         run_one(p, out)  # system.ssp is the first file written
     assert "system.ssp" in str(err.value)

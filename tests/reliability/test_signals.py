@@ -28,7 +28,7 @@ SCENARIO = "twolink-rigid-ctc"  # 1 ms steps, a row every 10 ms, runs at about r
 
 
 def prepared(build_dir, duration):
-    return build_system(load_scenario(SCENARIO, [f"duration={duration}"]), build_dir)
+    return build_system(load_scenario(SCENARIO, ["interface=cs", f"duration={duration}"]), build_dir)
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +42,7 @@ def clean_rows(scenario_fmus, tmp_path_factory):
 def _start_and_wait(scenario_fmus, tmp_path, duration, rows=20):
     out = tmp_path / "out"
     proc = start_cli("run", SCENARIO, "--quiet", "--build-dir", scenario_fmus, "--out", out,
-                     "--set", f"duration={duration}", cwd=tmp_path)
+                     "--set", "interface=cs", "--set", f"duration={duration}", cwd=tmp_path)
     wait_for(lambda: len(whole_rows(out / "results.csv")) >= rows, "rows streamed to results.csv", proc=proc)
     return proc, out
 

@@ -27,7 +27,7 @@ SCENARIO = "twolink-rigid-ctc"
 
 
 def prepared(build_dir, *sets):
-    return build_system(load_scenario(SCENARIO, list(sets)), build_dir)
+    return build_system(load_scenario(SCENARIO, ["interface=cs", *sets]), build_dir)
 
 
 def test_the_final_state_is_recorded_off_the_grid(scenario_fmus, tmp_path):

@@ -26,7 +26,7 @@ SCENARIO = "twolink-rigid-ctc"  # about real time: a point of duration=D takes a
 
 def _sweep(scenario_fmus, out, values, jobs, *extra):
     return start_cli("sweep", SCENARIO, "--param", "duration", "--values", values, "--jobs", jobs, "--out", out,
-                     "--quiet", "--build-dir", scenario_fmus, *extra, cwd=out.parent)
+                     "--quiet", "--build-dir", scenario_fmus, "--set", "interface=cs", *extra, cwd=out.parent)
 
 
 def _table(out: Path) -> list[dict]:
@@ -118,7 +118,7 @@ def test_workers_end_when_their_parent_dies(scenario_fmus, tmp_path):
     the parent), stop their runs at the next step, write their files and exit; none is left running."""
     out = tmp_path / "sweep"
     proc = start_cli("sweep", SCENARIO, "--param", "plant.payload_mass", "--values", "0,1", "--jobs", 2,
-                     "--out", out, "--quiet", "--build-dir", scenario_fmus, "--set", "duration=1e9",
+                     "--out", out, "--quiet", "--build-dir", scenario_fmus, "--set", "interface=cs", "--set", "duration=1e9",
                      cwd=tmp_path)
     points = [out / "points" / f"{i:02d}_plant.payload_mass={v}" for i, v in enumerate("01")]
     for p in points:
