@@ -150,3 +150,36 @@ class Controller:
     def set_state(self, state: dict) -> None:
         self.xc = np.array(state["xc"], dtype=float)
         self._t_last_sample = state["t_last_sample"]
+
+
+def has_events(ctrl: Controller) -> bool:
+    """Whether a law has discrete events (an ``on_sample`` other than the identity of :class:`Controller`)."""
+    return type(ctrl).on_sample is not Controller.on_sample
+
+
+def event_interval(ctrl: Controller, given: float = 0.0) -> float:
+    """Seconds between the ``on_sample`` events of a continuously evaluated law (0: only the first one, at
+    the start time, or none), one rule for the Model Exchange controllers (fmus/runtime_me.py) and the
+    continuous reference (harness/reference/continuous.py):
+
+    ``given`` (the ME FMU's ``event_interval`` parameter) when > 0; else, for a law with events, its own
+    ``model_update_interval`` (the report's parameter hold, §6.5), else its termination rule's check interval
+    (§6.6: "terminate when trace R decreases by less than 0.5 over one update step", L4790). A termination
+    rule checked "at every sample" of a controller that updates continuously has no instant: ValueError
+    naming ``event_interval``."""
+    if given > 0:
+        return float(given)
+    if not has_events(ctrl):
+        return 0.0
+    T = float(getattr(ctrl, "model_update_interval", 0.0) or 0.0)
+    if T > 0:
+        return T
+    rule = getattr(ctrl, "termination", None)
+    if rule is not None:
+        Ti = rule.check_interval(0.0)
+        if Ti > 0:
+            return Ti
+        raise ValueError("parameter 'event_interval' = 0.0: the termination rule is checked at every sample "
+                         "and the controller updates continuously (model_update_interval = 0), so the check "
+                         "has no instant; give event_interval (s), e.g. the report's 10 ms update step")
+    return 0.0

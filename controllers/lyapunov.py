@@ -26,12 +26,22 @@ V = e' P e with A' P + P A = -Q, P from Q by eq 5.43 (:func:`controllers.design.
   C+ = -J) or C* = 0 (eq 5.50; always possible: Cases 2 and 3). Then eta' u3 + mu = 0 and, when the model is
   the plant, dV/dt = -e' Q e exactly (claim C10). Guard (§14 A14, the Ch. 6 rule of L4253): u3 = 0 when
   eta' eta < ``eta_threshold``; activations are counted.
-  Note (measured, not in the report): u3 feeds back into eta through v' = ... + P4 e2' and e2' contains
-  [A1; C] u3, so d|eta|^2/dt contains -2 mu eta' G eta / |eta|^2 with G = [A1' C'] P4 [A1; C] > 0. Whenever
-  mu > 0 the law therefore drives eta to 0 in *finite* time, where u3 ~ mu / |eta| is unbounded. On
-  t3776-case2 (exact model, Table 5.4 start) eta' eta falls from 8e4 to ~6e2 within 0.8 ms of the release
-  and then chatters (1e1..1e7) along the run; the pointwise identity still holds at every evaluation, but
-  an integrated V no longer follows -int e'Qe there, and the guard threshold decides what happens at eta = 0.
+  Regulariser (a reading; docs/continuous-reference.md): eq 5.60 holds "where eta is assumed to be nonzero"
+  (seed L2538-L2542) and Ch. 5 gives no rule for eta = 0 (§14 A14); ``eta_damping`` = delta computes
+  u3 = -(mu / (eta' eta + delta)) eta, which is eq 5.60 wherever eta' eta >> delta and bounded
+  (|u3| <= |mu| / (2 sqrt(delta))) where eta passes through zero.
+  Note (measured under the converged continuous reference, harness/continuous_reference.py; not in the
+  report): u3 feeds back into eta through v' = ... + P4 e2' and e2' contains [A1; C] u3, so d|eta|^2/dt
+  contains -2 mu eta' G eta / |eta|^2 with G = [A1' C'] P4 [A1; C] > 0. Whenever mu > 0 the law therefore
+  drives eta to 0 in *finite* time, where u3 ~ mu / |eta| is unbounded. On t3776-case2 (exact model, Table
+  5.4 start) eta' eta falls from 7.9e4 to ~2e2 within 0.8 ms of the release, then decays smoothly to 0 at
+  t = 0.113 s (Case 1: 0.567 s), where eq 5.60 is singular and an adaptive solver's step collapses; up to
+  there the identity V(t) = V(0) - int e'Qe dt holds to the solver's tolerance, with |u3| ~ 1e3-1.9e4 N m.
+  Sampled or fixed-step integration at 0.1 ms does not converge on this stiff law (the identity breaks
+  within ms, and the loop then chatters): what looked like round-off amplification there is discretisation
+  error. With a small delta (1e-2 in the scenarios) the loop passes eta = 0 and converges in rtol; a large
+  delta (1e3 and up) caps u3 far below what the law needs (|mu| / 632 N m at 1e5) and in effect switches it
+  off, which leaves Cases 1 and 2 unstable (harness/ch5_readings.py: the u3 = 0 linearisation).
 * :class:`LyapunovProjectionController`: the **orthogonal projection law** (§4, eqs 5.12-5.39): u = f1 + u3,
   u3 = alpha^-1 [A1' C'] [u4; u5], u4 = B1^-1 (u1 + u6), u5 = B3^-1 (u2 + u7), u8 = [u6; u7] =
   -(gamma2 / Psi' Psi) Psi. It needs B3 = C alpha^-1 C' invertible (§5): it refuses n_beta > n_theta (Cases
@@ -315,10 +325,12 @@ class LyapunovModifiedController(_Ch5Controller):
     ``Q``: (Q1, Q2, Q3) diagonals (P from eq 5.43). ``c_star``: ``"right_inverse"`` (C+, eq 5.49) or
     ``"zero"`` (eq 5.50). ``eta_threshold``: u3 = 0 when eta' eta falls below it (counted in
     ``guard_count`` and ``info["guard"]``). ``rank_rcond``: relative singular-value floor for C+.
-    ``eta_damping`` (delta >= 0): the damped minimum-norm u3 = -(mu / (eta' eta + delta)) eta, a reading
-    (controllers-ch5.md §14 A14; docs/controllers.md): delta = 0 is eq 5.60 exactly; delta > 0 keeps u3
-    bounded (|u3| <= |mu| / (2 sqrt(delta))) and continuous where eq 5.60 drives eta to 0 in finite time, at
-    the price of dV/dt = -e'Qe + 2 mu delta / (eta' eta + delta) instead of -e'Qe.
+    ``eta_damping`` (delta >= 0): the regularised minimum-norm u3 = -(mu / (eta' eta + delta)) eta, a reading
+    (eq 5.60, seed L2538-L2542, assumes eta != 0; controllers-ch5.md §14 A14; docs/continuous-reference.md):
+    delta = 0 is eq 5.60 exactly; delta > 0 keeps u3 bounded (|u3| <= |mu| / (2 sqrt(delta))) and continuous
+    where eq 5.60 drives eta to 0 in finite time, at the price of dV/dt = -e'Qe + 2 mu delta / (eta' eta +
+    delta) instead of -e'Qe. The T3-776 scenarios use delta = 1e-2 (the sensitivity table of
+    docs/continuous-reference.md); the class default stays 0 (eq 5.60).
     Continuous state: e3 = -int e1 dt (n_theta + n_beta entries).
     """
 

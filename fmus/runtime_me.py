@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from pythonfmu3 import DefaultExperiment
 
-from controllers.base import Controller
+from controllers.base import Controller, event_interval, has_events  # the rule the reference shares
 from controllers.constructors import controller_from_parameters
 from plant.parameters import robot_info
 
@@ -45,32 +45,6 @@ __all__ = ["MeController", "event_interval", "has_events", "me_description"]
 
 def me_description(info, kind: str, what: str) -> str:
     return f"{ROBOT_PREFIX[info.name]}{kind}ME: {what} (FMI 3.0 Model Exchange)"
-
-
-def has_events(ctrl: Controller) -> bool:
-    """Whether a law has discrete events (an ``on_sample`` other than the identity of controllers.base)."""
-    return type(ctrl).on_sample is not Controller.on_sample
-
-
-def event_interval(ctrl: Controller, given: float = 0.0) -> float:
-    """Seconds between ``on_sample`` events (0: only the first one, at the start time, or none), by the rule
-    of the module docstring; ValueError naming ``event_interval`` for a termination rule with no instant."""
-    if given > 0:
-        return float(given)
-    if not has_events(ctrl):
-        return 0.0
-    T = float(getattr(ctrl, "model_update_interval", 0.0) or 0.0)
-    if T > 0:
-        return T
-    rule = getattr(ctrl, "termination", None)
-    if rule is not None:
-        Ti = rule.check_interval(0.0)
-        if Ti > 0:
-            return Ti
-        raise ValueError("parameter 'event_interval' = 0.0: the termination rule is checked at every sample "
-                         "and the controller updates continuously (model_update_interval = 0), so the check "
-                         "has no instant; give event_interval (s), e.g. the report's 10 ms update step")
-    return 0.0
 
 
 class MeController(LawParameters, MeModel):

@@ -42,7 +42,7 @@ from plant.kinematics import tip_position
 from plant.parameters import plant_description, robot_info
 
 __all__ = ["MODES", "ReferenceResult", "simulate_reference", "reference_run", "reference_controller",
-           "parameter_values"]
+           "reference_plant", "parameter_values"]
 
 MODES = ("continuous",) + UPDATE_MODES
 """How the reference samples the controller: continuously, or as update mode A, B or C."""
@@ -214,20 +214,7 @@ def reference_run(prepared, perturb: float = 0.0, h: float | None = None, contin
     L-stable, for loops whose sampled form needs tiny steps), one step of ``h`` per step: the
     continuous-control reading the sources simulated."""
     sc, p = prepared.scenario, prepared
-    info = robot_info(sc.robot)
-    plant = p.info("plant").variables
-    desc = plant_description(
-        info, gravity=p.value("plant", "gravity"), payload_mass=p.value("plant", "payload_mass"),
-        payload_com=p.vector("plant", "payload_com"), payload_inertia=p.vector("plant", "payload_inertia"),
-        stiffness=p.vector("plant", "stiffness") if "stiffness[1]" in plant else (),
-        stiffness_scale=p.value("plant", "stiffness_scale") if "stiffness_scale" in plant else 1.0,
-        EI=p.value("plant", "EI") if "EI" in plant else None, armature=p.vector("plant", "armature"))
-    dyn = Dynamics(desc, backend=BACKENDS[int(p.value("plant", "backend"))])
-    traj = Quintic.from_deltas(p.vector("trajectory", "theta_r0"), p.vector("trajectory", "delta"),
-                               p.vector("trajectory", "tf"))
-    parts = [p.vector("plant", "theta0"), p.vector("plant", "beta0") if p.n_beta else [],
-             p.vector("plant", "theta_dot0"), p.vector("plant", "beta_dot0") if p.n_beta else []]
-    x0 = np.concatenate([np.asarray(x, dtype=float) for x in parts])
+    dyn, traj, x0 = reference_plant(prepared)
     x0[0] += perturb
     h = sc.base_step if h is None else h
     internal = p.value("plant", "internal_step")
@@ -242,3 +229,25 @@ def reference_run(prepared, perturb: float = 0.0, h: float | None = None, contin
     return simulate_reference(dyn, reference_controller(prepared), traj, x0, sc.duration, h, mode=mode,
                               update_interval=interval, integrator=integrator, substeps=substeps,
                               record_interval=sc.record_interval, step_hook=step_hook)
+
+
+def reference_plant(prepared) -> tuple[Dynamics, Quintic, np.ndarray]:
+    """(Dynamics of the true arm with the motors folded in, the reference quintic, x0 = [q0; qd0]) of a
+    prepared run, from the run's plant and trajectory parameter values (the plant FMU's mapping,
+    plant.parameters): what every reference of a run integrates (this module's and harness.reference.continuous)."""
+    sc, p = prepared.scenario, prepared
+    info = robot_info(sc.robot)
+    plant = p.info("plant").variables
+    desc = plant_description(
+        info, gravity=p.value("plant", "gravity"), payload_mass=p.value("plant", "payload_mass"),
+        payload_com=p.vector("plant", "payload_com"), payload_inertia=p.vector("plant", "payload_inertia"),
+        stiffness=p.vector("plant", "stiffness") if "stiffness[1]" in plant else (),
+        stiffness_scale=p.value("plant", "stiffness_scale") if "stiffness_scale" in plant else 1.0,
+        EI=p.value("plant", "EI") if "EI" in plant else None, armature=p.vector("plant", "armature"))
+    dyn = Dynamics(desc, backend=BACKENDS[int(p.value("plant", "backend"))])
+    traj = Quintic.from_deltas(p.vector("trajectory", "theta_r0"), p.vector("trajectory", "delta"),
+                               p.vector("trajectory", "tf"))
+    parts = [p.vector("plant", "theta0"), p.vector("plant", "beta0") if p.n_beta else [],
+             p.vector("plant", "theta_dot0"), p.vector("plant", "beta_dot0") if p.n_beta else []]
+    x0 = np.concatenate([np.asarray(x, dtype=float) for x in parts])
+    return dyn, traj, x0

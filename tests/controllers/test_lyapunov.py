@@ -154,7 +154,9 @@ def test_lyapunov_identity_along_a_closed_loop_run():
 
     The interval is the first 0.5 ms after the release: with mu > 0 the minimum-norm u3 (eq 5.60) drives
     eta to 0 in finite time (d|eta|^2/dt contains -2 mu eta'G eta/|eta|^2, G = [A1' C'] P4 [A1; C] > 0);
-    on this arm that happens near 0.8 ms, after which the exact identity no longer survives integration.
+    on this arm eta'eta falls from 8e4 to ~2e2 near 0.8 ms, and from then on the loop has a mode near
+    -5e6 1/s that this fixed 20 us RK4 step cannot follow. The converged continuous reference keeps the
+    identity up to eta = 0 at 0.113 s (tests/harness/test_continuous_reference.py).
     """
     ctrl = t3776_case_controller(2, assumed_payload=68.0)
     plant = Dynamics(preset("t3776-case2", payload_mass=68.0))

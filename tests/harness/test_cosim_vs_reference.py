@@ -10,11 +10,15 @@ Default run: the three scenarios at their default steps over shortened durations
 durations and the deviation table for communication steps 0.1-10 ms. ``python -m
 tests.harness.test_cosim_vs_reference --docs`` writes docs/cosim-vs-reference.md and .png.
 
-t3776-case2 runs the damped minimum-norm u3 = -(mu / (eta'eta + delta)) eta with delta = 1e5 (the scenarios'
-reading, docs/controllers.md). Eq 5.60 itself (delta = 0) drives eta to zero in finite time, and its closed loop
-amplifies a 1e-15 rad change of one initial angle to ~1e-2 rad within 0.1 s in the reference itself, so no two
-integrations agree to a fixed tolerance there: the tests check the damped loop to 1e-3 rad (and to round-off),
-and the eq 5.60 loop (a) to 1e-9 rad over its first 3 ms and (b) against its own sensitivity band.
+t3776-case2 is checked with the regularised u3 = -(mu / (eta'eta + delta)) eta at delta = 1e5, set here (the
+scenarios' own reading is delta = 1e-2, docs/continuous-reference.md). The split is what is tested, and it needs a
+loop that a 0.1 ms sampled integration resolves: at small delta (and at eq 5.60, delta = 0) the law has a mode
+near -5e6 1/s that explicit steps of 0.1 ms cannot follow, so the sampled loop (co-simulation and fixed-step
+reference alike) amplifies a 1e-15 rad change of one initial angle to ~1e-2 rad within 0.1 s and no two
+sampled integrations agree to a fixed tolerance; at delta = 1e5 u3 is capped and that mode is gone. The tests
+check the delta = 1e5 loop to 1e-3 rad (and to round-off), and the eq 5.60 loop (a) to 1e-9 rad over its first
+3 ms and (b) against its own sensitivity band. The seeds' continuous loop itself is the continuous reference's
+(tests/harness/test_continuous_reference.py).
 """
 from __future__ import annotations
 
@@ -36,6 +40,7 @@ from tests.harness.test_scenarios import scenario_fmus  # noqa: E402,F401  (shar
 
 ROOT = Path(__file__).resolve().parents[2]
 CASES = ("twolink-rigid-ctc", "t3776-case2", "ch6-6link-adaptive-zero")
+CASE_SETS = {"t3776-case2": ["controller.eta_damping=1e5"]}  # the documented table's loop (see above)
 SHORT = {"twolink-rigid-ctc": 2.0, "t3776-case2": 0.3, "ch6-6link-adaptive-zero": 1.0}
 TOL = 1e-3  # rad
 STEPS_MS = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
@@ -98,18 +103,19 @@ def test_joint_trajectories_agree_at_the_default_step(build_dir, name):
 
 
 EQ_5_60 = ["controller.eta_damping=0"]  # the report's u3 exactly (no damping)
+DAMPED = ["controller.eta_damping=1e5"]  # u3 capped: a loop the 0.1 ms sampled integration resolves
 
 
 def test_t3776_case2_joint_trajectories_agree_within_1e3_rad(build_dir):
-    prepared, result, ref, dev, motion = _compare("t3776-case2", SHORT["t3776-case2"], build_dir)
+    prepared, result, ref, dev, motion = _compare("t3776-case2", SHORT["t3776-case2"], build_dir, DAMPED)
     assert motion > 1e-3
     assert dev < TOL, dev
     assert dev < 1e-8, dev  # the damped loop is well-conditioned: the split is exact up to round-off
 
 
 def test_t3776_case2_damped_loop_is_well_conditioned(build_dir):
-    """The reading's criterion: with delta = 1e5 a 1e-15 rad change of theta0[1] stays below 1e-9 rad."""
-    prepared, result, ref, dev, motion = _compare("t3776-case2", SHORT["t3776-case2"], build_dir)
+    """With delta = 1e5 a 1e-15 rad change of theta0[1] stays below 1e-9 rad in the sampled loop."""
+    prepared, result, ref, dev, motion = _compare("t3776-case2", SHORT["t3776-case2"], build_dir, DAMPED)
     twin = reference_run(prepared, perturb=1e-15)
     assert float(np.max(np.abs(twin.q[:, :prepared.n_theta] - ref.q[:, :prepared.n_theta]))) < 1e-9
 
@@ -150,13 +156,14 @@ def deviation_table(build_dir, names=CASES, steps_ms=STEPS_MS, durations=None, l
     for name in names:
         base = load_scenario(name, CS)
         dur = (durations or {}).get(name, base.duration)
-        default = load_scenario(name, CS + [f"duration={dur}"])
+        extra = CASE_SETS.get(name, [])
+        default = load_scenario(name, CS + [f"duration={dur}", *extra])
         from harness.runs.assembly import build_system
 
         ref0 = reference_run(build_system(default, build_dir))
         for H_ms in steps_ms:
             H = H_ms * 1e-3
-            sc = load_scenario(name, CS + [f"duration={dur}", f"base_step={H}", f"update_interval={H}"])
+            sc = load_scenario(name, CS + [f"duration={dur}", f"base_step={H}", f"update_interval={H}", *extra])
             t0 = time.perf_counter()
             prepared, result = cosim_run(sc, build_dir)
             wall = time.perf_counter() - t0

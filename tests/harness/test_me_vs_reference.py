@@ -1,10 +1,10 @@
 """The acceptance of the Model Exchange path (issue "Fidelity I", What to build 2 and the Acceptance): the ME
 FMUs coupled by harness/engine/me.py reproduce the continuous loop the references integrate.
 
-The oracle is tests/harness/continuous_ode.py: plant + folded motors + controller in one ODE written with
-plant/ and controllers/, on_sample events at the controller's own update instants, the same solver settings
-(harness/reference/continuous.py once that is on main: ``continuous_ode.scenario_run`` takes it then). Both
-are built from the same prepared ME run, by parameter names (the twins share them), so they integrate the same
+The oracle is the continuous reference, harness/reference/continuous.py: plant + folded motors + controller in
+one ODE written with plant/ and controllers/, on_sample events at the controller's own update instants
+(controllers.base.event_interval, the rule the ME controllers use too), the same solver settings. Both are
+built from the same prepared ME run, by parameter names (the twins share them), so they integrate the same
 equations with the same numbers:
 
 * twolink: ME against the oracle within 1e-6 rad (bit for bit where the state vectors coincide: a law with
@@ -24,23 +24,25 @@ import numpy as np
 import pytest
 
 from harness.engine.timeseries import TimeSeries
+from harness.reference.continuous import scenario_run
 from harness.reference.monolithic import reference_controller
 from harness.runs.assembly import build_system
 from harness.runs.run import run_one
 from harness.runs.scenarios import load_scenario
-from tests.harness import continuous_ode
 from tests.harness.test_scenarios import scenario_fmus  # noqa: F401  (shared session fixture)
 
 pytest.importorskip("fmpy")
 
 
 def _both(name, sets, build_dir, out):
-    """(prepared ME run, its results as a TimeSeries, the summary, the oracle's Loop) of one scenario."""
+    """(prepared ME run, its results as a TimeSeries, the summary, the continuous reference's result) of one
+    scenario."""
     sc = load_scenario(name, ["interface=me"] + list(sets))
     prepared = build_system(sc.resolved_variants()[0], build_dir)
     summary = run_one(prepared, out, plots=False)
     series = TimeSeries.from_csv(out / "results.csv")
-    ref = continuous_ode.scenario_run(prepared, method=sc.solver.method, rtol=sc.solver.rtol, atol=sc.solver.atol_value)
+    ref = scenario_run(prepared, method=sc.solver.method, rtol=sc.solver.rtol, atol=sc.solver.atol_value)
+    assert ref.ok, ref.message
     return prepared, series, summary, ref
 
 
