@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from pythonfmu3 import DefaultExperiment
 
-from controllers.base import Controller, event_interval, has_events  # the rule the reference shares
+from controllers.base import event_interval, has_events  # the rule the continuous reference shares
 from controllers.constructors import controller_from_parameters
 from plant.parameters import robot_info
 

@@ -71,8 +71,10 @@ class MeUnit:
         self._logger = None
 
     # ------------------------------------------------------------------ observers' view
-    def expose(self, variable: str) -> int:
-        """Have ``variable`` (Real) read at every observation instant; its index in ``values``."""
+    def expose(self, variable: str, lazy: bool = False) -> int:
+        """Have ``variable`` (Real) read at every observation instant; its index in ``values``. ``lazy`` (the
+        co-simulation slave's read-on-recording-steps-only, harness/engine/slave.py) changes nothing here:
+        an ME unit reads its exposed values only at observation instants anyway (:meth:`read_exposed`)."""
         if variable in self.index_of:
             return self.index_of[variable]
         v = self.info.variables.get(variable)
@@ -94,6 +96,10 @@ class MeUnit:
             self.check(self.get_f64(self.inst, self._exp_vrs, n, self._exp_arr, n), "fmi3GetFloat64", t)
 
     # ------------------------------------------------------------------ calls
+    def refresh(self, t: float | None = None, step: int | None = None) -> None:
+        """Nothing to read late: :meth:`read_exposed` read every exposed value at this instant (the Recorder
+        calls this per recorded row, as it does on a co-simulation slave)."""
+
     def vr(self, name: str) -> int:
         return self.info.variables[name].value_reference
 
