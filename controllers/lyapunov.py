@@ -30,7 +30,7 @@ V = e' P e with A' P + P A = -Q, P from Q by eq 5.43 (:func:`controllers.design.
   (seed L2538-L2542) and Ch. 5 gives no rule for eta = 0 (§14 A14); ``eta_damping`` = delta computes
   u3 = -(mu / (eta' eta + delta)) eta, which is eq 5.60 wherever eta' eta >> delta and bounded
   (|u3| <= |mu| / (2 sqrt(delta))) where eta passes through zero.
-  Note (measured under the converged continuous reference, harness/continuous_reference.py; not in the
+  Note (measured under the converged continuous reference, harness/reference/continuous.py; not in the
   report): u3 feeds back into eta through v' = ... + P4 e2' and e2' contains [A1; C] u3, so d|eta|^2/dt
   contains -2 mu eta' G eta / |eta|^2 with G = [A1' C'] P4 [A1; C] > 0. Whenever mu > 0 the law therefore
   drives eta to 0 in *finite* time, where u3 ~ mu / |eta| is unbounded. On t3776-case2 (exact model, Table
@@ -41,7 +41,7 @@ V = e' P e with A' P + P A = -Q, P from Q by eq 5.43 (:func:`controllers.design.
   within ms, and the loop then chatters): what looked like round-off amplification there is discretisation
   error. With a small delta (1e-2 in the scenarios) the loop passes eta = 0 and converges in rtol; a large
   delta (1e3 and up) caps u3 far below what the law needs (|mu| / 632 N m at 1e5) and in effect switches it
-  off, which leaves Cases 1 and 2 unstable (harness/ch5_readings.py: the u3 = 0 linearisation).
+  off, which leaves Cases 1 and 2 unstable (harness/reference/ch5_readings.py: the u3 = 0 linearisation).
 * :class:`LyapunovProjectionController`: the **orthogonal projection law** (§4, eqs 5.12-5.39): u = f1 + u3,
   u3 = alpha^-1 [A1' C'] [u4; u5], u4 = B1^-1 (u1 + u6), u5 = B3^-1 (u2 + u7), u8 = [u6; u7] =
   -(gamma2 / Psi' Psi) Psi. It needs B3 = C alpha^-1 C' invertible (§5): it refuses n_beta > n_theta (Cases

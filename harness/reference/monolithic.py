@@ -18,7 +18,8 @@ says:
 Integer step counting throughout (t_k = t0 + k h). Plant integration: fixed-step RK4 or SDIRK2 with
 ``substeps`` per base step, the plant input held over each base step.
 
-:func:`reference_run` builds this reference from a prepared scenario run (harness/runs ``Prepared``: the
+:func:`reference_plant` gives a prepared run's true arm, trajectory and start state (shared with the continuous
+reference, harness.reference.continuous); :func:`reference_run` builds this reference from a prepared scenario run (harness/runs ``Prepared``: the
 run's own parameter values, the FMUs' start values plus the scenario's overrides), with the controller the
 run's controller FMU builds (controllers.constructors, the same constructor the FMU calls).
 """
