@@ -265,15 +265,17 @@ def load_records(out: Path, key: str) -> dict | None:
 
 def run_row(kind: str, name: str, sets=(), variant=None, *, rtol=None, atol=None, method=None,
             factor: float = 10.0, duration=None, record_interval=None, max_nfev=None, out: Path | None = None,
-            key: str | None = None, reuse: bool = True) -> dict:
-    """One row: the scenario at (rtol, atol) and at both / ``factor``; metrics and their differences."""
+            key: str | None = None, reuse: bool = True, build_dir=None) -> dict:
+    """One row: the scenario at (rtol, atol) and at both / ``factor``; metrics and their differences (the
+    base run's records in ``out/<key>.npz`` and the row in ``out/<key>.json`` when ``out`` and ``key`` are
+    given; ``build_dir``: where the run's FMUs are, built when missing)."""
     rtol = DEFAULT_RTOL[kind] if rtol is None else rtol
     atol = rtol * ATOL_PER_RTOL[kind] if atol is None else atol
     method = DEFAULT_METHOD[kind] if method is None else method
     path = None if out is None or key is None else Path(out) / f"{key}.json"
     if path is not None and reuse and path.is_file():
         return json.loads(path.read_text())
-    prepared = prepare(name, list(sets), variant=variant)
+    prepared = prepare(name, list(sets), build_dir, variant=variant)
     rows = []
     for tol_scale in (1.0, 1.0 / factor):
         ctrl = reference_controller(prepared)
@@ -332,14 +334,12 @@ def ch6_reading_rows(out: Path | None = None, duration: float | None = None, rto
 
 
 def ch6_reading_table(rows) -> str:
-    lines = ["| reading | set | trace R (1.67 s) | trace R (10 s) | max rel. estimate error, 1.67 s | wrist peak abs e, "
-             "t < 2 s (deg) | converged: d trace R (1.67 s) |", "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        b, d = r["base"], r["difference"]
-        lines.append(f"| {r['label']} | {r['initial']} | {_fmt(b.get('trace_R_mid'), 2)} | {_fmt(b.get('trace_R_end'), 3)} | "
-                     f"{_fmt(max(b.get('a_rel_error_mid', [math.nan])), 3)} | {_fmt(b.get('wrist_peak_abs_error_2s_deg'), 1)} | "
-                     f"{_fmt(d.get('trace_R_mid'), 2)} |")
-    return "\n".join(lines)
+    def cells(r, b, d):
+        return [r["label"], r["initial"], _fmt(b.get("trace_R_mid"), 2), _fmt(b.get("trace_R_end"), 3),
+                _fmt(max(b.get("a_rel_error_mid", [math.nan])), 3), _fmt(b.get("wrist_peak_abs_error_2s_deg"), 1),
+                _fmt(d.get("trace_R_mid"), 2)]
+    return _table(["reading", "set", "trace R (1.67 s)", "trace R (10 s)", "max rel. estimate error, 1.67 s",
+                   "wrist peak abs e, t < 2 s (deg)", "converged: d trace R (1.67 s)"], rows, cells)
 
 
 def ch5_rows(out: Path | None = None, deltas=CH5_DELTAS, cases=CH5_CASES, duration=None, **kw) -> list[dict]:
@@ -411,47 +411,46 @@ def _ch5_line(row) -> str:
             f"[{b['wall_s']:.0f} s]")
 
 
-def ch5_table(rows) -> str:
-    lines = ["| run | delta | status | final theta - theta_r (deg), joints 1-6 | max abs e after 2 s (deg), joints 1-3 | "
-             "peak abs u3 (N m) at t (s) | min eta'eta | converged (rtol/10): d final e (deg) or stop times |",
-             "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        b, d = r["base"], r["difference"]
-        fe = _fmt(b.get("final_error_deg"), 3) if b["status"] == "ok" else "-"
-        late = b.get("max_abs_error_after_2s_deg")
-        late = _fmt(late[:3], 2) if late is not None and b["status"] == "ok" else "-"
-        conv = (f"{_fmt(d.get('final_error_deg'), 2)}, {_status(r['tight'])}" if b["status"] == "ok" else
-                f"{_status(r['tight'])}")
-        lines.append(f"| {r['label']} | {r['delta']:g} | {_status(b)} | {fe} | {late} | "
-                     f"{_fmt(b.get('peak_u3'), 0)} at {_fmt(b.get('t_peak_u3'), 3)} | {_fmt(b.get('min_eta_sq'), 2)} | "
-                     f"{conv} |")
+def _table(header: list[str], rows, cells) -> str:
+    """A Markdown table: ``header``, then ``cells(row, row["base"], row["difference"])`` per row."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(cells(r, r["base"], r.get("difference", {}))) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def ch5_table(rows) -> str:
+    def cells(r, b, d):
+        ok = b["status"] == "ok"
+        late = b.get("max_abs_error_after_2s_deg")
+        return [r["label"], f"{r['delta']:g}", _status(b), _fmt(b.get("final_error_deg"), 3) if ok else "-",
+                _fmt(late[:3], 2) if late is not None and ok else "-",
+                f"{_fmt(b.get('peak_u3'), 0)} at {_fmt(b.get('t_peak_u3'), 3)}", _fmt(b.get("min_eta_sq"), 2),
+                f"{_fmt(d.get('final_error_deg'), 2)}, {_status(r['tight'])}" if ok else _status(r["tight"])]
+    return _table(["run", "delta", "status", "final theta - theta_r (deg), joints 1-6",
+                   "max abs e after 2 s (deg), joints 1-3", "peak abs u3 (N m) at t (s)", "min eta'eta",
+                   "converged (rtol/10): d final e (deg) or stop times"], rows, cells)
 
 
 def ch6_table(rows) -> str:
-    lines = ["| run | trace R (1.67 s) | trace R (end) | diag R (1.67 s) | max rel. estimate error (1.67 s) / (end) | "
-             "wrist peak abs e, t < 2 s (deg) | wrist overshoot (deg) | converged: d trace R (1.67 s) / (end) |",
-             "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        b, d = r["base"], r["difference"]
-        lines.append(
-            f"| {r['label']} | {_fmt(b.get('trace_R_mid'), 2)} | {_fmt(b.get('trace_R_end'), 3)} | "
-            f"{_fmt(b.get('diag_R_mid'), 2)} | {_fmt(max(b.get('a_rel_error_mid', [math.nan])), 3)} / "
-            f"{_fmt(max(b.get('a_rel_error_end', [math.nan])), 4)} | {_fmt(b.get('wrist_peak_abs_error_2s_deg'), 1)} | "
-            f"{_fmt(b.get('wrist_overshoot_2s_deg'), 1)} | {_fmt(d.get('trace_R_mid'), 2)} / {_fmt(d.get('trace_R_end'), 2)} |")
-    return "\n".join(lines)
+    def cells(r, b, d):
+        return [r["label"], _fmt(b.get("trace_R_mid"), 2), _fmt(b.get("trace_R_end"), 3), _fmt(b.get("diag_R_mid"), 2),
+                f"{_fmt(max(b.get('a_rel_error_mid', [math.nan])), 3)} / "
+                f"{_fmt(max(b.get('a_rel_error_end', [math.nan])), 4)}",
+                _fmt(b.get("wrist_peak_abs_error_2s_deg"), 1), _fmt(b.get("wrist_overshoot_2s_deg"), 1),
+                f"{_fmt(d.get('trace_R_mid'), 2)} / {_fmt(d.get('trace_R_end'), 2)}"]
+    return _table(["run", "trace R (1.67 s)", "trace R (end)", "diag R (1.67 s)",
+                   "max rel. estimate error (1.67 s) / (end)", "wrist peak abs e, t < 2 s (deg)",
+                   "wrist overshoot (deg)", "converged: d trace R (1.67 s) / (end)"], rows, cells)
 
 
 def paper_table(rows) -> str:
-    lines = ["| run | status | peak abs torque (N m) | max abs e (deg) | final e (deg) | late amplitude (deg) | "
-             "max abs beta (m) | max tip error (m) | converged: d max e (deg) |", "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        b, d = r["base"], r["difference"]
-        lines.append(f"| {r['label']} | {_status(b)} | {_fmt(b.get('peak_abs_torque'), 3)} | "
-                     f"{_fmt(b.get('max_abs_error_deg'), 3)} | {_fmt(b.get('final_error_deg'), 3)} | "
-                     f"{_fmt(b.get('late_amplitude_deg'), 3)} | {_fmt(b.get('max_abs_beta'), 3)} | "
-                     f"{_fmt(b.get('max_tip_error_m'), 4)} | {_fmt(d.get('max_abs_error_deg'), 2)} |")
-    return "\n".join(lines)
+    def cells(r, b, d):
+        return [r["label"], _status(b), _fmt(b.get("peak_abs_torque"), 3), _fmt(b.get("max_abs_error_deg"), 3),
+                _fmt(b.get("final_error_deg"), 3), _fmt(b.get("late_amplitude_deg"), 3), _fmt(b.get("max_abs_beta"), 3),
+                _fmt(b.get("max_tip_error_m"), 4), _fmt(d.get("max_abs_error_deg"), 2)]
+    return _table(["run", "status", "peak abs torque (N m)", "max abs e (deg)", "final e (deg)",
+                   "late amplitude (deg)", "max abs beta (m)", "max tip error (m)", "converged: d max e (deg)"],
+                  rows, cells)
 
 
 def cached_rows(out: Path, prefix: str) -> list[dict]:
@@ -475,16 +474,12 @@ def cached_rows(out: Path, prefix: str) -> list[dict]:
 
 
 def speed_table(rows) -> str:
-    lines = ["| run | method, rtol | status | simulated s | wall s | wall s per simulated s | RHS calls |",
-             "|---|---|---|---|---|---|---|"]
-    for r in rows:
-        b = r["base"]
-        sim = b["t_stop"]
+    def cells(r, b, d):
         suffix = f", delta = {r['delta']:g}" if r["kind"] == "ch5" else ""
-        lines.append(f"| {r['label']}{suffix} | "
-                     f"{b['method']}, {b['rtol']:g} | {_status(b)} | {sim:.3g} | {b['wall_s']:.1f} | "
-                     f"{b['wall_per_sim_s']:.2f} | {b['nfev']} |")
-    return "\n".join(lines)
+        return [f"{r['label']}{suffix}", f"{b['method']}, {b['rtol']:g}", _status(b), f"{b['t_stop']:.3g}",
+                f"{b['wall_s']:.1f}", f"{b['wall_per_sim_s']:.2f}", str(b["nfev"])]
+    return _table(["run", "method, rtol", "status", "simulated s", "wall s", "wall s per simulated s", "RHS calls"],
+                  rows, cells)
 
 
 def doc_tables(out: Path) -> dict[str, str]:

@@ -273,6 +273,26 @@ def test_case1_scenario_short_horizon(scenario_fmus):  # noqa: F811
     assert dth < 1e-7, dth  # the same loop; an adaptive solver's step choices make it agree to its tolerance
 
 
+def test_the_study_row_carries_its_convergence_and_its_records(scenario_fmus, tmp_path):  # noqa: F811
+    """harness.studies.continuous_study: one paper row (a short rigid CTC run) at rtol and rtol / 10, cached
+    complete (JSON + records), its differences those of the two runs, its table row rendered from the cache."""
+    from harness.studies.continuous_study import doc_tables, load_records, run_row
+
+    row = run_row("paper", "twolink-rigid-ctc", duration=0.5, rtol=1e-8, out=tmp_path,
+                  key="paper-twolink-rigid-ctc", build_dir=scenario_fmus)
+    b, t = row["base"], row["tight"]
+    assert row["same_status"] and b["status"] == "ok"
+    assert row["difference"]["final_error_deg"] == pytest.approx(
+        max(abs(x - y) for x, y in zip(b["final_error_deg"], t["final_error_deg"])))
+    assert row["difference"]["final_error_deg"] < 1e-5  # converged in rtol
+    rec = load_records(tmp_path, "paper-twolink-rigid-ctc")
+    assert rec["time"][-1] == pytest.approx(0.5) and rec["q"].shape[0] == rec["time"].size
+    assert not list(tmp_path.glob(".*"))  # no temporary left behind
+    again = run_row("paper", "twolink-rigid-ctc", out=tmp_path, key="paper-twolink-rigid-ctc")  # from the cache
+    assert again["base"]["final_error_deg"] == b["final_error_deg"] and again["base"]["nfev"] == b["nfev"]
+    assert "| rigid CTC | ok |" in doc_tables(tmp_path)["paper"]
+
+
 # ------------------------------------------------------------------------------------------------ slow
 @pytest.mark.slow
 def test_case1_full_run_tracks_within_0_2_deg():
