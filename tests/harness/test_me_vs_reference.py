@@ -65,10 +65,19 @@ def test_twolink_me_reproduces_the_continuous_loop(scenario_fmus, tmp_path, sets
 
 @pytest.mark.slow
 def test_twolink_me_reproduces_the_continuous_loop_over_the_papers_run(scenario_fmus, tmp_path):
+    """The flexible CTC run leaves its 0.5 m deflection bound at 4.25 s under the reference
+    (docs/continuous-reference.md, "Mishra"): the ME path must stop there too, and agree up to it."""
     for name in ("twolink-rigid-ctc", "twolink-rigid-ced", "twolink-flexible-ctc"):
         prepared, series, summary, ref = _both(name, [], scenario_fmus, tmp_path / name)
-        assert summary["status"] == "ok", summary["message"]
-        assert np.max(np.abs(_theta(prepared, series) - ref.q[:, :2])) < 1e-6, name
+        if ref.ok:
+            assert summary["status"] == "ok", summary["message"]
+        else:  # the reference's stop is a bound crossing located by a solver event; the ME master's too
+            assert ref.status == "diverged" and summary["status"] == "diverged", (ref.message, summary["message"])
+            assert abs(summary["t_end"] - ref.t_stop) < prepared.scenario.record_interval, (summary, ref.t_stop)
+        theta = _theta(prepared, series)
+        n = min(len(theta), int(np.sum(ref.time < ref.t_stop - 1e-12)) if not ref.ok else len(ref.time))
+        assert n > 100
+        assert np.max(np.abs(theta[:n] - ref.q[:n, :2])) < 1e-6, name
 
 
 def test_the_co_simulation_path_converges_to_the_me_result_at_first_order(scenario_fmus, tmp_path):
