@@ -44,7 +44,9 @@ def slave(catalog_fmus, catalog_dirs, model: str, name: str = "inst") -> Slave:
 def test_catalog_names_and_build(catalog_build):
     fmus, seconds = catalog_build
     assert len(ENTRIES) == 39
-    assert sorted(fmus) == sorted(e.file_name for e in ENTRIES)
+    # flexarm build makes both interfaces by default: each co-simulation FMU and its Model Exchange twin
+    assert sorted(fmus) == sorted(e.file_name for e in entries(interface="all"))
+    assert len(fmus) == 2 * len(ENTRIES)
     assert len({e.module_name for e in ENTRIES}) == len(ENTRIES)
     assert {e.robot for e in ENTRIES} == set(ROBOTS)
     assert entry("t3776-case2", "Plant").file_name == "T3776Case2Plant.fmu"
