@@ -42,10 +42,32 @@ NEWTON_RTOL = 1e-10
 NEWTON_ATOL = 1e-12
 MAX_NEWTON = 10
 
+# Relative tolerance within which interval / h counts as a whole number of substeps. A host that keeps time
+# in integer nanoseconds (libcosim) hands an FMU h = t(k+1) - t(k) in double: from t = 8 s a nominal 1 ms
+# step arrives as 0.0010000000000012221 s (1.2e-12 relative), and ceil() would then take one substep more
+# than at exactly 1e-3 (3 RK4 substeps of the ch6 plant instead of 2: a different integration, 8e-6 rad
+# apart after 10 s). 1e-9 is far above double round-off of times up to ~1e6 s of nanosecond grids (the
+# noise is ~1e-16 * t / h) and far below any step a user would choose on purpose (a substep 1e-9 longer
+# than the internal step changes RK4's stability and accuracy by that relative amount).
+SUBSTEP_RTOL = 1e-9
+
 
 def available_methods() -> tuple[str, ...]:
     """Names accepted by ``method=``."""
     return tuple(_STEPS)
+
+
+def substep_count(interval: float, h: float, rtol: float = SUBSTEP_RTOL) -> int:
+    """Number of equal substeps of at most ~h covering ``interval``: ``round(interval / h)`` when interval / h
+    is within ``rtol`` (relative) of that whole number, else ``ceil(interval / h)``; at least 1.
+
+    The rounding makes the count independent of the float noise in a host's step size (``SUBSTEP_RTOL``);
+    the price is a substep that may exceed h by the relative amount rtol."""
+    r = interval / h
+    n = round(r)
+    if n >= 1 and abs(r - n) <= rtol * n:
+        return n
+    return max(1, math.ceil(r))
 
 
 # ------------------------------------------------------------------------------------------------- steps
@@ -172,7 +194,8 @@ class Stepper:
         return self._checked_step(t, np.asarray(x, dtype=float), self.h)
 
     def advance(self, t: float, x: np.ndarray, interval: float) -> np.ndarray:
-        """The state at t + interval, in n = ceil(interval / h) equal substeps of interval / n <= h.
+        """The state at t + interval, in n = substep_count(interval, h) equal substeps
+        of interval / n (<= h up to SUBSTEP_RTOL).
 
         Substep times are t + k * (interval / n) (integer counting); the last one lands on t + interval.
         """
@@ -181,8 +204,8 @@ class Stepper:
         x = np.asarray(x, dtype=float)
         if interval == 0:
             return x.copy()
-        # the tolerance keeps an interval that is a multiple of h up to rounding from gaining a substep
-        n = max(1, math.ceil(interval / self.h * (1.0 - 1e-12)))
+        # an interval that is a multiple of h up to a host's float noise keeps its count (substep_count)
+        n = substep_count(interval, self.h)
         hs = interval / n
         for k in range(n):
             x = self._checked_step(t + k * hs, x, hs)
@@ -212,7 +235,7 @@ def rk4_advance(f: Callable[[np.ndarray], np.ndarray], t: float, x: np.ndarray, 
     x = np.asarray(x, dtype=float)
     if interval == 0:
         return x.copy()
-    n = max(1, math.ceil(interval / h * (1.0 - 1e-12)))
+    n = substep_count(interval, h)
     hs = interval / n
     half, sixth = 0.5 * hs, hs / 6.0
     isfinite = math.isfinite

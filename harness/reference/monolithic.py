@@ -24,7 +24,6 @@ run's controller FMU builds (controllers.constructors, the same constructor the 
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
@@ -37,7 +36,7 @@ from fmus.catalog import BACKENDS, INTEGRATORS
 from harness.engine.system import steps_of
 from harness.engine.update_modes import UPDATE_MODES, UpdateMode
 from plant.dynamics import Dynamics
-from plant.integrators import Stepper
+from plant.integrators import Stepper, substep_count
 from plant.kinematics import tip_position
 from plant.parameters import plant_description, robot_info
 
@@ -231,7 +230,7 @@ def reference_run(prepared, perturb: float = 0.0, h: float | None = None, contin
     x0[0] += perturb
     h = sc.base_step if h is None else h
     internal = p.value("plant", "internal_step")
-    substeps = max(1, math.ceil(h / internal * (1.0 - 1e-12)))
+    substeps = substep_count(h, internal)  # the plant FMU's count (plant.integrators)
     mode = sc.update_mode
     interval = sc.update_interval if h == sc.base_step else h
     if mode == "B" and abs(interval - h) < 1e-12 * h:

@@ -494,12 +494,60 @@ def test_container_exposes_unconnected_inputs_and_passes_fmpy_validate(twolink, 
     assert validate_fmu(str(fmu)) == []
 
 
+# ------------------------------------------------------------------------------------------- step-size noise
+def _libcosim_steps(t0_ns: int, step_ns: int, n: int) -> list[tuple[float, float]]:
+    """(t, h) of n doSteps as libcosim hands them: integer nanoseconds, each time converted to double seconds,
+    h = t(k+1) - t(k) (known limit 3 of docs/interop.md)."""
+    return [((t0_ns + k * step_ns) / 1e9, (t0_ns + (k + 1) * step_ns) / 1e9 - (t0_ns + k * step_ns) / 1e9)
+            for k in range(n)]
+
+
+def _plant_run(info, steps, torque: float) -> np.ndarray:
+    from fmpy.fmi2 import FMU2Slave
+
+    from harness.engine.fmu import extract_fmu
+
+    fmu = FMU2Slave(guid=info.guid, unzipDirectory=str(extract_fmu(info)), modelIdentifier=info.model_identifier,
+                    instanceName="noise_probe_plant")
+    fmu.instantiate(loggingOn=False)
+    try:
+        v = info.variables
+        fmu.setupExperiment(startTime=steps[0][0])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        n = sum(1 for name in v if name.startswith("theta0["))
+        fmu.setReal([v[f"torque[{j + 1}]"].value_reference for j in range(n)], [torque] * n)
+        out = [v[f"theta[{j + 1}]"].value_reference for j in range(n)]
+        rows = []
+        for t, h in steps:
+            assert fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h) == 0
+            rows.append(fmu.getReal(out))
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
+    return np.asarray(rows)
+
+
+def test_ch6_plant_fmu_at_libcosims_noisy_steps_matches_exact_steps(ch6_b):
+    """The CI form of the 10 s comparison below: the six-link plant FMU (internal step 0.5 ms) stepped from
+    t = 8 s with libcosim's (t, h), among them h = 0.0010000000000012221, and with h = 1e-3 exactly. The
+    substep count is the same (plant.integrators.substep_count), so the angles agree to round-off; the old
+    ceil rule took 3 substeps on those steps (3e-9 rad at 8.01 s in the issue's run)."""
+    info = ch6_b.system.instances["plant"].info
+    noisy = _libcosim_steps(8_000_000_000, 1_000_000, 100)
+    assert any(h == 0.0010000000000012221 for _, h in noisy)
+    exact = [(8.0 + k * 1e-3, 1e-3) for k in range(100)]
+    a, b = _plant_run(info, noisy, 50.0), _plant_run(info, exact, 50.0)
+    assert np.max(np.abs(a - b)) <= 1e-12
+
+
 # ------------------------------------------------------------------------------------------- full length
 @pytest.mark.slow
-# ch6-6link-100hz-zero in mode B under Jacobi diverges at t = 3.334 s under every master (the plant's RK4 state
-# becomes non-finite): compared over its first 3 s
-@pytest.mark.parametrize("name,sets", [("twolink-rigid-ctc", []),
-                                       ("ch6-6link-100hz-zero", ["update_mode=B", "duration=3"])])
+# ch6-6link-100hz-zero in mode B at 100 Hz diverges under Jacobi at t = 3.334 s under every master, flexarm's
+# own included (the plant's RK4 state becomes non-finite): a comparison of diverging runs proves little, so
+# the ch6 run is compared over its full 10 s in its own mode A (parameter hold), which is stable; it is the
+# comparison that exposes a plant whose substep count follows libcosim's float noise in h (from t = 8 s)
+@pytest.mark.parametrize("name,sets", [("twolink-rigid-ctc", []), ("ch6-6link-100hz-zero", ["update_mode=A"])])
 def test_full_length_runs_match(name, sets, tmp_path):
     for tool in ("libcosim", "ecos", "container"):
         _need(tool)
@@ -511,6 +559,7 @@ def test_full_length_runs_match(name, sets, tmp_path):
     assert problem is None, problem
     sc = prep.scenario
     ref = _fmpy(prep)
+    assert ref.t_end == pytest.approx(sc.duration)
     th = _theta(prep)
     for master in ("libcosim", "ecos"):
         r = simulate_with(prep.system, master, sc.duration, record=th, record_interval=sc.record_interval)

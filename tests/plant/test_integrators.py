@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from plant.errors import IntegrationError
-from plant.integrators import (Stepper, available_methods, finite_difference_jacobian, integrate, rk4_step,
-                               sdirk2_step, step_count)
+from plant.integrators import (SUBSTEP_RTOL, Stepper, available_methods, finite_difference_jacobian, integrate,
+                               rk4_advance, rk4_step, sdirk2_step, step_count, substep_count)
 
 
 def oscillator(t, x):
@@ -187,6 +187,49 @@ def test_stepper_advance_uses_equal_substeps_that_land_on_the_interval():
     assert x[0] == pytest.approx(0.1, rel=1e-14)
     assert len(calls) == 4 * 4          # 4 substeps of 0.025, 4 stages each
     assert max(calls) == pytest.approx(1.1, rel=1e-14)
+
+
+def _nanosecond_steps(step_ns: int, n: int) -> set[float]:
+    """The distinct step sizes a host keeping time in integer nanoseconds hands an FMU over n steps (libcosim:
+    h = t(k+1) - t(k), each t the count of ns as a double in seconds)."""
+    return {((k + 1) * step_ns) / 1e9 - (k * step_ns) / 1e9 for k in range(n)}
+
+
+def test_substep_count_ignores_a_hosts_nanosecond_float_noise():
+    # libcosim's 1 ms steps over the ch6 runs' 10 s: 13 distinct doubles, among them 0.0010000000000012221
+    # (624 of the steps from t = 8 s), which ceil(interval / h * (1 - 1e-12)) split into 3 substeps of 0.5 ms
+    steps = _nanosecond_steps(1_000_000, 10_000)
+    assert 0.0010000000000012221 in steps and len(steps) > 5
+    assert math.ceil(0.0010000000000012221 / 5e-4 * (1.0 - 1e-12)) == 3  # the old rule's count
+    longer = _nanosecond_steps(1_000_000, 1_000_000) | _nanosecond_steps(10_000_000, 100_000)  # 1000 s
+    for internal in (1e-3, 5e-4, 2.5e-4, 1e-4, 1e-3 / 3):
+        for h in sorted(steps | longer):
+            nominal = 1e-3 if abs(h - 1e-3) < 1e-9 else 1e-2
+            assert substep_count(h, internal) == substep_count(nominal, internal) == round(nominal / internal), \
+                (h, internal)
+
+
+def test_substep_count_is_ceil_outside_the_tolerance():
+    assert substep_count(1e-3, 1e-3) == 1 and substep_count(0.1, 0.03) == 4 and substep_count(1e-5, 1e-3) == 1
+    assert substep_count(1e-3 * (1 + 10 * SUBSTEP_RTOL), 5e-4) == 3   # a step longer on purpose: one more
+    assert substep_count(1e-3 * (1 + 0.5 * SUBSTEP_RTOL), 5e-4) == 2  # within the tolerance: rounded
+    assert substep_count(1e-3 * (1 - 10 * SUBSTEP_RTOL), 5e-4) == 2
+
+
+@pytest.mark.parametrize("h", [0.0010000000000012221, 0.0009999999999994458])
+def test_advance_takes_the_same_substeps_at_a_noisy_step(h):
+    """Stepper.advance and rk4_advance at libcosim's step sizes: the substeps of h = 1e-3, each h / 2."""
+    for advance in (lambda f, t, x, i: Stepper(lambda t, x: f(x), "rk4", 5e-4).advance(t, x, i),
+                    lambda f, t, x, i: rk4_advance(f, t, x, i, 5e-4)):
+        calls = []
+
+        def f(x):
+            calls.append(1)
+            return -x
+
+        x = advance(f, 8.0, np.ones(1), h)
+        assert len(calls) == 2 * 4
+        assert x[0] == pytest.approx(math.exp(-h), rel=1e-12)
 
 
 def test_stepper_rejects_bad_configuration():
