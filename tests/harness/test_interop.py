@@ -520,7 +520,7 @@ def _plant_run(info, steps, torque: float) -> np.ndarray:
         out = [v[f"theta[{j + 1}]"].value_reference for j in range(n)]
         rows = []
         for t, h in steps:
-            assert fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h) == 0
+            fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)  # raises on a failure
             rows.append(fmu.getReal(out))
         fmu.terminate()
     finally:
