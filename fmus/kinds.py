@@ -36,7 +36,7 @@ from plant.presets import CH6_PAYLOAD_TRUE, payload_from_table
 from .catalog import BACKENDS, TRAJECTORY_TABLE
 from .glue import code, codes_text, declare_payload, measurement_types, require_psd, require_rigid_body_inertia
 
-__all__ = ["declare_arm_parameters", "declare_backend", "arm_dynamics", "arm_initial_state",
+__all__ = ["declare_arm_parameters", "declare_backend", "DEFAULT_BACKEND", "arm_dynamics", "arm_initial_state",
            "declare_motor_parameters", "motor_bank", "declare_quintic", "quintic_of", "declare_controller_inputs",
            "declare_voltage_limit", "declare_command_outputs",
            "LawParameters", "CTCParameters", "PIDParameters", "CEDParameters", "LyapunovParameters", "AdaptiveParameters",
@@ -76,10 +76,25 @@ def declare_arm_parameters(slave, info: RobotInfo) -> None:
                         description=[f"reflected rotor inertia N^2 J_m on {j}" for j in joints])
 
 
+DEFAULT_BACKEND = "lagrange"
+"""The plant's dynamics kernel unless a scenario says otherwise: one that every host has (numpy only), so a
+result does not depend on whether the importing machine happens to have Pinocchio ("auto" does: the kernels
+agree to ~3e-15 rad per step, which an unstable run amplifies)."""
+
+
 def declare_backend(slave) -> None:
-    slave.add_parameter("backend", unit="1", start=0.0, min=0.0, max=len(BACKENDS) - 1,
+    """The ``backend`` parameter (default :data:`DEFAULT_BACKEND`) and the ``backend_used`` output: the code
+    of the kernel that ran (never "auto"), set at initialization, so a result says which one made it."""
+    slave.add_parameter("backend", unit="1", start=float(BACKENDS.index(DEFAULT_BACKEND)), min=0.0,
+                        max=len(BACKENDS) - 1,
                         description="dynamics kernel: " + codes_text(BACKENDS)
-                                    + " (auto: Pinocchio when installed, else lagrange)")
+                                    + " (auto: Pinocchio when installed, else lagrange; default lagrange, which "
+                                      "needs numpy only)")
+    # a Model Exchange output names the states it depends on: none (fixed at initialization)
+    me = {"states": ()} if hasattr(slave, "add_continuous_state") else {}
+    slave.add_output("backend_used", unit="1", initial="calculated", variability="discrete",
+                     description="dynamics kernel that ran (code as for backend, never auto): "
+                                 + codes_text(BACKENDS), **me)
 
 
 def arm_initial_state(slave, info: RobotInfo) -> np.ndarray:
@@ -110,6 +125,7 @@ def arm_dynamics(slave, info: RobotInfo) -> Dynamics:
     except DescriptionError as exc:
         raise ValueError(f"the parameters give no valid robot: {exc}") from None
     dyn = Dynamics(desc, backend=backend)
+    slave.backend_used = float(BACKENDS.index(dyn.backend_name))  # "auto" resolved: what this host ran
     q0 = arm_initial_state(slave, info)[:info.nq]
     eig = np.linalg.eigvalsh(dyn.mass_matrix(q0))
     if not eig[0] > 1e-12 * eig[-1]:

@@ -71,8 +71,10 @@ class MeUnit:
         self._logger = None
 
     # ------------------------------------------------------------------ observers' view
-    def expose(self, variable: str) -> int:
-        """Have ``variable`` (Real) read at every observation instant; its index in ``values``."""
+    def expose(self, variable: str, lazy: bool = False) -> int:
+        """Have ``variable`` (Real) read at every observation instant; its index in ``values``. ``lazy``: the
+        co-simulation Slave's signature (read on recording steps only), which is what an ME unit does anyway:
+        it is read at observation instants alone."""
         if variable in self.index_of:
             return self.index_of[variable]
         v = self.info.variables.get(variable)

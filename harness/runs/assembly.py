@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from fmus.catalog import robot_facts
+from fmus.catalog import BACKENDS, robot_facts
 from harness.engine.errors import ConfigError, did_you_mean
 from harness.engine.fmu import FmuInfo, range_problem
 from harness.engine.manipulators import Manipulator, SetAt
@@ -161,10 +161,21 @@ def _instances(sc: Scenario, build_dir, log) -> tuple[System, dict[str, Path]]:
     return system, fmus
 
 
+SCENARIO_BACKEND = BACKENDS.index("auto")
+"""The plant kernel code a scenario runs unless it sets ``plant.backend``."""
+
+
 def _set_parameters(sc: Scenario, system: System) -> None:
     """The scenario's parameter values (preset options were merged into plant/motors parameters by the
     scenario), each checked against the FMU's variables and declared range; a bad one is named by the
     --set that gave it, else by the scenario file."""
+    plant = system.instances.get("plant")
+    if plant is not None and "backend" in plant.info.variables:
+        # The plant FMU's own default is the portable lagrange kernel (what another tool gets); a scenario
+        # asks for "auto" (Pinocchio where installed: the ch6 run takes 5.6 s instead of 70 s), unless it
+        # sets plant.backend itself. Which kernel ran is the FMU's backend_used output (summary.json:
+        # plant_backend), so a result says what made it.
+        plant.parameters["backend"] = float(SCENARIO_BACKEND)
     set_origin = {}
     for text in sc.sets:
         key = text.split("=", 1)[0].strip()

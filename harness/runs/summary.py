@@ -20,7 +20,8 @@ a value that is not finite is written as null:
 * two-link arms: ``max_tip_line_deviation_m`` (distance of the tool point from the task line y = 0.268 x + 0.5);
 * settings: ``robot``, ``controller``, ``base_step``, ``duration``, ``update_mode``, ``update_interval``,
   ``algorithm``, ``record_interval``, ``sets`` (the --set overrides), ``source``, ``description``, ``interface``
-  (``cs`` | ``me``); on the Model Exchange path also ``solver``, ``rtol``, ``atol`` and ``solver_stats`` (right-hand
+  (``cs`` | ``me``), ``plant_backend`` (the dynamics kernel the plant FMU ran, from its ``backend_used``
+  output: ``lagrange`` | ``rnea`` | ``pinocchio``; null when not recorded); on the Model Exchange path also ``solver``, ``rtol``, ``atol`` and ``solver_stats`` (right-hand
   sides, Jacobians, LU decompositions, segments, events); and ``notes``, ``warnings`` (the system's validation
   warnings), ``files``.
 
@@ -37,7 +38,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from fmus.catalog import payload_parameters, task_line
+from fmus.catalog import BACKENDS, payload_parameters, task_line
 from harness.engine.files import write_atomic
 from harness.engine.signals import signal_name
 from harness.engine.timeseries import TimeSeries
@@ -190,6 +191,15 @@ _NO_DATA_KEYS = ("rms_tracking_error_deg", "max_tracking_error_deg", "final_trac
 """Metrics that say something about the run after t_0, null when no row after t_0 was recorded."""
 
 
+def _plant_backend(series) -> str | None:
+    """The kernel named by the plant's ``backend_used`` output in the last row (None if not recorded)."""
+    name = "plant.backend_used"
+    if name not in series.names or not len(series):
+        return None
+    code = series[name][-1]
+    return BACKENDS[int(code)] if math.isfinite(code) and 0 <= code < len(BACKENDS) else None
+
+
 def summarize(prepared, series, result, status: str, message: str, csv: str | os.PathLike | None = None) -> dict[str, Any]:
     """The summary of one run (see the module docstring). ``csv``: its results.csv (read back when the
     series in memory is a thinned copy of a long run).
@@ -223,7 +233,7 @@ def summarize(prepared, series, result, status: str, message: str, csv: str | os
         "update_interval": sc.update_interval, "algorithm": sc.algorithm, "sets": list(sc.sets),
         "source": sc.source, "description": sc.description,
         "notes": notes, "warnings": list(result.warnings or prepared.warnings),
-        "interface": sc.interface,
+        "interface": sc.interface, "plant_backend": _plant_backend(s),
     })
     if sc.interface == "me":  # the Model Exchange path: how the one ODE was integrated, and at what cost
         out.update({"solver": sc.solver.method, "rtol": sc.solver.rtol, "atol": sc.solver.atol_value,
