@@ -34,7 +34,8 @@ from typing import Any, Iterable, Mapping
 
 from .builder_me import build_me_fmu
 from .fmi.bundle import CONFIG_FILE, package_manifest
-from .staging import (FMUS_DIR, IGNORE as _IGNORE, BuildError, check_module_name as _check_module_name,
+from .staging import (FMUS_DIR, IGNORE as _IGNORE, REQUIREMENTS, BuildError, check_module_name as _check_module_name,
+                      declare_host_needs,
                       checked_resources as _checked_resources, checked_script as _checked_script, read_manifest,
                       sha256_file as _sha256)
 
@@ -107,7 +108,9 @@ def build_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, modul
         config = {"format": 1, "model_name": model_name, "module_name": module_name, "module_sha256": script_sha,
                   "source": script.name, "start_values": start_values, "settings": settings, "packages": packages}
         (staging / CONFIG_FILE).write_text(json.dumps(config, indent=1, sort_keys=True), encoding="utf-8")
+        (staging / "requirements.txt").write_text(REQUIREMENTS, encoding="utf-8")  # what the host's Python needs
         built = _run_pythonfmu(staged_script, staging, Path(tmp) / "out", timeout, f"{script.name} (module {module_name})")
+        declare_host_needs(built, "2.0")  # in the description every importer shows
         verify_fmu(built)
         dest = out_dir / built.name
         replace_atomically(dest, built)  # a build killed while copying leaves no truncated FMU in out_dir

@@ -33,8 +33,8 @@ from typing import Any, Iterable, Mapping
 
 from .fmi.bundle import CONFIG_FILE, package_manifest
 from .fmi3.repairs import WRAPPER, class_line, deflate_fmu
-from .staging import (FMUS_DIR, IGNORE, BuildError, check_module_name, checked_resources, checked_script, read_manifest,
-                      sha256_file)
+from .staging import (FMUS_DIR, IGNORE, REQUIREMENTS, BuildError, check_module_name, checked_resources, checked_script,
+                      declare_host_needs, read_manifest, sha256_file)
 
 __all__ = ["build_me_fmu", "verify_me_fmu", "read_manifest", "ME_PACKAGE", "ME_RUNTIME_FILES", "REQUIREMENTS",
            "me_runtime_sources"]
@@ -57,9 +57,6 @@ GENERATED = {
 }
 """The package markers of ``fmus_me`` (fmus/__init__.py and fmus/fmi/__init__.py import the FMI 2.0 side)."""
 
-REQUIREMENTS = "numpy>=1.24\nscipy>=1.10\n"
-"""What the host's Python must provide (issue 19): the bundled plant/ and controllers/ import numpy and scipy;
-pythonfmu3's Python sources are in the FMU."""
 
 _SNIPPET = """
 import json, sys
@@ -139,6 +136,7 @@ def build_me_fmu(slave_script: str | os.PathLike, out_dir: str | os.PathLike, mo
         built = Path(proc.stdout.strip().splitlines()[-1])
         if not built.is_absolute():
             built = staging / built
+        declare_host_needs(built, "3.0")
         deflate_fmu(built)  # M17
         verify_me_fmu(built)
         dest = out_dir / built.name
