@@ -9,7 +9,7 @@ harness/runs, harness/studies or fmus, and the ``register_*`` functions that add
     flexarm run SCENARIO [--out DIR] [--set k=v]... [--master fmpy|libcosim|ecos] [--quiet] [--build-dir DIR]
     flexarm sweep SCENARIO --param NAME --values a,b,c [--jobs N] [--out DIR] [--set k=v]... [--build-dir DIR]
                   [--executor local|dask --scheduler ADDRESS]
-    flexarm export-ssp SCENARIO --out FILE.ssp [--set k=v]... [--build-dir DIR]
+    flexarm export-ssp SCENARIO --out FILE.ssp [--set k=v]... [--as-is] [--build-dir DIR]
     flexarm reproduce [--quick] [--out DIR] [--jobs N] [--runs DIR] [--fresh]
     flexarm study [--quick] [--out DIR] [--jobs N] [--fresh]
     flexarm bench [--quick] [--out DIR] [--markdown FILE] [--quiet] [--build-dir DIR]
@@ -36,6 +36,7 @@ from fmus.build_all import DEFAULT_OUT, build
 from fmus.builder import BuildError
 from fmus.catalog import KINDS, ROBOTS, entries, preset_notes, presets
 from harness.interop.ssp import export_ssp
+from harness.interop.thirdparty import portable
 from harness.runs.assembly import build_system
 from harness.runs.run import fmt, run_scenario, summary_lines
 from harness.runs.scenarios import list_scenarios_lines, load_scenario
@@ -126,12 +127,17 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     if out.is_dir():
         raise UsageError(f"--out {out} is a folder; give a file name ending in .ssp")
     writable_dir(out.parent if str(out.parent) else Path("."))
-    export_ssp(prepared.system, out)
+    system, changes = prepared.system, []
+    if not args.as_is:  # what libcosim, Ecos and any SSP tool run the same way (or one line saying why not)
+        p = portable(system)
+        system, changes = p.system, p.notes
+    export_ssp(system, out)
     note = "" if len(parts) == 1 else (f" (variant {parts[0].variant} of {', '.join(p.variant for p in parts)}; "
                                        "choose one with --set variants=NAME)")
-    system = prepared.system
-    print(f"wrote {out}: {len(system.instances)} FMUs, {len(system.connections)} connections{note}")
-    print("\n".join(f"  note: {n}" for n in prepared.notes), end="\n" if prepared.notes else "")
+    form = "as flexarm's master runs it" if args.as_is else "portable: Jacobi, every FMU at the base step"
+    print(f"wrote {out} ({form}): {len(system.instances)} FMUs, {len(system.connections)} connections{note}")
+    notes = list(prepared.notes) + changes
+    print("\n".join(f"  note: {n}" for n in notes), end="\n" if notes else "")
     return 0
 
 
@@ -223,6 +229,9 @@ def register_export_ssp(sub) -> None:
     p.add_argument("scenario", metavar="SCENARIO")
     p.add_argument("--out", required=True, metavar="FILE.ssp", help="the .ssp file to write")
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], help="override (see run)")
+    p.add_argument("--as-is", action="store_true",
+                   help="the system as flexarm's own master runs it (Gauss-Seidel, step multipliers, connection "
+                        "delays, kept in flexarm annotations that other tools ignore) instead of the portable form")
     _build_dir(p)
 
 

@@ -64,7 +64,7 @@ from harness.engine.timeseries import TimeSeries
 from .ssp import PARAMETER_SET_NAME, export_ssp, load_ssp
 
 __all__ = [
-    "MASTERS", "MULTIRATE", "UnsupportedByMaster", "MasterUnavailable", "Plan", "plan", "simulate_with",
+    "MASTERS", "MULTIRATE", "UnsupportedByMaster", "MasterUnavailable", "Plan", "plan", "portable", "simulate_with",
     "available", "nanoseconds", "INSTALL_HINT",
 ]
 
@@ -78,7 +78,8 @@ INSTALL_HINT = {
     "ecos": "apt-get install libtbb12 && python -m pip install ecospy  (or: pip install 'flexarm[interop]')",
     "container": "python -m pip install fmu-manipulation-toolbox  (or: pip install 'flexarm[interop]')",
 }
-_TOOL_NAMES = {"libcosim": "libcosim", "ecos": "Ecos", "container": "the FMU container"}
+_TOOL_NAMES = {"libcosim": "libcosim", "ecos": "Ecos", "container": "the FMU container",
+               "portable": "a standard SSP tool (libcosim, Ecos)"}
 SAMPLE_PARAMETER = "sample_interval"
 """An FMU's own sample and hold: samples every T, output held in between (flexarm's controller FMUs)."""
 DELAY_PARAMETER = "output_delay"
@@ -234,6 +235,29 @@ def plan(system: System, master: str, *, multirate: str = "auto", algorithm: str
     if problems:
         raise UnsupportedByMaster(master, problems)
     return Plan(master, s, decimated, notes)
+
+
+def portable(system: System) -> Plan:
+    """The system as any standard co-simulation tool will run it (what ``flexarm export-ssp`` writes by
+    default): Jacobi ordering (what libcosim's and Ecos's fixed-step algorithms do with an SSP; a note says
+    when the system asked for Gauss-Seidel), every FMU at the base step, a controller stepped every m base
+    steps (update mode B) given its own ``sample_interval`` = m h, a one-sample delay on its outputs (mode C)
+    its own ``output_delay`` = 1, mode A's ``model_update_interval`` being a parameter already. The result has
+    neither step multipliers nor connection delays, so the SSP's standard content (components, connections,
+    the parameter set, the OSP base step) says all of it. Anything else (an FMU without its own hold, another
+    delay) is refused with one ConfigError line naming it."""
+    notes = []
+    if system.algorithm == "gauss-seidel":
+        notes.append(f"ordering: Jacobi, where the scenario runs Gauss-Seidel (order "
+                     f"{', '.join(system.gauss_seidel_order())}); SSP tools step every FMU from the values of the "
+                     "last communication point")
+    try:
+        p = plan(system, "portable", multirate="fmu-hold", algorithm="jacobi")
+    except UnsupportedByMaster as exc:
+        raise ConfigError("cannot export a portable system: " + "; ".join(exc.problems)
+                          + " (--as-is writes the system as flexarm's own master runs it)", title="cannot export") from None
+    p.notes[:0] = notes
+    return p
 
 
 # ------------------------------------------------------------------------------------------------ running
