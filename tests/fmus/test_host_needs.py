@@ -78,7 +78,7 @@ import sys
 sys.modules["scipy"] = None  # as on a host with FMPy (and so numpy) but without scipy
 import fmpy
 try:
-    fmpy.simulate_fmu(sys.argv[1], stop_time=0.01)
+    fmpy.simulate_fmu(sys.argv[1], stop_time=0.01, fmi_type=sys.argv[2])
 except Exception as exc:
     print("FAILED:", exc)
 """
@@ -90,8 +90,18 @@ def test_a_missing_package_is_named_on_the_hosts_stderr_without_debug_logging(ca
     `fmpy simulate` says "Failed to instantiate model"; the wrapper prints the exception to the process's
     stderr, which is where the reason reaches a user without debug flags."""
     path = catalog_fmus[entry("twolink-rigid", "Plant").file_name]
-    proc = subprocess.run([sys.executable, "-c", _NO_SCIPY, str(path)], capture_output=True, text=True, timeout=300,
-                          cwd=tmp_path)
+    proc = subprocess.run([sys.executable, "-c", _NO_SCIPY, str(path), "CoSimulation"], capture_output=True,
+                          text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "FAILED: Failed to instantiate model" in proc.stdout
     assert "No module named 'scipy" in proc.stderr
+
+
+def test_an_me_fmu_names_a_missing_package_on_stderr(catalog_fmus, tmp_path):
+    """The ME twin prints the reason on stderr too; pythonfmu3 0.3.4 then crashes the host (measured: FMPy's
+    process ends with SIGSEGV after the traceback; docs/interop.md), which this test does not hide: it asserts
+    the reason only."""
+    path = catalog_fmus[entry("twolink-rigid", "Plant", "me").file_name]
+    proc = subprocess.run([sys.executable, "-c", _NO_SCIPY, str(path), "ModelExchange"], capture_output=True,
+                          text=True, timeout=300, cwd=tmp_path)
+    assert "No module named 'scipy" in proc.stderr, (proc.returncode, proc.stderr[-2000:])
