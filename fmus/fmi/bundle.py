@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from .slave import FlexarmSlave
 
-__all__ = ["CONFIG_FILE", "read_config", "package_manifest", "use_bundled_packages", "check_origins"]
+__all__ = ["CONFIG_FILE", "read_config", "package_manifest", "use_bundled_packages", "check_requirements", "check_origins"]
 
 CONFIG_FILE = "flexarm_fmu.json"
 """Build manifest the builder writes into resources/: model and module name, start values, bundle hashes."""
@@ -70,10 +70,36 @@ def use_bundled_packages(slave_file: str) -> None:
         names = os.listdir(folder)
     except OSError:
         return
+    check_requirements(folder)
     for name in names:
         module = sys.modules.get(name)
         if module is not None and os.path.isfile(os.path.join(folder, name, "__init__.py")):
             extend_package_path(module, os.path.join(folder, name))
+
+
+def check_requirements(folder: str | os.PathLike) -> None:
+    """Import each package of the FMU's ``requirements.txt`` (in ``folder``, its resources/); on a missing
+    one print one line naming it to the process's stderr and raise ImportError. Why stderr: pythonfmu 0.7.0's
+    binary passes a failed instantiation's exception to the FMI logger only with loggingOn (debug logging),
+    and prints nothing itself, so an importer would otherwise say only "Failed to instantiate model"."""
+    req = os.path.join(folder, "requirements.txt")
+    try:
+        with open(req, encoding="utf-8") as f:
+            lines = [ln.strip() for ln in f if ln.strip() and not ln.startswith("#")]
+    except OSError:
+        return
+    import importlib
+    import re
+
+    for line in lines:
+        name = re.split(r"[<>=!~ ;\[]", line, maxsplit=1)[0]
+        try:
+            importlib.import_module(name)
+        except ImportError as exc:
+            text = (f"{_who(folder)} cannot start: the host's Python ({sys.executable}, {sys.version.split()[0]}) "
+                    f"cannot import {name!r}, which the FMU needs ({line}, resources/requirements.txt): {exc}")
+            print(text, file=sys.stderr, flush=True)
+            raise ImportError(text) from None
 
 
 def is_inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:

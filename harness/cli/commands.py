@@ -128,7 +128,9 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
         raise UsageError(f"--out {out} is a folder; give a file name ending in .ssp")
     writable_dir(out.parent if str(out.parent) else Path("."))
     system, changes = prepared.system, []
-    if not args.as_is:  # what libcosim, Ecos and any SSP tool run the same way (or one line saying why not)
+    # what libcosim, Ecos and any SSP tool run the same way (or one line saying why not); export_ssp itself
+    # refuses a Model Exchange system with its own one line
+    if not args.as_is and getattr(system, "interface", "cs") != "me":
         p = portable(system)
         system, changes = p.system, p.notes
     export_ssp(system, out)

@@ -52,7 +52,8 @@ def test_the_binarys_stated_glibc_and_libstdcxx_are_what_it_needs(catalog_fmus, 
         binary.write_bytes(z.read(so[0]))
     symbols = subprocess.run(["objdump", "-T", str(binary)], capture_output=True, text=True, check=True).stdout
     needed = subprocess.run(["objdump", "-p", str(binary)], capture_output=True, text=True, check=True).stdout
-    assert "libpython" not in needed  # it uses the host process's Python symbols: hence the preload
+    # it uses the host process's Python symbols: hence the preload (its own SONAME is libpythonfmu-export.so)
+    assert not re.search(r"NEEDED\s+libpython3", needed), needed
     glibc, cxx = BINARY_NEEDS["3.0" if interface == "me" else "2.0"]
     assert ".".join(map(str, _versions(symbols, "GLIBC"))) == glibc.split(">= ")[1]
     assert "GLIBCXX_" + ".".join(map(str, _versions(symbols, "GLIBCXX"))) in cxx
@@ -84,17 +85,22 @@ except Exception as exc:
 """
 
 
+def _no_scipy(path, fmi_type, tmp_path):
+    env = {"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}  # no PYTHONPATH: nothing of flexarm importable
+    return subprocess.run([sys.executable, "-c", _NO_SCIPY, str(path), fmi_type], capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path, env=env)
+
+
 def test_a_missing_package_is_named_on_the_hosts_stderr_without_debug_logging(catalog_fmus, tmp_path):
-    """pythonfmu 0.7.0's wrapper passes the Python exception to the FMI logger only with loggingOn (measured:
-    nothing reaches the logger otherwise, and nothing logged by a slave's constructor at all), so a plain
-    `fmpy simulate` says "Failed to instantiate model"; the wrapper prints the exception to the process's
-    stderr, which is where the reason reaches a user without debug flags."""
+    """pythonfmu 0.7.0's binary passes the Python exception to the FMI logger only with loggingOn (measured:
+    nothing reaches the logger otherwise, nothing logged by a slave's constructor at all, and it prints
+    nothing), so a plain `fmpy simulate` says "Failed to instantiate model"; the FMU's own check
+    (fmus.fmi.bundle.check_requirements) prints one line naming the package on the process's stderr."""
     path = catalog_fmus[entry("twolink-rigid", "Plant").file_name]
-    proc = subprocess.run([sys.executable, "-c", _NO_SCIPY, str(path), "CoSimulation"], capture_output=True,
-                          text=True, timeout=300, cwd=tmp_path)
+    proc = _no_scipy(path, "CoSimulation", tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "FAILED: Failed to instantiate model" in proc.stdout
-    assert "No module named 'scipy" in proc.stderr
+    assert "cannot import 'scipy'" in proc.stderr and "requirements.txt" in proc.stderr, proc.stderr
 
 
 def test_an_me_fmu_names_a_missing_package_on_stderr(catalog_fmus, tmp_path):
@@ -102,6 +108,5 @@ def test_an_me_fmu_names_a_missing_package_on_stderr(catalog_fmus, tmp_path):
     process ends with SIGSEGV after the traceback; docs/interop.md), which this test does not hide: it asserts
     the reason only."""
     path = catalog_fmus[entry("twolink-rigid", "Plant", "me").file_name]
-    proc = subprocess.run([sys.executable, "-c", _NO_SCIPY, str(path), "ModelExchange"], capture_output=True,
-                          text=True, timeout=300, cwd=tmp_path)
-    assert "No module named 'scipy" in proc.stderr, (proc.returncode, proc.stderr[-2000:])
+    proc = _no_scipy(path, "ModelExchange", tmp_path)
+    assert "cannot import 'scipy'" in proc.stderr, (proc.returncode, proc.stderr[-2000:])

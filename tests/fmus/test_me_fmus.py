@@ -18,6 +18,7 @@ fmpy = pytest.importorskip("fmpy")
 
 from fmus.builder_me import REQUIREMENTS  # noqa: E402
 from fmus.catalog import entries, entry  # noqa: E402
+from fmus.kinds import DEFAULT_BACKEND  # noqa: E402
 from harness.engine.fmu import fmu_info  # noqa: E402
 
 ME = entries(interface="me")
@@ -137,7 +138,8 @@ def test_plant_derivatives_are_plant_dynamics_bit_for_bit(catalog_dirs):
     mass, com, six = payload_defaults(info)
     dyn = Dynamics(plant_description(info, gravity=9.81, payload_mass=mass, payload_com=com, payload_inertia=six,
                                      stiffness=default_stiffness(info),
-                                     armature=[m.reflected_inertia for m in info.desc.motors]))
+                                     armature=[m.reflected_inertia for m in info.desc.motors]),
+                   backend=DEFAULT_BACKEND)  # the FMU's default kernel
     inst = Instance(catalog_dirs, entry("ch6-3link", "Plant", "me")).start()
     inst.fmu.enterContinuousTimeMode()
     rng = np.random.default_rng(3)
