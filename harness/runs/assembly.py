@@ -276,6 +276,9 @@ def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None,
         apply_update_mode(system, "controller", sc.update_mode, sc.update_interval)
     record = [f"{role}.{n}" for role, inst in system.instances.items() for n, v in inst.info.variables.items()
               if v.causality == "output" and v.type == "Real"]
+    if "plant.backend_used" in record:  # a fact of the run, not a signal: the last column of results.csv
+        record.remove("plant.backend_used")
+        record.append("plant.backend_used")
     if sc.disturbance is not None:
         record += [f"plant.{n}" for n in elements(system.instances["plant"].info, "disturbance")]
     return Prepared(scenario=sc, system=system, manipulators=manipulators, record=record, fmus=fmus,
