@@ -122,7 +122,7 @@ class _Prepared:
     the output and the four RK4 stages of ``Controller.step``, or an output/derivative pair."""
 
     __slots__ = ("key", "q", "qd", "q_ref", "qd_ref", "dq", "qdd_d", "e0", "passive", "pbn", "fresh", "S",
-                 "Z1", "h0", "E", "KTs", "W", "dx0", "dx0_frozen", "dx0_held", "held_for")
+                 "Z1", "h0", "E", "KTs", "W", "dx0", "dx0_frozen", "dx0_held", "held_for", "PXi", "Pxi")
 
 
 def _positive(value, field_name: str) -> float:
@@ -154,8 +154,11 @@ class AdaptiveController(Controller):
     def __init__(self, known: RobotDescription | Dynamics, *, Kp, KI, rho: float, alpha1: float | None = None,
                  sigma: float = 0.0, R0=1e3, a0=None, adaptive: bool = True,
                  model_update_interval: float = 0.0, termination: TerminationRule | None = None,
-                 u3_guard: float = 1e-12, voltage_limit=None, backend: str = "auto"):
+                 u3_guard: float = 1e-12, voltage_limit=None, backend: str = "auto",
+                 plant_integrals: bool = False):
         self.ireg = IntegratedRegressor(known, backend=backend)
+        self.plant_integrals = bool(plant_integrals)
+        self._last_regression: tuple | None = None  # (Z0, U) of the last output
         self.reg = self.ireg.payload
         self.dynamics = self.ireg.dynamics
         model = self.ireg.model
@@ -226,6 +229,8 @@ class AdaptiveController(Controller):
                 "" if termination is None or termination.per == "step" else "1/s",
                 "trace(R) decrease per check below which estimation stops (§6.6; None: never)"),
             "u3_guard": Parameter(g, "rad^2/s^2", "e_theta'e_theta at or below which u3 = 0"),
+            "plant_integrals": Parameter(self.plant_integrals, "", "Z0 and U from the plant's running "
+                                         "integrals (Measurement.integrals) instead of the controller's own"),
         }
 
     # ------------------------------------------------------------------------------------- contract
@@ -283,6 +288,16 @@ class AdaptiveController(Controller):
         k = self.derivative(t, x, m, r)
         return x + h / 6 * (k + 2 * k + 2 * k + k)
 
+    def step(self, t: float, h: float, m: Measurement, r: Reference) -> ControlOutput:
+        """Controller.step; with ``plant_integrals`` the command's part of U, int [u; 0], advances by the
+        command held over the sample (what the plant is driven with: exact), the rest of Z0 and U comes
+        from the plant's integrals at the samples (so Z0 and U are held at their sample values over it)."""
+        out = super().step(t, h, m, r)
+        if self.plant_integrals and self.xc[self._i_flag0]:
+            u = out.u if (self.Kt is None or self.voltage_limit is None) else self.Kt * out.voltage
+            self.xc[self._sl_xit] += h * u
+        return out
+
     def output(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> ControlOutput:
         # with the derivative: the RK4 stage k1 of ``step`` (or a monolithic integrator's derivative call at
         # the same point) is then served by the evaluation cache
@@ -290,6 +305,7 @@ class AdaptiveController(Controller):
             return self._frozen_output(t, xc, self._prepared(m, r))  # inside step, estimation stopped
         self._last_lam = None
         ev = self.evaluate(t, xc, m, r, with_derivative=True)
+        self._last_regression = (ev.Z0, ev.U)
         Lam = self._last_lam  # InformationLS.unpack of this xc when evaluated just now
         frozen = self._frozen
         if Lam is not None and frozen is not None and frozen[1] is Lam:
@@ -367,12 +383,14 @@ class AdaptiveController(Controller):
             # Z0(t0) = U(t0) = 0: subtract the initial momenta (zero for the report's start from rest).
             terms = self._fresh_terms(q, qd)
             Xi0, xi0 = self.ireg.initial_integrals(terms)
+            if self.plant_integrals:  # the states are offsets on the plant's integrals (zero at its start)
+                Xi0, xi0 = Xi0 - p.PXi, xi0 - p.Pxi
             xc[sl["Xi"]] = Xi0.ravel()
             xc[sl["xi"]] = xi0
             flags[1], flags[2] = 1.0, t
         T = self.model_update_interval
         if T > 0 and (self._hold is None or t - self._hold.t >= T * (1.0 - 1e-9)):
-            self._refresh_hold(t, xc, q, qd)
+            self._refresh_hold(t, xc, p)
         rule = self.termination
         if rule is not None and flags[0]:
             term = xc[sl["term"]]
@@ -401,11 +419,21 @@ class AdaptiveController(Controller):
         self._terms_cache = (key, terms)
         return terms
 
-    def _refresh_hold(self, t: float, xc: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
-        terms = self._fresh_terms(q, qd)
-        Z0, U = self.ireg.outputs(terms, xc[self._sl["Xi"]].reshape(self.nq, N_PARAMS), xc[self._sl["xi"]])
+    def _refresh_hold(self, t: float, xc: np.ndarray, p: _Prepared) -> None:
+        terms = self._fresh_terms(p.q, p.qd)
+        Xi, xi = self._integrals(xc, p)
+        Z0, U = self.ireg.outputs(terms, Xi, xi)
         self._hold = _Hold(t, terms, Z0, U)
         self._eval_cache = None
+
+    def _integrals(self, xc: np.ndarray, p: _Prepared) -> tuple[np.ndarray, np.ndarray]:
+        """The running integrals (Xi, xi) at the state xc and the prepared measurement: the states, plus the
+        plant's integrals when they are used (the states are then their offsets, set at the first sample)."""
+        Xi = xc[self._sl_Xi].reshape(self.nq, N_PARAMS)
+        xi = xc[self._sl_xi]
+        if self.plant_integrals:
+            return Xi + p.PXi, xi + p.Pxi
+        return Xi, xi
 
     def evaluate(self, t: float, xc: np.ndarray, m: Measurement, r: Reference,
                  with_derivative: bool = False) -> Evaluation:
@@ -436,6 +464,12 @@ class AdaptiveController(Controller):
         thdr = np.asarray(r.theta_dot, float)
         thddr = np.asarray(r.theta_ddot, float)
         key = (qq.tobytes(), thr.tobytes(), thdr.tobytes(), thddr.tobytes())
+        if self.plant_integrals:
+            if m.integrals is None:
+                raise ValueError("plant_integrals: the measurement carries no plant integrals "
+                                 "(Measurement.integrals; IntegratedRegressor.state_integrand)")
+            PI = np.asarray(m.integrals, dtype=float)
+            key += (PI.tobytes(),)
         p = self._prep_last
         if p is None or p.key != key:
             n, nt = self.nq, self.n_theta
@@ -456,6 +490,13 @@ class AdaptiveController(Controller):
             p.passive = np.dot(self.ireg.passive_map, qq)  # D theta_d + Kc theta, K beta (+ D_s beta_d)
             p.pbn = -p.passive[nt:]
             p.fresh = p.S = p.dx0_frozen = p.held_for = None
+            p.PXi = p.Pxi = None
+            if self.plant_integrals:
+                k = n * N_PARAMS
+                if PI.shape != (self.ireg.state_integrand_size,):
+                    raise ValueError(f"measurement: expected {self.ireg.state_integrand_size} plant integrals, "
+                                     f"got shape {PI.shape}")
+                p.PXi, p.Pxi = PI[:k].reshape(n, N_PARAMS), PI[k:k + n]
             self._prep_last = p
         if m is self._step_m and r is self._step_r:
             self._prep_step = p
@@ -465,7 +506,7 @@ class AdaptiveController(Controller):
         """The model terms the law uses at (m, r): the hold's (parameter hold, §6.5) or fresh ones at m."""
         if self.model_update_interval > 0:
             if self._hold is None:  # output before any on_sample: hold the present state
-                self._refresh_hold(t, xc, p.q, p.qd)
+                self._refresh_hold(t, xc, p)
             return self._hold.terms
         S = p.fresh
         if S is None:
@@ -505,8 +546,9 @@ class AdaptiveController(Controller):
             S = p.S
             dx0 = p.dx0 = np.zeros(self._n_states)
             dx0[self._sl_ie] = p.dq
-            dx0[self._sl_Xi] = S.integrand.ravel()
-            dx0[self._sl_xi] = self._terms_constants(S)[4] - p.passive
+            if not self.plant_integrals:  # else: the plant integrates them (Xi, xi: offsets, see step)
+                dx0[self._sl_Xi] = S.integrand.ravel()
+                dx0[self._sl_xi] = self._terms_constants(S)[4] - p.passive
         return dx0
 
     def _evaluate(self, t, xc, p: _Prepared, with_derivative, full: bool = True):
@@ -570,6 +612,9 @@ class AdaptiveController(Controller):
         if held:
             hold = self._hold
             Z0, U = hold.Z0, hold.U
+        elif self.plant_integrals:
+            Xi, xi = self._integrals(xc, p)
+            Z0, U = S.momentum + Xi, xi - S.Mqd  # IntegratedRegressor.outputs
         else:
             Z0 = S.momentum + xc[self._sl_Xi].reshape(n, N_PARAMS)  # IntegratedRegressor.outputs
             U = xc[self._sl_xi] - S.Mqd
@@ -603,8 +648,9 @@ class AdaptiveController(Controller):
                     if self.sigma:
                         dLam -= self.sigma * Lam
                         deta -= self.sigma * eta
-                dxi = dx[self._sl_xit]
-                dxi += u_applied  # xi' = [u; 0] + c0
+                if not self.plant_integrals:  # else int [u; 0] advances by the held command (step)
+                    dxi = dx[self._sl_xit]
+                    dxi += u_applied  # xi' = [u; 0] + c0
             else:
                 if p.dx0_frozen is None:
                     p.dx0_frozen = np.zeros(self._n_states)

@@ -29,6 +29,9 @@ class Measurement:
     theta_dot: np.ndarray
     beta: np.ndarray
     beta_dot: np.ndarray
+    # running integrals the plant integrates for a law (the Ch. 6 regression integrals of
+    # controllers.regressor.IntegratedRegressor.state_integrand); None when the plant provides none
+    integrals: np.ndarray | None = None
 
     @classmethod
     def from_state(cls, x: np.ndarray, n_theta: int, n_beta: int) -> "Measurement":

@@ -93,14 +93,16 @@ def lyapunov(robot: str, p: Parameters) -> LyapunovModifiedController:
 
 def adaptive(robot: str, p: Parameters, *, adaptive: bool = True) -> AdaptiveController:
     """The payload-adaptive controller (or its non-adaptive variant) on the preset without payload;
-    ``termination_threshold`` 0: estimation never stops."""
+    ``termination_threshold`` 0: estimation never stops; ``regression_quadrature`` (the sampled FMU's only)
+    0: Z0 and U from the plant's running integrals (fmus/runtime.py), 1 or absent: the controller's own."""
     th = float(p["termination_threshold"])
     return AdaptiveController(
         preset(robot, payload="none"), Kp=_vec(p, "Kp"), KI=_vec(p, "KI"), rho=float(p["rho"]),
         alpha1=float(p["alpha1"]), sigma=float(p["sigma"]), R0=float(p["R0"]), a0=_vec(p, "initial_estimate"),
         adaptive=adaptive, model_update_interval=float(p["model_update_interval"]),
         termination=TerminationRule(threshold=th) if th > 0 else None, u3_guard=float(p["u3_guard"]),
-        voltage_limit=voltage_limit(p))
+        voltage_limit=voltage_limit(p),
+        plant_integrals="regression_quadrature" in p and int(p["regression_quadrature"]) == 0)
 
 
 CONSTRUCTORS: dict[str, Callable[[str, Parameters], Controller]] = {

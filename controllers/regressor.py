@@ -809,3 +809,29 @@ class IntegratedRegressor:
     def outputs(terms: ArmTerms, Xi, xi) -> tuple[np.ndarray, np.ndarray]:
         """(Z0, U) at the terms' state from the running integrals."""
         return terms.momentum + Xi, xi - terms.Mqd
+
+    @property
+    def state_integrand_size(self) -> int:
+        """Length of :meth:`state_integrand`: nq x 10 (Xi') + nq (the state part of xi') + 1 (a clock)."""
+        return self.nq * N_PARAMS + self.nq + 1
+
+    def state_integrand(self, x: np.ndarray) -> np.ndarray:
+        """The parts of (Xi', xi') that are functions of the arm's state x = [q; qd] alone, and 1:
+
+            [vec(dPE_i/dq - dKE_i/dq);  Mdot_k qd - f_k - passive_k;  1]
+
+        xi' = [u; 0] + (the second block): only the controller's own, piecewise-constant command u is left
+        out. A plant integrating this alongside its state (fmus/slaves/plant.py, ``regression_integrals``)
+        gives the controller the running integrals of Z0 and U to the plant's own order, where a sampled
+        controller could only hold the integrand over its sample (a left-endpoint rule against forces the
+        plant applies continuously: with the Ch. 6 motor damping, ~(h/2) D theta_dot per sample). The
+        trailing 1 integrates to the elapsed time, which tells a controller whether the integrals reach it.
+        """
+        n = self.nq
+        S = self.terms(x[:n], x[n:])
+        out = np.empty(self.state_integrand_size)
+        k = n * N_PARAMS
+        out[:k] = S.integrand.ravel()
+        out[k:k + n] = S.Mdot_qd - S.f - self.passive_map @ x
+        out[-1] = 1.0
+        return out

@@ -31,7 +31,7 @@ import numpy as np
 
 from plant.parameters import robot_info
 
-from .catalog import ROBOT_PREFIX
+from .catalog import ROBOT_PREFIX, kinds_of
 from .fmi import FlexarmSlave
 from .kinds import LawParameters, declare_command_outputs, declare_controller_inputs, declare_voltage_limit
 from .glue import (CONTROLLER_STATE as _CTRL_STATE, code, codes_text, controller_state, controller_state_defaults,
@@ -39,7 +39,9 @@ from .glue import (CONTROLLER_STATE as _CTRL_STATE, code, codes_text, controller
                    robot_of)
 
 __all__ = ["robot_of", "code", "codes_text", "require_psd", "declare_payload", "ControllerSlave",
-           "DEFAULT_INTERNAL_STEP", "controller_state", "restore_controller", "OUTPUT_DELAYS"]
+           "DEFAULT_INTERNAL_STEP", "controller_state", "restore_controller", "OUTPUT_DELAYS",
+           "REGRESSION_QUADRATURES", "has_regression", "declare_regression_integrals", "regression_integrand",
+           "publish_regression_integrals", "declare_regression_inputs", "regression_units", "regression_names"]
 
 DEFAULT_INTERNAL_STEP = {
     # RK4 is stable for h |lambda| < 2.79: the folded T3-776 motors reach |lambda| = 6140 1/s (case 1/2),
@@ -55,6 +57,100 @@ OUTPUT_DELAYS = ("none", "one sample")
 """Codes of a controller FMU's ``output_delay`` parameter (samples between a command and its output)."""
 
 _CTRL_ATTRS = tuple(f"_c_{k}" for k in _CTRL_STATE)
+
+
+# ------------------------------------------------------------------------ the Ch. 6 regression integrals
+# A sampled adaptive controller needs running integrals of plant quantities (Z0 and U of eqs 6.40-6.41,
+# 6.84-6.85). Advanced inside the controller with the measurement held over each sample, they are a
+# left-endpoint rule against forces the plant applies continuously (with the Ch. 6 motor damping D up to
+# 1.3e5 N m s/rad, a bias ~(h/2) D theta_dot per 1 ms sample). The plant FMU of an arm with an Adaptive kind
+# therefore integrates the state part of the integrands (controllers.regressor.IntegratedRegressor
+# .state_integrand) as extra components of its own integration, and the controller uses their values at its
+# samples (fmus/slaves/adaptive.py). The integrands are those of the controller's known arm: the preset
+# without payload (controllers.constructors.adaptive), evaluated along the plant's trajectory.
+REGRESSION_QUADRATURES = ("plant integrals", "held samples")
+"""Codes of the Adaptive FMUs' ``regression_quadrature``: Z0 and U from the plant's running integrals
+(``regression_*`` inputs), or integrated by the controller with the measurement held over its sample."""
+
+
+def has_regression(info) -> bool:
+    """Whether the robot's plant FMU declares the regression integrals (its catalog has an Adaptive kind)."""
+    return "Adaptive" in kinds_of(info.name)
+
+
+def regression_units(info) -> tuple[list[str], list[str]]:
+    """Units of Xi (nq x 10, row-major: generalized momentum of coordinate i per unit of parameter j) and xi."""
+    per_param = {"rad": {"kg": "m2/s", "kg.m": "m/s", "kg.m2": "1/s"},
+                 "m": {"kg": "m/s", "kg.m": "1/s", "kg.m2": "1/(m.s)"}}
+    from .kinds import A_UNITS
+
+    coords = list(info.theta_units) + list(info.beta_units)
+    Xi = [per_param[c][a] for c in coords for a in A_UNITS]
+    xi = ["N.m.s" if c == "rad" else "N.s" for c in coords]
+    return Xi, xi
+
+
+def regression_names(info) -> tuple[list[str], list[str]]:
+    from .kinds import A_NAMES
+
+    coords = [info.joint(k) for k in range(info.n_theta)] + list(info.beta_labels)
+    return [f"{c}, {a}" for c in coords for a in A_NAMES], coords
+
+
+def declare_regression_integrals(slave, info) -> None:
+    """The plant's switch, outputs and state of the regression integrals (arms with an Adaptive kind)."""
+    if not has_regression(info):
+        return
+    from controllers.regressor import N_PARAMS
+
+    nq = info.nq
+    uXi, uxi = regression_units(info)
+    nXi, nxi = regression_names(info)
+    slave.add_parameter("regression_integrals", unit="1", start=1.0, min=0.0, max=1.0,
+                        description="1: integrate the Ch. 6 regression integrands of the known arm (the preset "
+                                    "without payload) with the state, outputs regression_*; 0: do not")
+    slave.add_output("regression_Xi", size=nq * N_PARAMS, unit=uXi, initial="calculated",
+                     description=[f"running integral of dPE_i/dq - dKE_i/dq ({n}; eq 6.40)" for n in nXi])
+    slave.add_output("regression_xi", size=nq, unit=uxi, initial="calculated",
+                     description=[f"running integral of Mdot qd - f - passive of the known arm on {c} (eq 6.41)"
+                                  for c in nxi])
+    slave.add_output("regression_time", unit="s", initial="calculated",
+                     description="running integral of 1 (time since the start: the integrals are connected)")
+    slave.add_state("_I", np.zeros(nq * N_PARAMS + nq + 1))
+
+
+def regression_integrand(slave, info):
+    """The plant's regression integrand x -> vector (None when the robot has none or it is switched off)."""
+    if not has_regression(info) or not int(slave.regression_integrals):
+        return None
+    from controllers.regressor import IntegratedRegressor
+    from plant.presets import preset
+
+    return IntegratedRegressor(preset(info.name, payload="none")).state_integrand
+
+
+def publish_regression_integrals(slave, I: np.ndarray) -> None:
+    k = slave.regression_Xi.size
+    slave.regression_Xi[:] = I[:k]
+    slave.regression_xi[:] = I[k:-1]
+    slave.regression_time = float(I[-1])
+
+
+def declare_regression_inputs(slave, info) -> None:
+    """The Adaptive FMU's switch and inputs of the plant's regression integrals."""
+    from controllers.regressor import N_PARAMS
+
+    nq = info.nq
+    uXi, uxi = regression_units(info)
+    nXi, nxi = regression_names(info)
+    slave.add_parameter("regression_quadrature", unit="1", start=0.0, min=0.0, max=1.0,
+                        description="Z0 and U of the regression: " + codes_text(REGRESSION_QUADRATURES)
+                                    + " (1: the left-endpoint rule of a controller alone)")
+    slave.add_input("regression_Xi", size=nq * N_PARAMS, unit=uXi,
+                    description=[f"plant's running integral of dPE_i/dq - dKE_i/dq ({n})" for n in nXi])
+    slave.add_input("regression_xi", size=nq, unit=uxi,
+                    description=[f"plant's running integral of Mdot qd - f - passive on {c}" for c in nxi])
+    slave.add_input("regression_time", unit="s", description="plant's running integral of 1")
 
 
 class ControllerSlave(LawParameters, FlexarmSlave):

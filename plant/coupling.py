@@ -85,6 +85,45 @@ class CoupledArm:
         stepper = Stepper(self.rhs(tau0, dthd, dth), self.method, self.internal_step)
         return stepper.advance(t, x, h)
 
+    def advance_with_integrals(self, t: float, x: np.ndarray, integrals: np.ndarray, h: float, integrand,
+                               torque, dtau_dthd, dtau_dth, disturbance) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`advance` together with running integrals of ``integrand(x)`` (x = [q; qd] in our order):
+        the integrals are extra components of the same integration, evaluated at every stage of every
+        substep, so they have the plant's own order and the state comes out as :meth:`advance` gives it (the
+        same arithmetic on its components). Returns (state, integrals) at t + h."""
+        nt, nq = self.nt, self.nq
+        dthd = np.asarray(dtau_dthd, dtype=float)
+        dth = np.asarray(dtau_dth, dtype=float)
+        tau0 = np.asarray(torque, dtype=float) + np.asarray(disturbance, dtype=float) \
+            - dthd * x[nq:nq + nt] - dth * x[:nt]
+        n2 = 2 * nq
+        z = np.concatenate((x, integrals))
+        if self._lean:
+            bp, f = self._lean_law(dthd, dth)
+            bp[self._law_rows] = tau0
+            P, P_inv = self._P, self._P_inv
+            if P is None:
+                def F(z):
+                    xs = z[:n2]
+                    return np.concatenate((f(xs), integrand(xs)))
+                z = rk4_advance(F, t, z, h, self.internal_step)
+                return z[:n2], z[n2:]
+
+            def F(z):
+                xs = z[:n2]
+                return np.concatenate((f(xs), integrand(xs[P_inv])))
+            comps = np.concatenate((P, n2 + np.arange(z.size - n2)))
+            z[:n2] = x[P]
+            z = rk4_advance(F, t, z, h, self.internal_step, components=comps)
+            return z[:n2][P_inv], z[n2:]
+        g = self.rhs(tau0, dthd, dth)
+
+        def G(t, z):
+            xs = z[:n2]
+            return np.concatenate((g(t, xs), integrand(xs)))
+        z = Stepper(G, self.method, self.internal_step).advance(t, z, h)
+        return z[:n2], z[n2:]
+
     def _lean_law(self, dthd: np.ndarray, dth: np.ndarray):
         """(constant term, state derivative) of the lean path in Pinocchio's order for these gains of the torque
         law, rebuilt only when they change (the term is written per step, in place)."""

@@ -38,6 +38,10 @@ UNITS: dict[str, dict[str, int]] = {
     "1/s2": {"s": -2},
     "1/s3": {"s": -3},
     "N.m/(rad.s)": {"kg": 1, "m": 2, "s": -3, "rad": -1},
+    "N.m.s": {"kg": 1, "m": 2, "s": -1},
+    "N.s": {"kg": 1, "m": 1, "s": -1},
+    "m2/s": {"m": 2, "s": -1},
+    "1/(m.s)": {"m": -1, "s": -1},
     "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
     "V.s/rad": {"kg": 1, "m": 2, "s": -2, "A": -1, "rad": -1},
     "rad.s": {"rad": 1, "s": 1},  # an integral of an angle error (the ME controllers' integral states)

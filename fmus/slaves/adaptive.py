@@ -16,9 +16,59 @@ from fmus.fmi import use_bundled_packages
 
 use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonfmu-quirks.md Q9)
 
+import numpy as np
+
+from fmus.fmi import ParameterError
 from fmus.kinds import AdaptiveParameters
-from fmus.runtime import ControllerSlave
+from fmus.runtime import (REGRESSION_QUADRATURES, ControllerSlave, code, declare_regression_inputs, regression_names,
+                          regression_units)
 
 
 class AdaptiveSlave(AdaptiveParameters, ControllerSlave):
-    """Parameters and diagnostics: fmus.kinds.AdaptiveParameters (shared with the Model Exchange twin)."""
+    """Parameters and diagnostics: fmus.kinds.AdaptiveParameters (shared with the Model Exchange twin), plus
+    what only a sampled controller needs: the plant's running integrals of the regression (fmus/runtime.py,
+    ``regression_quadrature`` 0, the default) as inputs, and Z0, U of the last sample as derived outputs (the
+    identity Z0 a = U, eqs 6.40-6.41, checked from outside)."""
+
+    def declare_parameters(self):
+        super().declare_parameters()
+        declare_regression_inputs(self, self._info)
+
+    def declare_diagnostics(self):
+        super().declare_diagnostics()
+        info = self._info
+        uZ, uU = regression_units(info)
+        nZ, nU = regression_names(info)
+        self.add_output("regression_Z0", size=len(uZ), unit=uZ, initial="calculated", derived=True,
+                        description=[f"Z0 of the last sample ({c}; eq 6.40)" for c in nZ])
+        self.add_output("regression_U", size=len(uU), unit=uU, initial="calculated", derived=True,
+                        description=[f"U of the last sample on {c} (eq 6.41)" for c in nU])
+
+    def check_parameters(self):
+        super().check_parameters()
+        code(self.regression_quadrature, "regression_quadrature", REGRESSION_QUADRATURES)
+
+    def measurement(self):
+        m, r = super().measurement()
+        if int(self.regression_quadrature) == 0:
+            m.integrals = np.concatenate((self.regression_Xi, self.regression_xi, [self.regression_time]))
+        return m, r
+
+    def step(self, t, h):
+        if int(self.regression_quadrature) == 0 and self._samples:
+            # the plant's clock (its integral of 1) must have run with time since the start: else its
+            # integrals do not reach this FMU (not connected) and Z0, U would be wrong without a sign
+            lag = float(self.regression_time) - (t - self._t0)
+            if abs(lag) > 1e-9 * max(t - self._t0, h):
+                raise ParameterError(
+                    f"regression_time = {float(self.regression_time):.9g} s at t = {t:.9g} s: the plant's "
+                    "regression integrals (plant.regression_Xi, regression_xi, regression_time) are not "
+                    "connected to this controller; connect them or set regression_quadrature = 1")
+        return super().step(t, h)
+
+    def set_diagnostics(self, ctrl):
+        super().set_diagnostics(ctrl)
+        last = ctrl._last_regression
+        if last is not None and last[0] is not None:
+            self.regression_Z0[:] = np.ravel(last[0])
+            self.regression_U[:] = last[1]

@@ -103,22 +103,32 @@ class ArmPlant(FlexarmSlave):
         self.add_output("tip_velocity", size=3, unit="m/s", initial="calculated", derived=True,
                         description=[f"tool point velocity {ax} in the base frame" for ax in "xyz"])
 
+        rt.declare_regression_integrals(self, info)
         self.add_state("_x", np.zeros(2 * info.nq))  # [theta; beta; theta_dot; beta_dot]
         self.add_constant("_arm", None)  # plant.coupling.CoupledArm, rebuilt from the parameters at initialization
+        self.add_constant("_integrand", None)  # the regression integrand when integrated (runtime.py)
 
     def validate_parameters(self):
         self.require_positive("internal_step")
         method = rt.code(self.integrator, "integrator", INTEGRATORS)
         self._arm = CoupledArm(arm_dynamics(self, self._info), method, self.internal_step)
+        self._integrand = rt.regression_integrand(self, self._info)
 
     def initialize(self):
         self._x[:] = arm_initial_state(self, self._info)
+        if self._integrand is not None:
+            self._I[:] = 0.0  # running integrals from the start time
         self._publish()
         self.update_derived_outputs()
 
     def step(self, t, h):
-        self._x[:] = self._arm.advance(t, self._x, h, self.torque, self.torque_speed_derivative,
-                                       self.torque_angle_derivative, self.disturbance)
+        if self._integrand is not None:
+            self._x[:], self._I[:] = self._arm.advance_with_integrals(
+                t, self._x, self._I, h, self._integrand, self.torque, self.torque_speed_derivative,
+                self.torque_angle_derivative, self.disturbance)
+        else:
+            self._x[:] = self._arm.advance(t, self._x, h, self.torque, self.torque_speed_derivative,
+                                           self.torque_angle_derivative, self.disturbance)
         self._publish()
 
     def _publish(self):
@@ -127,6 +137,8 @@ class ArmPlant(FlexarmSlave):
         self.theta[:], self.theta_dot[:] = x[:nt], x[nq:nq + nt]
         if nq > nt:
             self.beta[:], self.beta_dot[:] = x[nt:nq], x[nq + nt:]
+        if self._integrand is not None:
+            rt.publish_regression_integrals(self, self._I)
 
     def update_derived_outputs(self):
         nq = self._info.nq

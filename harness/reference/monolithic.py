@@ -90,9 +90,6 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
     m_rec = _ratio(record_interval or h, h, "record_interval")
     folded = dyn.model.description.has_actuators
 
-    def measure(x):
-        return Measurement.from_state(x, nt, nb)
-
     def ref_at(t):
         p, v, a = trajectory.evaluate(t)
         return Reference(np.asarray(p, float), np.asarray(v, float), np.asarray(a, float))
@@ -105,6 +102,23 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
         if folded:
             return dyn.state_derivative(x, voltage=cmd.voltage, tau_ext=ext)
         return dyn.state_derivative(x, tau=cmd.u, tau_ext=ext)
+
+    # A sampled adaptive controller on the plant's regression integrals (fmus/runtime.py): they are integrated
+    # here with the plant's state, by the same method and substeps, as the plant FMU does. Inside the ODE
+    # (continuous) the controller's own integrals are already exact: it keeps them.
+    integrand = None
+    if getattr(controller, "plant_integrals", False):
+        if mode == "continuous":
+            controller.plant_integrals = False
+        else:
+            integrand = controller.ireg.state_integrand
+            integrals = np.zeros(controller.ireg.state_integrand_size)
+
+    def measure(x):
+        m = Measurement.from_state(x, nt, nb)
+        if integrand is not None:
+            m.integrals = integrals.copy()
+        return m
 
     controller.reset()
     x = np.asarray(x0, dtype=float).copy()
@@ -164,8 +178,17 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
                 key = id(cmd)
                 if key not in stepper_cache:
                     stepper_cache.clear()
-                    stepper_cache[key] = Stepper(lambda tt, xx, c=cmd: plant_rhs(tt, xx, c), integrator, h / substeps)
-                x = stepper_cache[key].advance(t, x, h)
+                    if integrand is None:
+                        rhs_k = lambda tt, xx, c=cmd: plant_rhs(tt, xx, c)  # noqa: E731
+                    else:
+                        def rhs_k(tt, zz, c=cmd):
+                            return np.concatenate((plant_rhs(tt, zz[:2 * nq], c), integrand(zz[:2 * nq])))
+                    stepper_cache[key] = Stepper(rhs_k, integrator, h / substeps)
+                if integrand is None:
+                    x = stepper_cache[key].advance(t, x, h)
+                else:
+                    z = stepper_cache[key].advance(t, np.concatenate((x, integrals)), h)
+                    x, integrals = z[:2 * nq], z[2 * nq:]
         except Exception as exc:  # an integration failure is a divergence of this run, not a crash
             status, message = "diverged", f"integration failed at t = {t:.6g} s: {exc}"
             break

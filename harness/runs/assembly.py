@@ -139,6 +139,9 @@ STANDARD_CONNECTIONS: tuple[tuple[str, str, str, str | None], ...] = (
     ("motors", "torque", "plant", "motors"),  # the linear torque law of design §3.4: torque and its derivatives
     ("motors", "torque_speed_derivative", "plant", "motors"), ("motors", "torque_angle_derivative", "plant", "motors"),
     ("controller", "torque", "plant", "no motors"),  # without motors the controller's u drives the arm
+    # the Ch. 6 regression integrals the plant integrates for a sampled Adaptive controller (fmus/runtime.py)
+    ("plant", "regression_Xi", "controller", None), ("plant", "regression_xi", "controller", None),
+    ("plant", "regression_time", "controller", None),
 )
 """The connections every scenario gets, element by element where both ends declare the variable."""
 
@@ -241,6 +244,26 @@ def _connect(sc: Scenario, system: System) -> None:
             system.connect(src, dst)
     for c in sc.connections:
         system.connect(c.src, c.dst, delay=c.delay)
+    _regression_switch(sc, system)
+
+
+REGRESSION_OUTPUTS = ("regression_Xi", "regression_xi", "regression_time")
+"""The plant's regression integrals (fmus/runtime.py): plumbing between plant and controller, not recorded."""
+
+
+def _regression_switch(sc: Scenario, system: System) -> None:
+    """Switch the plant's regression integrals off when nothing reads them (a ch6 arm under CTC, or an
+    Adaptive controller on its own quadrature), so such runs do not pay for them; a scenario's own value wins."""
+    plant = system.instances.get("plant")
+    if plant is None or "regression_integrals" not in plant.info.variables:
+        return
+    if "regression_integrals" in sc.parameters.get("plant", {}):
+        return
+    readers = {c.dst_instance for c in system.connections
+               if c.src_instance == "plant" and c.src_variable.split("[")[0] in REGRESSION_OUTPUTS}
+    own = [r for r in readers if float(sc.parameters.get(r, {}).get("regression_quadrature", 0.0)) == 1.0]
+    if not readers - set(own):
+        plant.parameters["regression_integrals"] = 0.0
 
 
 def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None, *, log=None) -> Prepared:
@@ -264,7 +287,7 @@ def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None,
     else:
         apply_update_mode(system, "controller", sc.update_mode, sc.update_interval)
     record = [f"{role}.{n}" for role, inst in system.instances.items() for n, v in inst.info.variables.items()
-              if v.causality == "output" and v.type == "Real"]
+              if v.causality == "output" and v.type == "Real" and not n.startswith("regression_")]
     if sc.disturbance is not None:
         record += [f"plant.{n}" for n in elements(system.instances["plant"].info, "disturbance")]
     return Prepared(scenario=sc, system=system, manipulators=manipulators, record=record, fmus=fmus,
