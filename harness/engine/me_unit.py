@@ -71,8 +71,10 @@ class MeUnit:
         self._logger = None
 
     # ------------------------------------------------------------------ observers' view
-    def expose(self, variable: str) -> int:
-        """Have ``variable`` (Real) read at every observation instant; its index in ``values``."""
+    def expose(self, variable: str, lazy: bool = False) -> int:
+        """Have ``variable`` (Real) read at every observation instant; its index in ``values``. ``lazy`` (the
+        co-simulation unit's read-on-recording-steps hint, harness/engine/slave.py) changes nothing here: an ME
+        unit is read at observation instants only."""
         if variable in self.index_of:
             return self.index_of[variable]
         v = self.info.variables.get(variable)

@@ -1,0 +1,104 @@
+"""The sampled Ch. 6 estimator on the FMU path (issue "Fidelity II", What to build 1 and the Acceptance).
+
+A sampled Adaptive controller needs running integrals of plant quantities, Z0 and U of the integrated
+regression Z0 a = U (report eqs 6.40-6.41, 6.84-6.85). Advanced inside the controller with the measurement held
+over each 1 ms sample (``regression_quadrature = 1``, the old rule) they are a left-endpoint rule against forces
+the plant applies continuously; with the plant's running integrals (fmus/runtime.py, the default) they carry the
+plant's own integration order. Checked here through the catalog FMUs on the FMPy master:
+
+* the identity Z0(t_k) a_true = U(t_k) at every sample to 1e-6 of max |U| (the old rule: ~8e-2);
+* trace R and the estimates of the §6.4.6 runs within 5 % of the continuous loop (the Model Exchange path,
+  itself within 1 % of the converged reference: tests/harness/test_me_vs_reference.py);
+* integrals that do not reach the controller stop the run with a message naming them.
+
+Short forms run in the default suite; the seed's times (1.67 s, 10 s) are marked slow.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.engine import simulate
+from harness.engine.timeseries import TimeSeries
+from harness.runs.assembly import build_system
+from harness.runs.monitor import classify
+from harness.runs.run import run_one
+from harness.runs.scenarios import load_scenario
+from harness.runs.summary import true_payload
+from tests.harness.test_scenarios import scenario_fmus  # noqa: F401  (shared session fixture)
+
+pytest.importorskip("fmpy")
+
+SCENARIO = "ch6-6link-adaptive-zero"
+
+
+def _identity_residual(build_dir, sets, duration):
+    """(max_k |Z0_k a_true - U_k|, max_k |U_k|) over the samples of a co-simulation run."""
+    sc = load_scenario(SCENARIO, ["interface=cs", f"duration={duration}"] + list(sets))
+    prepared = build_system(sc.resolved_variants()[0], build_dir)
+    nq = prepared.n_theta + prepared.n_beta
+    z_names = [f"controller.regression_Z0[{k + 1}]" for k in range(10 * nq)]
+    u_names = [f"controller.regression_U[{k + 1}]" for k in range(nq)]
+    result = simulate(prepared.system, sc.duration, record=z_names + u_names, record_interval=sc.base_step,
+                      manipulators=prepared.manipulators)
+    assert classify(result)[0] == "ok", classify(result)
+    Z = result.series.matrix(z_names).reshape(-1, nq, 10)
+    U = result.series.matrix(u_names)
+    residual = np.einsum("kij,j->ki", Z, np.asarray(true_payload(prepared), dtype=float)) - U
+    return float(np.max(np.abs(residual))), float(np.max(np.abs(U)))
+
+
+def test_the_sampled_regression_identity_holds_on_the_fmu_path(scenario_fmus):
+    res, scale = _identity_residual(scenario_fmus, [], 0.3)
+    assert scale > 10.0  # the regression is excited: the comparison says something (N m s)
+    assert res <= 1e-6 * scale, (res, scale)
+
+
+def test_the_held_sample_rule_breaks_the_identity(scenario_fmus):
+    """The old rule, still selectable: the left-endpoint bias ~(h/2) D theta_dot per sample."""
+    res, scale = _identity_residual(scenario_fmus, ["controller.regression_quadrature=1"], 0.3)
+    assert res > 1e-2 * scale, (res, scale)
+
+
+def test_regression_integrals_that_do_not_reach_the_controller_stop_the_run(scenario_fmus):
+    sc = load_scenario(SCENARIO, ["interface=cs", "duration=0.01"])
+    prepared = build_system(sc.resolved_variants()[0], scenario_fmus)
+    system = prepared.system
+    system.connections[:] = [c for c in system.connections if not c.src_variable.startswith("regression_")]
+    result = simulate(system, sc.duration, record=["plant.theta[1]"], manipulators=prepared.manipulators)
+    status, message = classify(result)
+    assert status == "error" and "regression_time" in message and "not connected" in message, (status, message)
+
+
+# ------------------------------------------------------------------------------- against the continuous loop
+def _estimates(build_dir, out, name, sets, duration):
+    sc = load_scenario(name, [f"duration={duration}"] + list(sets))
+    prepared = build_system(sc.resolved_variants()[0], build_dir)
+    summary = run_one(prepared, out, plots=False, write_ssp=False)
+    assert summary["status"] == "ok", summary["message"]
+    s = TimeSeries.from_csv(out / "results.csv")
+    a = s.matrix([f"controller.payload_estimate[{k}]" for k in range(1, 11)])
+    return prepared, np.asarray(s.times), np.asarray(s["controller.trace_R"]), a
+
+
+def sampled_vs_continuous(build_dir, out, name, duration, sets=()):
+    """(relative difference of trace R, of the estimates) at ``duration`` between the co-simulation at 1 ms
+    and the continuous loop (ME). Estimates are scaled per parameter by max(|a_true|, |a_continuous|)."""
+    prepared, t_me, tr_me, a_me = _estimates(build_dir, out / "me", name, ["interface=me"], duration)
+    _, t_cs, tr_cs, a_cs = _estimates(build_dir, out / "cs", name, ["interface=cs"] + list(sets), duration)
+    assert abs(t_me[-1] - duration) < 1e-9 and abs(t_cs[-1] - duration) < 1e-9
+    scale = np.maximum(np.abs(np.asarray(true_payload(prepared), dtype=float)), np.abs(a_me[-1]))
+    return (abs(tr_cs[-1] - tr_me[-1]) / tr_me[-1], float(np.max(np.abs(a_cs[-1] - a_me[-1]) / scale)))
+
+
+def test_the_sampled_estimator_agrees_with_the_continuous_loop(scenario_fmus, tmp_path):
+    rel_trace, rel_a = sampled_vs_continuous(scenario_fmus, tmp_path, SCENARIO, 0.5)
+    assert rel_trace < 0.05 and rel_a < 0.05, (rel_trace, rel_a)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["ch6-6link-adaptive-zero", "ch6-6link-adaptive-over"])
+def test_the_sampled_estimator_agrees_with_the_continuous_loop_at_1_67_s(scenario_fmus, tmp_path, name):
+    """Acceptance: trace R at 1.67 s (the seed's Fig. 6.6 time) and the estimates within 5 %."""
+    rel_trace, rel_a = sampled_vs_continuous(scenario_fmus, tmp_path, name, 1.67)
+    assert rel_trace < 0.05 and rel_a < 0.05, (rel_trace, rel_a)
