@@ -589,8 +589,10 @@ def simulate_me(system: System, stop_time: float | None = None, *, record: Itera
         ex.setup(stop_time, record_interval)
         ex.initialize()
         ex.run()
-    except (SimulationError, Interrupted):
-        pass  # kept in ex.error: the result says what happened
+    except (SimulationError, Interrupted) as exc:
+        if ex.error is None:  # raised outside the integration (initialization's first record): keep it too
+            ex._fail(exc)
+        # kept in ex.error: the result says what happened
     finally:
         problems = ex.terminate()
     wall = _time.perf_counter() - wall0

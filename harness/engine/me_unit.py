@@ -86,6 +86,10 @@ class MeUnit:
         self.exposed.append(variable)
         return self.index_of[variable]
 
+    def refresh(self, t: float | None = None, step: int | None = None) -> None:
+        """The co-simulation unit's read of lazily exposed values (the Recorder calls it on recording steps):
+        nothing to do, :meth:`read_exposed` has read every exposed value at this observation instant."""
+
     def finalize(self) -> None:
         self._exp_vrs = vr_array([self.vr(v) for v in self.exposed])
         self._exp_arr, self.values = f64_buffer(len(self.exposed))
