@@ -28,6 +28,16 @@ Readings chosen (adaptive-ch6.md §9; each is a parameter or documented here):
   the same law, exactly, without integrating the stiff R Z0'Z0 term explicitly.
 * Z0 and U: the acceleration-free momentum form of :class:`controllers.regressor.IntegratedRegressor`; the
   running integrals are continuous states; U uses the applied input (after any voltage clipping).
+* Sampled use (``step``) and ``plant_integrals``: advanced by the controller with the measurement held over
+  its sample, the integrals are a left-endpoint rule against forces the plant applies continuously; with the
+  Ch. 6 motor damping D (up to 1.3e5 N m s/rad) Z0 a_true - U drifts by ~(h/2) D theta_dot per sample
+  (~15 N m s after 0.2 s at 1 ms, 8 % of |U|). With ``plant_integrals=True`` the state parts of the
+  integrands (``IntegratedRegressor.state_integrand``) come from the plant, which integrates them with its
+  own state and substeps (``Measurement.integrals``; fmus/runtime.py): the Xi/xi states hold the offsets set
+  at the first sample, Z0 and U are exact at each sample (to the plant's integration error: 6e-9 of |U|) and
+  held over it, and the command's part int [u; 0] advances by the command held over the sample, which is
+  what the plant is driven with. In the parameter hold the hold's Z0_o, U_o are those exact values at the
+  update instants. Inside an ODE (continuous use) the controller's own integrals are already exact.
 * Parameter hold (``model_update_interval`` T_c > 0; the report's scheme, design mode A, F3): at update
   instants (``on_sample`` every T_c) the controller samples the state and holds the known-arm terms
   M_k, f_k, Mdot_k, the payload basis (Jacobians, [(f)_i], [I_i* qd], the Z0 integrand), Z0_o and U_o.
@@ -142,7 +152,10 @@ class AdaptiveController(Controller):
     ``model_update_interval`` (s, 0 = continuous), ``termination`` (a TerminationRule or None),
     ``u3_guard`` ((rad/s)^2), ``voltage_limit`` (V, None = none as in Ch. 6), ``backend``: the kernels of
     the known-arm and payload terms (:class:`controllers.regressor.IntegratedRegressor`; "auto": Pinocchio
-    when installed and the arm is lumped, else "lagrange"; the same terms to round-off).
+    when installed and the arm is lumped, else "lagrange"; the same terms to round-off). ``plant_integrals``:
+    in sampled use, take the state parts of Z0 and U from the plant's running integrals carried by the
+    measurement (``Measurement.integrals``, the module docstring) instead of integrating them with the
+    measurement held.
 
     Continuous states (``derivative``): the integrals int(q - q_r) (n), the estimator [eta; R^-1] (110),
     the Z0/U running integrals Xi (n x 10) and xi (n); plus discrete entries changed only by ``on_sample``
@@ -751,7 +764,7 @@ def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool 
                    model_update_interval: float = 0.0, rho: float | None = None, R0=None, terminate=None,
                    alpha1: float | None = None, sigma: float = 0.0, u3_guard: float = 1e-12,
                    poles_nominal=(-3.0, -4.0), poles_vibratory=(-1.0, -2.0), voltage_limit=None,
-                   backend: str = "auto", **preset_options) -> AdaptiveController:
+                   backend: str = "auto", plant_integrals: bool = False, **preset_options) -> AdaptiveController:
     """The Ch. 6 controller on a preset's known arm (the preset with ``payload="none"``).
 
     Defaults (``None``) follow the appendix of adaptive-ch6.md: with ``model_update_interval == 0`` the
@@ -760,8 +773,8 @@ def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool 
     poles (-3, -4) nominal and (-1, -2) vibratory (L4239: K_p = 7, K_I = 12 and 3, 2).
     ``initial``: "zero" (Table 6.11), "over" (Table 6.12) or 10 values; None: "zero" when adaptive, "over"
     when not (the §6.7 non-adaptive run). ``terminate``: None (default), False, True (the §6.6 rule), a
-    per-step threshold or a TerminationRule. ``backend``: kernels of the model terms (AdaptiveController).
-    Further keyword options go to the preset.
+    per-step threshold or a TerminationRule. ``backend``: kernels of the model terms, ``plant_integrals``:
+    Z0 and U from the plant's running integrals (AdaptiveController). Further keyword options go to the preset.
     """
     if "payload" in preset_options:
         raise ValueError("preset option 'payload' is fixed: the controller's known model has no payload")
@@ -783,6 +796,6 @@ def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool 
     return AdaptiveController(known, Kp=gains.Kp, KI=gains.KI, rho=rho, alpha1=alpha1, sigma=sigma, R0=R0,
                               a0=a0, adaptive=adaptive, model_update_interval=model_update_interval,
                               termination=_termination(terminate), u3_guard=u3_guard,
-                              voltage_limit=voltage_limit, backend=backend)
+                              voltage_limit=voltage_limit, backend=backend, plant_integrals=plant_integrals)
 
 

@@ -11,6 +11,15 @@ trace(R) falls by less than it over one update (§6.6; 0: never). Defaults follo
 baseline (rho = 1e-3, R0 = 1e3 I, continuous update, no termination; §6.6 uses model_update_interval = 0.01,
 rho = 1e-6, R0 = 1e4, threshold 0.5). Outputs besides the command: the estimate, trace(R), whether it is
 still estimating and when it stopped. Sampled use and hold modes: fmus.runtime.ControllerSlave.
+
+Z0 and U (``regression_quadrature``): 0 (default) from the plant's running integrals, inputs
+``regression_Xi``, ``regression_xi``, ``regression_time`` connected from the plant FMU (the scenario assembly
+does it), exact at each sample; 1 integrated by the controller with the measurement held over its sample (the
+left-endpoint rule, kept to measure the difference). With 0 and the plant's clock not advancing with time
+(the integrals not connected) the step fails with a message naming them. ``regression_Z0`` and
+``regression_U`` (derived) are Z0 and U of the last sample, for checking the identity Z0 a = U from outside.
+The Model Exchange twin has the controller inside the ODE, where its own integrals are exact: it declares none
+of these.
 """
 from fmus.fmi import use_bundled_packages
 

@@ -40,6 +40,16 @@ report puts it (Lambda1 = Lambda1' + J, eq 3.58).
 The inputs default to 0, so a plant without a motor FMU takes ``torque`` directly (the two-link presets'
 ideal direct-drive motors: torque = voltage, no damping, nothing stiff to couple).
 
+The Ch. 6 regression integrals (arms with an Adaptive controller kind: ch6-3link, ch6-6link). A sampled
+adaptive controller needs running integrals of functions of the arm's state (Z0 and U of eqs 6.40-6.41);
+held over its sample they are a left-endpoint rule against forces the plant applies continuously. With
+``regression_integrals`` = 1 (default) the plant integrates the state parts of those integrands, for the
+controller's known arm (the preset without payload), as extra components of its own step: same method, same
+substeps, evaluated at every stage, never fed back (the state is bitwise what it is without them). Outputs
+``regression_Xi``, ``regression_xi`` and the clock ``regression_time`` (fmus/runtime.py). The scenario
+assembly switches them off when no controller reads them, so ch6 runs without an Adaptive controller (and
+every other arm) pay nothing.
+
 Parameters: initial state (``theta0``, ``beta0`` from plant.presets.initial_configuration, rates 0), the
 payload (mass, centre of mass, centroidal inertia; checked positive semidefinite), ``gravity``, the lumped
 spring stiffnesses in beta order (``stiffness``) or the links' ``EI`` (assumed modes), a ``stiffness_scale``

@@ -454,3 +454,28 @@ def test_short_closed_loop_ch6_6link_is_stable_and_mass_converges():
     a = ctrl.estimate(z[18:])
     np.testing.assert_allclose(a[1:4], [9, 9, 9], atol=3.0)  # first moments also close
     assert ctrl.trace_R(z[18:]) < 0.1 * 10000  # trace R(0) = 10 x 1000
+
+
+@pytest.mark.parametrize("plant_integrals, bound", [(True, 1e-6), (False, None)])
+def test_sampled_regression_identity_with_the_plant_integrals(plant_integrals, bound):
+    """The sampled controller (the monolithic reference's mode A: stepped every 1 ms with the measurement held,
+    plant RK4 at 0.5 ms with the motors folded in): Z0 a = U at the samples to 1e-6 of max |U| when Z0 and U
+    come from the plant's running integrals; with the controller's own held-sample rule the motor damping
+    leaves a bias of ~(h/2) D theta_dot per sample (percent level)."""
+    from harness.reference.monolithic import simulate_reference
+
+    ctrl = ch6_controller("ch6-6link", initial="zero", plant_integrals=plant_integrals)
+    plant = Dynamics(preset("ch6-6link"))
+    quintic, theta0 = table_trajectory("ch6-6link")
+    x0 = np.r_[theta0, np.zeros(plant.nb), np.zeros(plant.nq)]
+    rows = []
+    res = simulate_reference(plant, ctrl, quintic, x0, 0.2, 1e-3, mode="A", substeps=2,
+                             step_hook=lambda k: rows.append(ctrl._last_regression))
+    assert res.status == "ok"
+    Z0 = np.array([z for z, _ in rows[1:]])
+    U = np.array([u for _, u in rows[1:]])
+    worst = np.max(np.abs(Z0 @ TABLE_6_11_TRUE - U)) / np.max(np.abs(U))
+    if bound is None:
+        assert worst > 1e-2, worst
+    else:
+        assert worst < bound, worst

@@ -394,3 +394,37 @@ def test_coupled_arm_lean_step_in_pinocchio_order_equals_the_per_step_law(name):
     x[nt] = np.nan  # a non-finite state is reported with the components in our order
     with pytest.raises(IntegrationError, match=rf"components \[.*\b{nt}\b"):
         arm.advance(0.0, x, 1e-3, torque, dthd, dth, dist)
+
+
+@pytest.mark.parametrize("backend, method", [("pinocchio", "rk4"), ("lagrange", "rk4"), ("lagrange", "sdirk2")])
+def test_coupled_arm_running_integrals_ride_on_the_plant_integration(backend, method):
+    # CoupledArm.advance_with_integrals (the Ch. 6 regression integrals of the plant FMU): the state is what
+    # advance gives (the integrals are extra components, never fed back), and an integrand that is a state
+    # component's rate is integrated to that component's own increment (int theta_dot = theta(t) - theta(0)
+    # to round-off: the same stages and weights); a constant integrates to the elapsed time
+    from plant.coupling import CoupledArm
+    from plant.presets import preset
+
+    if backend == "pinocchio":
+        pytest.importorskip("pinocchio")
+    dyn = Dynamics(preset("ch6-6link"), backend=backend)
+    nt, nq = dyn.nt, dyn.nq
+    arm = CoupledArm(dyn, method, 5e-4)
+    rng = np.random.default_rng(11)
+    q = rng.uniform(-1, 1, nq)
+    q[nt:] *= 1e-4
+    x0 = np.concatenate((q, rng.normal(size=nq) * 0.1))
+    torque, dist = rng.normal(size=nt) * 100, np.zeros(nt)
+    dthd, dth = -rng.uniform(0, 5e4, nt), -rng.uniform(0, 1e3, nt)
+
+    def integrand(x):
+        return np.concatenate((x[nq:], [1.0]))
+
+    x, I = x0.copy(), np.zeros(nq + 1)
+    plain = x0.copy()
+    for k in range(5):
+        plain = arm.advance(k * 1e-3, plain, 1e-3, torque, dthd, dth, dist)
+        x, I = arm.advance_with_integrals(k * 1e-3, x, I, 1e-3, integrand, torque, dthd, dth, dist)
+    assert np.array_equal(x, plain) if method == "rk4" else rel(x, plain) < 1e-9
+    assert rel(I[:nq], x[:nq] - x0[:nq]) < 1e-12, rel(I[:nq], x[:nq] - x0[:nq])
+    assert abs(I[-1] - 5e-3) < 1e-15
