@@ -362,13 +362,24 @@ class PayloadRegressor:
         return self._basis_stacked(np.concatenate((kin.Jb, kin.Jbd)), np.concatenate((vb, jq)), kin.g)
 
     @staticmethod
-    def _basis_stacked(K: np.ndarray, vk: np.ndarray, g: np.ndarray):
-        """:meth:`basis_terms` from K = [Jb; Jbd], vk = K qd (12) and g = T' g_hat."""
+    def _basis_vector(vk: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """[vb; jq; c; vec(w w')] (24) of :data:`_BLOCK_MAP` from vk = [Jb; Jbd] qd and g = T' g_hat."""
         v0, v1, v2, w0, w1, w2 = vk[:6].tolist()
         g0, g1, g2 = g.tolist()
-        y = np.concatenate((vk[:12], (g0 + w1 * v2 - w2 * v1, g1 + w2 * v0 - w0 * v2, g2 + w0 * v1 - w1 * v0,
-                                      w0 * w0, w0 * w1, w0 * w2, w1 * w0, w1 * w1, w1 * w2, w2 * w0, w2 * w1,
-                                      w2 * w2)))
+        return np.concatenate((vk[:12], (g0 + w1 * v2 - w2 * v1, g1 + w2 * v0 - w0 * v2, g2 + w0 * v1 - w1 * v0,
+                                         w0 * w0, w0 * w1, w0 * w2, w1 * w0, w1 * w1, w1 * w2, w2 * w0, w2 * w1,
+                                         w2 * w2)))
+
+    @staticmethod
+    def _integrand_stacked(K: np.ndarray, vk: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """The integrand block of :meth:`_basis_stacked` alone (its last 10 columns, the same products)."""
+        y = PayloadRegressor._basis_vector(vk, g)
+        return K.T @ (_INTEGRAND_MAP @ y).reshape(12, N_PARAMS)
+
+    @staticmethod
+    def _basis_stacked(K: np.ndarray, vk: np.ndarray, g: np.ndarray):
+        """:meth:`basis_terms` from K = [Jb; Jbd], vk = K qd (12) and g = T' g_hat."""
+        y = PayloadRegressor._basis_vector(vk, g)
         Y = K.T @ (_BLOCK_MAP @ y).reshape(12, 3 * N_PARAMS)
         p = N_PARAMS
         return Y[:, :p], Y[:, p:2 * p], Y[:, 2 * p:]
@@ -546,6 +557,9 @@ class PayloadRegressor:
 
 
 _B_MAP, _R_MAP, _BLOCK_MAP = _linear_maps()
+# the rows of _BLOCK_MAP that make the integrand block (the last N_PARAMS of each row's 3 N_PARAMS)
+_INTEGRAND_MAP = np.ascontiguousarray(
+    _BLOCK_MAP.reshape(12, 3 * N_PARAMS, -1)[:, 2 * N_PARAMS:, :].reshape(12 * N_PARAMS, -1))
 _RLIN_MAP = np.ascontiguousarray(_R_MAP[:, :6])  # the part linear in (P_dd, w_d): wrench_regressor_linear
 
 
@@ -654,6 +668,7 @@ class _PinocchioArm:
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self._fns = (pin.computeJointJacobiansTimeVariation, pin.updateFramePlacement, pin.getFrameJacobian,
                      pin.getFrameJacobianTimeVariation, pin.computeCoriolisMatrix, pin.crba, pin.nonLinearEffects)
+        self._gravity = pin.computeGeneralizedGravity
 
     def __getstate__(self):
         return {"_args": self._args}
@@ -690,6 +705,25 @@ class _PinocchioArm:
             M = crba(pm, pd, qp)[ix]
             f = nle(pm, pd, qp, vp)[pos]
         return M, f, C, T, P, K
+
+    def integrand_parts(self, q: np.ndarray, qd: np.ndarray):
+        """(T, [Jb; Jbd], Mdot qd - f) at (q, qd), our coordinate order: what the regression's state
+        integrand needs (IntegratedRegressor.state_integrand), from fewer calls than :meth:`__call__`.
+        Mdot qd - f = (C + C') qd - (C qd + g) = C' qd - g with Pinocchio's Coriolis matrix C."""
+        jjtv, ufp, jac, djac, coriolis, _, _ = self._fns
+        pm, pd, fid, local = self.pm, self.pd, self.fid, self._local
+        if self.identity:
+            qp, vp = q, qd
+        else:
+            qp, vp = q[self.perm], qd[self.perm]
+        jjtv(pm, pd, qp, vp)
+        ufp(pm, pd, fid)
+        T = np.array(pd.oMf[fid].rotation)
+        K = np.concatenate((jac(pm, pd, fid, local), djac(pm, pd, fid, local)))
+        w = coriolis(pm, pd, qp, vp).T @ vp - self._gravity(pm, pd, qp)
+        if not self.identity:
+            K, w = K[:, self.pos], w[self.pos]
+        return T, K, w
 
 
 def _pinocchio_arm(model: Model, payload: "PayloadRegressor", backend: str) -> _PinocchioArm | None:
@@ -828,10 +862,17 @@ class IntegratedRegressor:
         trailing 1 integrates to the elapsed time, which tells a controller whether the integrals reach it.
         """
         n = self.nq
-        S = self.terms(x[:n], x[n:])
-        out = np.empty(self.state_integrand_size)
         k = n * N_PARAMS
-        out[:k] = S.integrand.ravel()
-        out[k:k + n] = S.Mdot_qd - S.f - self.passive_map @ x
+        out = np.empty(self.state_integrand_size)
+        q, qd = x[:n], x[n:]
+        if self._pin is not None:  # the same quantities as terms() gives, from what they need only
+            T, K, w = self._pin.integrand_parts(q, qd)
+            out[:k] = PayloadRegressor._integrand_stacked(K, K @ qd, T.T @ self.payload.ghat).ravel()
+            out[k:k + n] = w
+        else:
+            S = self.terms(q, qd)
+            out[:k] = S.integrand.ravel()
+            out[k:k + n] = S.Mdot_qd - S.f
+        out[k:k + n] -= self.passive_map @ x
         out[-1] = 1.0
         return out
