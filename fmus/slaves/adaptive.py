@@ -27,7 +27,6 @@ use_bundled_packages(__file__)  # before plant/controllers imports (docs/pythonf
 
 import numpy as np
 
-from fmus.fmi import ParameterError
 from fmus.kinds import AdaptiveParameters
 from fmus.runtime import (REGRESSION_QUADRATURES, ControllerSlave, code, declare_regression_inputs, regression_names,
                           regression_units)
@@ -69,8 +68,8 @@ class AdaptiveSlave(AdaptiveParameters, ControllerSlave):
             # integrals do not reach this FMU (not connected) and Z0, U would be wrong without a sign
             lag = float(self.regression_time) - (t - self._t0)
             if abs(lag) > 1e-9 * max(t - self._t0, h):
-                raise ParameterError(
-                    f"regression_time = {float(self.regression_time):.9g} s at t = {t:.9g} s: the plant's "
+                raise ValueError(
+                    f"input regression_time = {float(self.regression_time):.9g} s at t = {t:.9g} s: the plant's "
                     "regression integrals (plant.regression_Xi, regression_xi, regression_time) are not "
                     "connected to this controller; connect them or set regression_quadrature = 1")
         return super().step(t, h)
