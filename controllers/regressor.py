@@ -677,18 +677,20 @@ class _PinocchioArm:
         self._args = state["_args"]
         self._build()
 
+    def _frame_pass(self, q: np.ndarray, qd: np.ndarray):
+        """(q, qd) in Pinocchio's order, with the joint Jacobians, their rates and the payload frame computed."""
+        qp, vp = (q, qd) if self.identity else (q[self.perm], qd[self.perm])
+        self._fns[0](self.pm, self.pd, qp, vp)
+        self._fns[1](self.pm, self.pd, self.fid)
+        return qp, vp
+
     def __call__(self, q: np.ndarray, qd: np.ndarray):
         """(I*, f, C, T, p, K) at (q, qd), fresh arrays in our coordinate order; K (24 x nq) stacks the
         payload frame's local Jacobian Jb, its time variation Jbd, and the same two world-aligned ([TG; RG]
         and [dTG; dRG])."""
-        jjtv, ufp, jac, djac, coriolis, crba, nle = self._fns
+        _, _, jac, djac, coriolis, crba, nle = self._fns
         pm, pd, fid, local = self.pm, self.pd, self.fid, self._local
-        if self.identity:
-            qp, vp = q, qd
-        else:
-            qp, vp = q[self.perm], qd[self.perm]
-        jjtv(pm, pd, qp, vp)
-        ufp(pm, pd, fid)
+        qp, vp = self._frame_pass(q, qd)
         oMf = pd.oMf[fid]
         T, P = np.array(oMf.rotation), np.array(oMf.translation)
         lwa = self._lwa
@@ -710,14 +712,9 @@ class _PinocchioArm:
         """(T, [Jb; Jbd], Mdot qd - f) at (q, qd), our coordinate order: what the regression's state
         integrand needs (IntegratedRegressor.state_integrand), from fewer calls than :meth:`__call__`.
         Mdot qd - f = (C + C') qd - (C qd + g) = C' qd - g with Pinocchio's Coriolis matrix C."""
-        jjtv, ufp, jac, djac, coriolis, _, _ = self._fns
+        _, _, jac, djac, coriolis, _, _ = self._fns
         pm, pd, fid, local = self.pm, self.pd, self.fid, self._local
-        if self.identity:
-            qp, vp = q, qd
-        else:
-            qp, vp = q[self.perm], qd[self.perm]
-        jjtv(pm, pd, qp, vp)
-        ufp(pm, pd, fid)
+        qp, vp = self._frame_pass(q, qd)
         T = np.array(pd.oMf[fid].rotation)
         K = np.concatenate((jac(pm, pd, fid, local), djac(pm, pd, fid, local)))
         w = coriolis(pm, pd, qp, vp).T @ vp - self._gravity(pm, pd, qp)
