@@ -301,6 +301,13 @@ class AdaptiveController(Controller):
         k = self.derivative(t, x, m, r)
         return x + h / 6 * (k + 2 * k + 2 * k + k)
 
+    def use_plant_integrals(self, on: bool) -> None:
+        """Switch ``plant_integrals`` (before the first sample: the states' meaning changes with it)."""
+        self.plant_integrals = bool(on)
+        self._terms_cache = None
+        self._eval_cache = None
+        self._drop_prepared()
+
     def step(self, t: float, h: float, m: Measurement, r: Reference) -> ControlOutput:
         """Controller.step; with ``plant_integrals`` the command's part of U, int [u; 0], advances by the
         command held over the sample (what the plant is driven with: exact), the rest of Z0 and U comes

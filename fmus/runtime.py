@@ -150,7 +150,10 @@ def declare_regression_inputs(slave, info) -> None:
                     description=[f"plant's running integral of dPE_i/dq - dKE_i/dq ({n})" for n in nXi])
     slave.add_input("regression_xi", size=nq, unit=uxi,
                     description=[f"plant's running integral of Mdot qd - f - passive on {c}" for c in nxi])
-    slave.add_input("regression_time", unit="s", description="plant's running integral of 1")
+    # start -1: a value no plant clock has, so an unconnected input shows at the first sample (the controller
+    # then integrates Z0 and U itself, the held-sample rule); connected, it reads the plant's 0 at its start
+    slave.add_input("regression_time", unit="s", start=-1.0,
+                    description="plant's running integral of 1 (start -1: not connected, the held-sample rule)")
 
 
 class ControllerSlave(LawParameters, FlexarmSlave):

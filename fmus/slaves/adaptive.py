@@ -15,8 +15,10 @@ still estimating and when it stopped. Sampled use and hold modes: fmus.runtime.C
 Z0 and U (``regression_quadrature``): 0 (default) from the plant's running integrals, inputs
 ``regression_Xi``, ``regression_xi``, ``regression_time`` connected from the plant FMU (the scenario assembly
 does it), exact at each sample; 1 integrated by the controller with the measurement held over its sample (the
-left-endpoint rule, kept to measure the difference). With 0 and the plant's clock not advancing with time
-(the integrals not connected) the step fails with a message naming them. ``regression_Z0`` and
+left-endpoint rule, kept to measure the difference). With 0 and the inputs not connected (``regression_time``
+still at its start value -1 at the first sample: the FMU alone, a system without the connections) the FMU
+integrates them itself as with 1; connected but with a clock that does not advance with time (the plant's
+integrals switched off) the step fails with a message naming them. ``regression_Z0`` and
 ``regression_U`` (derived) are Z0 and U of the last sample, for checking the identity Z0 a = U from outside.
 The Model Exchange twin has the controller inside the ODE, where its own integrals are exact: it declares none
 of these.
@@ -41,6 +43,7 @@ class AdaptiveSlave(AdaptiveParameters, ControllerSlave):
     def declare_parameters(self):
         super().declare_parameters()
         declare_regression_inputs(self, self._info)
+        self.add_state("_regression_on", 0.0)  # 1: Z0, U from the plant's integrals (decided at the first sample)
 
     def declare_diagnostics(self):
         super().declare_diagnostics()
@@ -58,20 +61,27 @@ class AdaptiveSlave(AdaptiveParameters, ControllerSlave):
 
     def measurement(self):
         m, r = super().measurement()
-        if int(self.regression_quadrature) == 0:
+        if int(self.regression_quadrature) == 0 and (self._samples == 0 or self._regression_on):
             m.integrals = np.concatenate((self.regression_Xi, self.regression_xi, [self.regression_time]))
         return m, r
 
     def step(self, t, h):
-        if int(self.regression_quadrature) == 0 and self._samples:
-            # the plant's clock (its integral of 1) must have run with time since the start: else its
-            # integrals do not reach this FMU (not connected) and Z0, U would be wrong without a sign
-            lag = float(self.regression_time) - (t - self._t0)
-            if abs(lag) > 1e-9 * max(t - self._t0, h):
-                raise ValueError(
-                    f"input regression_time = {float(self.regression_time):.9g} s at t = {t:.9g} s: the plant's "
-                    "regression integrals (plant.regression_Xi, regression_xi, regression_time) are not "
-                    "connected to this controller; connect them or set regression_quadrature = 1")
+        if int(self.regression_quadrature) == 0:
+            if self._samples == 0:  # the first sample decides: the plant's integrals reach this FMU or not
+                self._regression_on = 1.0 if float(self.regression_time) >= 0.0 else 0.0
+            on = bool(self._regression_on)
+            if self._ctrl.plant_integrals != on:
+                self._ctrl.use_plant_integrals(on)
+            if on and self._samples:
+                # the plant's clock (its integral of 1) must run with time since the start: else its
+                # integrals stopped reaching this FMU and Z0, U would be wrong without a sign
+                lag = float(self.regression_time) - (t - self._t0)
+                if abs(lag) > 1e-9 * max(t - self._t0, h):
+                    raise ValueError(
+                        f"input regression_time = {float(self.regression_time):.9g} s at t = {t:.9g} s: the "
+                        "plant's regression integrals (plant.regression_Xi, regression_xi, regression_time) do "
+                        "not advance with time (plant.regression_integrals = 0?); connect them or set "
+                        "regression_quadrature = 1")
         return super().step(t, h)
 
     def set_diagnostics(self, ctrl):

@@ -61,14 +61,29 @@ def test_the_held_sample_rule_breaks_the_identity(scenario_fmus):
     assert res > 1e-2 * scale, (res, scale)
 
 
-def test_regression_integrals_that_do_not_reach_the_controller_stop_the_run(scenario_fmus):
-    sc = load_scenario(SCENARIO, ["interface=cs", "duration=0.01"])
+def test_unconnected_regression_integrals_give_the_held_sample_rule(scenario_fmus):
+    """Without the connections (regression_time at its start value -1 at the first sample) the controller
+    integrates Z0 and U itself: the same numbers as regression_quadrature = 1."""
+    def trace(sets, strip):
+        sc = load_scenario(SCENARIO, ["interface=cs", "duration=0.05"] + sets)
+        prepared = build_system(sc.resolved_variants()[0], scenario_fmus)
+        if strip:
+            prepared.system.connections[:] = [c for c in prepared.system.connections
+                                              if not c.src_variable.startswith("regression_")]
+        result = simulate(prepared.system, sc.duration, record=["controller.trace_R"],
+                          manipulators=prepared.manipulators)
+        assert classify(result)[0] == "ok", classify(result)
+        return np.asarray(result.series["controller.trace_R"])
+
+    np.testing.assert_array_equal(trace([], True), trace(["controller.regression_quadrature=1"], False))
+
+
+def test_regression_integrals_that_stop_advancing_stop_the_run(scenario_fmus):
+    sc = load_scenario(SCENARIO, ["interface=cs", "duration=0.01", "plant.regression_integrals=0"])
     prepared = build_system(sc.resolved_variants()[0], scenario_fmus)
-    system = prepared.system
-    system.connections[:] = [c for c in system.connections if not c.src_variable.startswith("regression_")]
-    result = simulate(system, sc.duration, record=["plant.theta[1]"], manipulators=prepared.manipulators)
+    result = simulate(prepared.system, sc.duration, record=["plant.theta[1]"], manipulators=prepared.manipulators)
     status, message = classify(result)
-    assert status == "error" and "regression_time" in message and "not connected" in message, (status, message)
+    assert status == "error" and "regression_time" in message and "do not advance" in message, (status, message)
 
 
 # ------------------------------------------------------------------------------- against the continuous loop
