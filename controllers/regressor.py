@@ -362,13 +362,24 @@ class PayloadRegressor:
         return self._basis_stacked(np.concatenate((kin.Jb, kin.Jbd)), np.concatenate((vb, jq)), kin.g)
 
     @staticmethod
-    def _basis_stacked(K: np.ndarray, vk: np.ndarray, g: np.ndarray):
-        """:meth:`basis_terms` from K = [Jb; Jbd], vk = K qd (12) and g = T' g_hat."""
+    def _basis_vector(vk: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """[vb; jq; c; vec(w w')] (24) of :data:`_BLOCK_MAP` from vk = [Jb; Jbd] qd and g = T' g_hat."""
         v0, v1, v2, w0, w1, w2 = vk[:6].tolist()
         g0, g1, g2 = g.tolist()
-        y = np.concatenate((vk[:12], (g0 + w1 * v2 - w2 * v1, g1 + w2 * v0 - w0 * v2, g2 + w0 * v1 - w1 * v0,
-                                      w0 * w0, w0 * w1, w0 * w2, w1 * w0, w1 * w1, w1 * w2, w2 * w0, w2 * w1,
-                                      w2 * w2)))
+        return np.concatenate((vk[:12], (g0 + w1 * v2 - w2 * v1, g1 + w2 * v0 - w0 * v2, g2 + w0 * v1 - w1 * v0,
+                                         w0 * w0, w0 * w1, w0 * w2, w1 * w0, w1 * w1, w1 * w2, w2 * w0, w2 * w1,
+                                         w2 * w2)))
+
+    @staticmethod
+    def _integrand_stacked(K: np.ndarray, vk: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """The integrand block of :meth:`_basis_stacked` alone (its last 10 columns, the same products)."""
+        y = PayloadRegressor._basis_vector(vk, g)
+        return K.T @ (_INTEGRAND_MAP @ y).reshape(12, N_PARAMS)
+
+    @staticmethod
+    def _basis_stacked(K: np.ndarray, vk: np.ndarray, g: np.ndarray):
+        """:meth:`basis_terms` from K = [Jb; Jbd], vk = K qd (12) and g = T' g_hat."""
+        y = PayloadRegressor._basis_vector(vk, g)
         Y = K.T @ (_BLOCK_MAP @ y).reshape(12, 3 * N_PARAMS)
         p = N_PARAMS
         return Y[:, :p], Y[:, p:2 * p], Y[:, 2 * p:]
@@ -546,6 +557,9 @@ class PayloadRegressor:
 
 
 _B_MAP, _R_MAP, _BLOCK_MAP = _linear_maps()
+# the rows of _BLOCK_MAP that make the integrand block (the last N_PARAMS of each row's 3 N_PARAMS)
+_INTEGRAND_MAP = np.ascontiguousarray(
+    _BLOCK_MAP.reshape(12, 3 * N_PARAMS, -1)[:, 2 * N_PARAMS:, :].reshape(12 * N_PARAMS, -1))
 _RLIN_MAP = np.ascontiguousarray(_R_MAP[:, :6])  # the part linear in (P_dd, w_d): wrench_regressor_linear
 
 
@@ -654,6 +668,7 @@ class _PinocchioArm:
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self._fns = (pin.computeJointJacobiansTimeVariation, pin.updateFramePlacement, pin.getFrameJacobian,
                      pin.getFrameJacobianTimeVariation, pin.computeCoriolisMatrix, pin.crba, pin.nonLinearEffects)
+        self._gravity = pin.computeGeneralizedGravity
 
     def __getstate__(self):
         return {"_args": self._args}
@@ -662,18 +677,20 @@ class _PinocchioArm:
         self._args = state["_args"]
         self._build()
 
+    def _frame_pass(self, q: np.ndarray, qd: np.ndarray):
+        """(q, qd) in Pinocchio's order, with the joint Jacobians, their rates and the payload frame computed."""
+        qp, vp = (q, qd) if self.identity else (q[self.perm], qd[self.perm])
+        self._fns[0](self.pm, self.pd, qp, vp)
+        self._fns[1](self.pm, self.pd, self.fid)
+        return qp, vp
+
     def __call__(self, q: np.ndarray, qd: np.ndarray):
         """(I*, f, C, T, p, K) at (q, qd), fresh arrays in our coordinate order; K (24 x nq) stacks the
         payload frame's local Jacobian Jb, its time variation Jbd, and the same two world-aligned ([TG; RG]
         and [dTG; dRG])."""
-        jjtv, ufp, jac, djac, coriolis, crba, nle = self._fns
+        _, _, jac, djac, coriolis, crba, nle = self._fns
         pm, pd, fid, local = self.pm, self.pd, self.fid, self._local
-        if self.identity:
-            qp, vp = q, qd
-        else:
-            qp, vp = q[self.perm], qd[self.perm]
-        jjtv(pm, pd, qp, vp)
-        ufp(pm, pd, fid)
+        qp, vp = self._frame_pass(q, qd)
         oMf = pd.oMf[fid]
         T, P = np.array(oMf.rotation), np.array(oMf.translation)
         lwa = self._lwa
@@ -690,6 +707,20 @@ class _PinocchioArm:
             M = crba(pm, pd, qp)[ix]
             f = nle(pm, pd, qp, vp)[pos]
         return M, f, C, T, P, K
+
+    def integrand_parts(self, q: np.ndarray, qd: np.ndarray):
+        """(T, [Jb; Jbd], Mdot qd - f) at (q, qd), our coordinate order: what the regression's state
+        integrand needs (IntegratedRegressor.state_integrand), from fewer calls than :meth:`__call__`.
+        Mdot qd - f = (C + C') qd - (C qd + g) = C' qd - g with Pinocchio's Coriolis matrix C."""
+        _, _, jac, djac, coriolis, _, _ = self._fns
+        pm, pd, fid, local = self.pm, self.pd, self.fid, self._local
+        qp, vp = self._frame_pass(q, qd)
+        T = np.array(pd.oMf[fid].rotation)
+        K = np.concatenate((jac(pm, pd, fid, local), djac(pm, pd, fid, local)))
+        w = coriolis(pm, pd, qp, vp).T @ vp - self._gravity(pm, pd, qp)
+        if not self.identity:
+            K, w = K[:, self.pos], w[self.pos]
+        return T, K, w
 
 
 def _pinocchio_arm(model: Model, payload: "PayloadRegressor", backend: str) -> _PinocchioArm | None:
@@ -809,3 +840,36 @@ class IntegratedRegressor:
     def outputs(terms: ArmTerms, Xi, xi) -> tuple[np.ndarray, np.ndarray]:
         """(Z0, U) at the terms' state from the running integrals."""
         return terms.momentum + Xi, xi - terms.Mqd
+
+    @property
+    def state_integrand_size(self) -> int:
+        """Length of :meth:`state_integrand`: nq x 10 (Xi') + nq (the state part of xi') + 1 (a clock)."""
+        return self.nq * N_PARAMS + self.nq + 1
+
+    def state_integrand(self, x: np.ndarray) -> np.ndarray:
+        """The parts of (Xi', xi') that are functions of the arm's state x = [q; qd] alone, and 1:
+
+            [vec(dPE_i/dq - dKE_i/dq);  Mdot_k qd - f_k - passive_k;  1]
+
+        xi' = [u; 0] + (the second block): only the controller's own, piecewise-constant command u is left
+        out. A plant integrating this alongside its state (fmus/slaves/plant.py, ``regression_integrals``)
+        gives the controller the running integrals of Z0 and U to the plant's own order, where a sampled
+        controller could only hold the integrand over its sample (a left-endpoint rule against forces the
+        plant applies continuously: with the Ch. 6 motor damping, ~(h/2) D theta_dot per sample). The
+        trailing 1 integrates to the elapsed time, which tells a controller whether the integrals reach it.
+        """
+        n = self.nq
+        k = n * N_PARAMS
+        out = np.empty(self.state_integrand_size)
+        q, qd = x[:n], x[n:]
+        if self._pin is not None:  # the same quantities as terms() gives, from what they need only
+            T, K, w = self._pin.integrand_parts(q, qd)
+            out[:k] = PayloadRegressor._integrand_stacked(K, K @ qd, T.T @ self.payload.ghat).ravel()
+            out[k:k + n] = w
+        else:
+            S = self.terms(q, qd)
+            out[:k] = S.integrand.ravel()
+            out[k:k + n] = S.Mdot_qd - S.f
+        out[k:k + n] -= self.passive_map @ x
+        out[-1] = 1.0
+        return out

@@ -99,10 +99,6 @@ class MeUnit:
             self.check(self.get_f64(self.inst, self._exp_vrs, n, self._exp_arr, n), "fmi3GetFloat64", t)
 
     # ------------------------------------------------------------------ calls
-    def refresh(self, t: float | None = None, step: int | None = None) -> None:
-        """Nothing to read late: :meth:`read_exposed` read every exposed value at this instant (the Recorder
-        calls this per recorded row, as it does on a co-simulation slave)."""
-
     def vr(self, name: str) -> int:
         return self.info.variables[name].value_reference
 
