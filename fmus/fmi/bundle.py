@@ -40,8 +40,16 @@ def package_manifest(root: Path) -> dict[str, str]:
     return out
 
 
-SEEN_SOURCES: dict[tuple[str, str], dict[str, str | None]] = {}
-"""(top-level module, folder it was loaded from) -> sha256 per file, as first seen in this process."""
+SOURCES_ATTRIBUTE = "__flexarm_sources__"
+"""Where a loaded top-level module keeps the sha256 of its files as first seen in this process, per folder it
+was loaded from. On the module object, not in this module: FMUs carry their own copies of this module (the
+co-simulation ones as ``fmus.fmi.bundle``, the Model Exchange ones as ``fmus_me.fmi.bundle``), and what one
+FMU loaded must be known to every other (its extraction may be gone by then: fmpy.simulate_fmu deletes it)."""
+
+
+def seen_sources(module, folder: str) -> dict[str, str | None]:
+    """The file digests recorded for ``module`` as loaded from ``folder`` (created empty)."""
+    return module.__dict__.setdefault(SOURCES_ATTRIBUTE, {}).setdefault(folder, {})
 
 
 def extend_package_path(module, folder: str) -> None:
@@ -148,20 +156,18 @@ def check_origins(self: "FlexarmSlave") -> None:
         if origin is None or not self.resources:
             continue
         folder = os.path.realpath(Path(origin).parent)
-        key = (name, folder)
         if not is_slave:
             extend_package_path(sys.modules[name], os.path.join(self.resources, name))
+        seen = seen_sources(sys.modules[name], folder)
         if is_inside(origin, self.resources):
-            seen = SEEN_SOURCES.setdefault(key, {})
             for rel, digest in files.items():  # what was loaded is what was bundled
                 seen.setdefault(rel, digest)
             continue
-        seen = SEEN_SOURCES.setdefault(key, {})
         for rel in files:  # per file: FMUs may bundle different files of one package
             if rel not in seen:
                 f = Path(folder) / rel
                 seen[rel] = hashlib.sha256(f.read_bytes()).hexdigest() if f.is_file() else None
-        differing = [rel for rel, digest in files.items() if SEEN_SOURCES[key].get(rel) != digest]
+        differing = [rel for rel, digest in files.items() if seen.get(rel) != digest]
         if not differing:
             continue
         if is_slave:

@@ -24,8 +24,10 @@ from harness.engine.fmu import fmu_info  # noqa: E402
 ME = entries(interface="me")
 IDS = [e.model_name for e in ME]
 ROOT = Path(__file__).resolve().parents[2]
-CS_ONLY = {"sample_interval", "output_delay", "integrator", "internal_step"}
-"""Parameters of a co-simulation twin that mean sampling or an internal integrator (none on Model Exchange)."""
+CS_ONLY = {"sample_interval", "output_delay", "integrator", "internal_step", "regression_integrals",
+           "regression_quadrature"}
+"""Parameters of a co-simulation twin that mean sampling or an internal integrator (none on Model Exchange;
+the Ch. 6 estimator's integrals, which the plant integrates for a sampled controller, are exact in the one ODE)."""
 ME_ONLY = {"event_interval"}
 
 
@@ -191,7 +193,9 @@ def test_on_sample_events_fall_on_the_laws_update_instants(catalog_fmus):
     held, _ = _simulate(path, stop_time=0.05, start_values={"model_update_interval": 0.01}, output_interval=0.05)
     # FMPy's ME loop records a row before and after every event it handles
     events_held = [t for t, n in zip(*np.unique(held["time"], return_counts=True)) if n > 1]
-    assert np.allclose(events_held, [0.01, 0.02, 0.03, 0.04], atol=1e-12), events_held
+    # t0 + 5 * 10 ms is the stop time itself: an update instant too, which FMPy handles there or not
+    expected = [0.01, 0.02, 0.03, 0.04] + ([0.05] if len(events_held) == 5 else [])
+    assert np.allclose(events_held, expected, atol=1e-12), events_held
     free, _ = _simulate(path, stop_time=0.05, output_interval=0.05)
     assert len(np.unique(free["time"])) == len(free["time"])  # no event after t0
 

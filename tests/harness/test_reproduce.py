@@ -103,13 +103,14 @@ def test_quick_reproduce_writes_report(tmp_path):
 
 
 def test_study_command_writes_key_numbers_limits_and_figure(tmp_path):
-    """`flexarm study --quick` (shortened to 2 s runs): the 100 Hz key numbers are measured (estimation stops
-    inside 2 s), every mode and both controllers are swept, and the limits are printed."""
+    """`flexarm study --quick` (shortened to 3.5 s runs): the 100 Hz key numbers are measured (estimation stops
+    inside 3.5 s: at 2.7 s since the estimator takes its integrals from the plant), every mode and both
+    controllers are swept, and the limits are printed."""
     import subprocess
     import sys
 
     # a fresh process, as `flexarm study` is: this one may hold FMU modules of other build folders
-    code = "from harness.studies.update_study import study; study(%r, quick=True, jobs=2, duration=2.0)" % str(tmp_path)
+    code = "from harness.studies.update_study import study; study(%r, quick=True, jobs=2, duration=3.5)" % str(tmp_path)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900,
                           cwd=Path(__file__).resolve().parents[2])
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -117,7 +118,7 @@ def test_study_command_writes_key_numbers_limits_and_figure(tmp_path):
     text = (tmp_path / "STUDY.md").read_text()
     row = next(r for r in text.splitlines() if r.startswith("| 100 Hz zero-initial: estimation stop time"))
     measured = float(row.split("|")[3])
-    assert 0.0 < measured < 2.0  # measured by the run, not copied (the report's 1.07 s is in the source column)
+    assert 0.0 < measured < 3.5  # measured by the run, not copied (the report's 1.07 s is in the source column)
     assert "largest stable interval (ms): Adaptive A:" in out and "CTC B:" in out
     sweep = [r for r in text.splitlines() if re.match(r"^\| (Adaptive|CTC) \| [ABC] \| (1|10|100) \| [a-z ]+ \|", r)]
     assert len(sweep) == 18

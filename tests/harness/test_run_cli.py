@@ -190,7 +190,7 @@ def test_sweep_runs_in_parallel_and_writes_one_table_and_plot(scenario_fmus, tmp
     assert len(text) == 4 and text[0].startswith("controller.Kp,status,t_end,")
     assert rows[0]["max_tracking_error_deg[2]"] > rows[1]["max_tracking_error_deg[2]"]  # softer gains track worse
     serial = sweep("twolink-rigid-ctc", "controller.Kp", ["[100, 50]", "[289, 121]"], 1, tmp_path / "s",
-                   build_dir=scenario_fmus, sets=["duration=0.2"])
+                   build_dir=scenario_fmus, sets=["duration=0.2", "interface=cs"])
     for a, b in zip(rows, serial):  # deterministic: the same numbers whatever the number of processes
         assert {k: v for k, v in a.items() if k not in ("wall_s", "rtf")} == \
                {k: v for k, v in b.items() if k not in ("wall_s", "rtf")}

@@ -116,8 +116,11 @@ def test_every_scenario_builds_a_valid_system(scenario_fmus):
             assert s.order[0] == "controller" and s.update_modes["controller"]["mode"] == part.update_mode
             nt, nb = p.n_theta, p.n_beta
             # plant -> controller (theta, theta_dot, beta, beta_dot), trajectory -> controller (3 nt),
-            # controller -> motors (nt), plant -> motors (2 nt), motors -> plant (3 nt)
-            assert len(s.connections) == 2 * nt + 2 * nb + 3 * nt + nt + 2 * nt + 3 * nt, name
+            # controller -> motors (nt), plant -> motors (2 nt), motors -> plant (3 nt); the Ch. 6 arms' sampled
+            # estimator also gets the plant's regression integrals (Xi: 10 per coordinate, xi, the clock)
+            extra = 11 * (nt + nb) + 1 if any(c.src_variable == "regression_time" for c in s.connections) else 0
+            assert bool(extra) == name.startswith("ch6"), name
+            assert len(s.connections) == 2 * nt + 2 * nb + 3 * nt + nt + 2 * nt + 3 * nt + extra, name
             assert all(f"plant.disturbance[{j + 1}]" not in {c.dst for c in s.connections} for j in range(nt))
             interval = part.update_interval
             ctrl = s.instances["controller"]

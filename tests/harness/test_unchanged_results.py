@@ -45,7 +45,8 @@ def run(build_dir=None):
     r = simulate(p.system, sc.duration, record=p.record, record_interval=sc.record_interval,
                  observers=[DivergenceMonitor(p)], manipulators=p.manipulators)
     r.raise_for_status()
-    return list(r.series.names), np.column_stack([r.series.times, r.series.data])
+    keep = [j for j, n in enumerate(r.series.names) if n != "plant.backend_used"]  # a column added since (issue 19)
+    return [r.series.names[j] for j in keep], np.column_stack([r.series.times, r.series.data[:, keep]])
 
 
 def write(path: Path) -> None:

@@ -98,7 +98,7 @@ def test_a_real_full_disk_exits_3_naming_the_file(scenario_fmus, tmp_path):
     """ENOSPC from a real file system (a tmpfs just big enough for system.ssp): exit 3, one line naming the
     file, results.csv (if begun) cut at a row boundary, no part file."""
     ssp = tmp_path / "probe.ssp"
-    assert cli_inproc("export-ssp", SCENARIO, "--out", ssp, "--build-dir", scenario_fmus)[0] == 0
+    assert cli_inproc("export-ssp", SCENARIO, "--set", "interface=cs", "--out", ssp, "--build-dir", scenario_fmus)[0] == 0
     size = (ssp.stat().st_size + 40_000) // 1024
     proc, copy = _small_disk_run(tmp_path, size, ["run", SCENARIO, "--out", "out"] +
                                  _quiet(scenario_fmus, "duration=20"))
@@ -115,7 +115,7 @@ def test_a_failed_export_leaves_no_part_file_and_no_folder(scenario_fmus, tmp_pa
     """system.ssp larger than the file size limit (RLIMIT_FSIZE, EFBIG): exit 3 naming system.ssp, neither
     system.ssp nor system.ssp.part left, and the folder the run made removed again."""
     ssp = tmp_path / "probe.ssp"
-    assert cli_inproc("export-ssp", SCENARIO, "--out", ssp, "--build-dir", scenario_fmus)[0] == 0
+    assert cli_inproc("export-ssp", SCENARIO, "--set", "interface=cs", "--out", ssp, "--build-dir", scenario_fmus)[0] == 0
     limit = ssp.stat().st_size // 2
     out = tmp_path / "made" / "out"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
