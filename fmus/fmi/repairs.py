@@ -1,5 +1,5 @@
 """The pythonfmu 0.7.0 repairs, in one module: each function names the quirk it works around
-(docs/pythonfmu-quirks.md, ids Q1-Q18). Nothing here is specific to flexarm's models; a later pythonfmu that
+(docs/pythonfmu-quirks.md, ids Q1-Q19). Nothing here is specific to flexarm's models; a later pythonfmu that
 fixes a quirk makes its repair a no-op (each docstring says how).
 """
 from __future__ import annotations

@@ -22,7 +22,7 @@ The base class supplies what pythonfmu leaves out: vector variables with 1-based
 ``ModelStructure`` (output dependencies, ``InitialUnknowns``), parameter checks, a guarded ``do_step``
 and a full save/restore of the internal state. ``fmus/builder.py`` packs a slave into an FMU.
 
-The pythonfmu 0.7.0 / FMPy 0.3.32 behaviour this works around is docs/pythonfmu-quirks.md (Q1-Q18), the
+The pythonfmu 0.7.0 / FMPy 0.3.32 behaviour this works around is docs/pythonfmu-quirks.md (Q1-Q19), the
 repairs fmus/fmi/repairs.py. The parts: fmus/fmi/variables.py (declarations), fmus/fmi/hotpath.py (the
 per-step buffer), fmus/fmi/state.py (save/restore), fmus/fmi/xml.py (the model description),
 fmus/fmi/bundle.py (the manifest and the bundled packages).

@@ -356,7 +356,12 @@ CLEAN_HOST = textwrap.dedent("""
                 if m in sys.modules}
         report[path] = {"last": [float(v) for v in result[-1]], "rows": len(result), "modules": mods,
                         "messages": messages}
-    print(json.dumps(report))
+    print(json.dumps(report), flush=True)
+    # Leave without the interpreter's shutdown: the pythonfmu 0.7.0 wrapper's unload after it can corrupt
+    # the heap (docs/pythonfmu-quirks.md Q19: rc -6 depending on the length of the folder's path, with the
+    # code of every earlier stop too). This test is about where the modules come from, not that upstream bug.
+    import os
+    os._exit(0)
 """)
 
 

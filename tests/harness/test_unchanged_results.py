@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 GOLDEN = Path(__file__).parent / "golden" / "ch6-6link-100hz-zero_0.3s.csv"
-SCENARIO, SETS = "ch6-6link-100hz-zero", ["duration=0.3"]
+SCENARIO, SETS = "ch6-6link-100hz-zero", ["duration=0.3", "controller.regression_quadrature=1"]
+"""(regression_quadrature = 1: the estimator's held-sample rule, as before issue 15 gave it the plant's integrals)"""
 
 
 def _versions() -> dict:
