@@ -192,23 +192,40 @@ def release_wrapper_state_at_exit(resources: str | None) -> None:
     """
     if not resources or not sys.platform.startswith("linux"):
         return
-    root = os.path.dirname(os.path.normpath(resources))
-    lib_dir = os.path.join(root, "binaries", "linux64")
-    try:
-        libs = [f for f in os.listdir(lib_dir) if f.endswith(".so")]
-    except OSError:
+    path = exit_release_candidate(resources, "linux64")
+    if path is None:
         return
-    if len(libs) != 1:
-        return
-    path = os.path.join(lib_dir, libs[0])
-    if path in EXIT_CALLS:
-        return
-    EXIT_CALLS[path] = False
     try:
         import xml.etree.ElementTree as ET
 
+        root = os.path.dirname(os.path.dirname(os.path.dirname(path)))
         if ET.parse(os.path.join(root, "modelDescription.xml")).getroot().get("generationTool") != "PythonFMU 0.7.0":
             return
+    except Exception:  # no model description: leave the exit as it is
+        return
+    register_exit_release(path)
+
+
+def exit_release_candidate(resources: str, platform: str) -> str | None:
+    """The FMU's one wrapper library under binaries/``platform`` (beside ``resources``), if its exit call has
+    not been considered yet in this process (then it is marked considered); else None (Q15, M12)."""
+    lib_dir = os.path.join(os.path.dirname(os.path.normpath(resources)), "binaries", platform)
+    try:
+        libs = [f for f in os.listdir(lib_dir) if f.endswith(".so")]
+    except OSError:
+        return None
+    if len(libs) != 1:
+        return None
+    path = os.path.join(lib_dir, libs[0])
+    if path in EXIT_CALLS:
+        return None
+    EXIT_CALLS[path] = False
+    return path
+
+
+def register_exit_release(path: str) -> None:
+    """Run the library's ``finalizePythonInterpreter`` from Python's atexit (Q15, M12)."""
+    try:
         release = ctypes.CDLL(path).finalizePythonInterpreter  # the library already loaded by the host
         release.argtypes, release.restype = [], None
     except Exception:  # no such file or symbol: leave the exit as it is

@@ -7,8 +7,6 @@ The repairs pythonfmu3 shares with pythonfmu 0.7.0 reuse fmus/fmi/repairs.py (st
 """
 from __future__ import annotations
 
-import atexit
-import ctypes
 import os
 import re
 import sys
@@ -20,7 +18,8 @@ from typing import TYPE_CHECKING, Any, Callable, Mapping
 import numpy as np
 
 from ..fmi.errors import FmuFatalError
-from ..fmi.repairs import compensate_wrapper_release, describe, drop_repeated_path
+from ..fmi.repairs import (compensate_wrapper_release, describe, drop_repeated_path, exit_release_candidate,
+                           register_exit_release)
 
 if TYPE_CHECKING:
     from .model import MeModel
@@ -127,10 +126,6 @@ def interface_options(root, can_save_state: bool) -> None:
     me.set("providesAdjointDerivatives", "false")
 
 
-EXIT_CALLS: dict[str, bool] = {}
-"""FMU shared library path -> whether its exit call is registered (M12)."""
-
-
 def release_wrapper_state_at_exit(resources: str | None, config: Mapping[str, Any]) -> None:
     """M12: run this FMU library's ``finalizePythonInterpreter`` from Python's atexit (once per library), as
     fmus/fmi/repairs.py does for pythonfmu 0.7.0 (Q15): at process exit the library's ELF destructor resets
@@ -145,25 +140,9 @@ def release_wrapper_state_at_exit(resources: str | None, config: Mapping[str, An
         return
     if not (sys.executable and os.path.isfile(sys.executable)) or sys.executable.endswith("PythonFMU"):
         return
-    root = os.path.dirname(os.path.normpath(resources))
-    lib_dir = os.path.join(root, "binaries", "x86_64-linux")
-    try:
-        libs = [f for f in os.listdir(lib_dir) if f.endswith(".so")]
-    except OSError:
-        return
-    if len(libs) != 1:
-        return
-    path = os.path.join(lib_dir, libs[0])
-    if path in EXIT_CALLS:
-        return
-    EXIT_CALLS[path] = False
-    try:
-        release = ctypes.CDLL(path).finalizePythonInterpreter  # the library the host already loaded
-        release.argtypes, release.restype = [], None
-    except Exception:  # no such file or symbol: leave the exit as it is
-        return
-    atexit.register(release)
-    EXIT_CALLS[path] = True
+    path = exit_release_candidate(resources, "x86_64-linux")
+    if path is not None:
+        register_exit_release(path)
 
 
 def deflate_fmu(path: str | os.PathLike) -> None:
