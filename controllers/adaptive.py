@@ -28,6 +28,16 @@ Readings chosen (adaptive-ch6.md §9; each is a parameter or documented here):
   the same law, exactly, without integrating the stiff R Z0'Z0 term explicitly.
 * Z0 and U: the acceleration-free momentum form of :class:`controllers.regressor.IntegratedRegressor`; the
   running integrals are continuous states; U uses the applied input (after any voltage clipping).
+* Sampled use (``step``) and ``plant_integrals``: advanced by the controller with the measurement held over
+  its sample, the integrals are a left-endpoint rule against forces the plant applies continuously; with the
+  Ch. 6 motor damping D (up to 1.3e5 N m s/rad) Z0 a_true - U drifts by ~(h/2) D theta_dot per sample
+  (~15 N m s after 0.2 s at 1 ms, 8 % of |U|). With ``plant_integrals=True`` the state parts of the
+  integrands (``IntegratedRegressor.state_integrand``) come from the plant, which integrates them with its
+  own state and substeps (``Measurement.integrals``; fmus/runtime.py): the Xi/xi states hold the offsets set
+  at the first sample, Z0 and U are exact at each sample (to the plant's integration error: 6e-9 of |U|) and
+  held over it, and the command's part int [u; 0] advances by the command held over the sample, which is
+  what the plant is driven with. In the parameter hold the hold's Z0_o, U_o are those exact values at the
+  update instants. Inside an ODE (continuous use) the controller's own integrals are already exact.
 * Parameter hold (``model_update_interval`` T_c > 0; the report's scheme, design mode A, F3): at update
   instants (``on_sample`` every T_c) the controller samples the state and holds the known-arm terms
   M_k, f_k, Mdot_k, the payload basis (Jacobians, [(f)_i], [I_i* qd], the Z0 integrand), Z0_o and U_o.
@@ -122,7 +132,7 @@ class _Prepared:
     the output and the four RK4 stages of ``Controller.step``, or an output/derivative pair."""
 
     __slots__ = ("key", "q", "qd", "q_ref", "qd_ref", "dq", "qdd_d", "e0", "passive", "pbn", "fresh", "S",
-                 "Z1", "h0", "E", "KTs", "W", "dx0", "dx0_frozen", "dx0_held", "held_for")
+                 "Z1", "h0", "E", "KTs", "W", "dx0", "dx0_frozen", "dx0_held", "held_for", "PXi", "Pxi")
 
 
 def _positive(value, field_name: str) -> float:
@@ -142,7 +152,10 @@ class AdaptiveController(Controller):
     ``model_update_interval`` (s, 0 = continuous), ``termination`` (a TerminationRule or None),
     ``u3_guard`` ((rad/s)^2), ``voltage_limit`` (V, None = none as in Ch. 6), ``backend``: the kernels of
     the known-arm and payload terms (:class:`controllers.regressor.IntegratedRegressor`; "auto": Pinocchio
-    when installed and the arm is lumped, else "lagrange"; the same terms to round-off).
+    when installed and the arm is lumped, else "lagrange"; the same terms to round-off). ``plant_integrals``:
+    in sampled use, take the state parts of Z0 and U from the plant's running integrals carried by the
+    measurement (``Measurement.integrals``, the module docstring) instead of integrating them with the
+    measurement held.
 
     Continuous states (``derivative``): the integrals int(q - q_r) (n), the estimator [eta; R^-1] (110),
     the Z0/U running integrals Xi (n x 10) and xi (n); plus discrete entries changed only by ``on_sample``
@@ -154,8 +167,11 @@ class AdaptiveController(Controller):
     def __init__(self, known: RobotDescription | Dynamics, *, Kp, KI, rho: float, alpha1: float | None = None,
                  sigma: float = 0.0, R0=1e3, a0=None, adaptive: bool = True,
                  model_update_interval: float = 0.0, termination: TerminationRule | None = None,
-                 u3_guard: float = 1e-12, voltage_limit=None, backend: str = "auto"):
+                 u3_guard: float = 1e-12, voltage_limit=None, backend: str = "auto",
+                 plant_integrals: bool = False):
         self.ireg = IntegratedRegressor(known, backend=backend)
+        self.plant_integrals = bool(plant_integrals)
+        self._last_regression: tuple | None = None  # (Z0, U) of the last output
         self.reg = self.ireg.payload
         self.dynamics = self.ireg.dynamics
         model = self.ireg.model
@@ -226,6 +242,8 @@ class AdaptiveController(Controller):
                 "" if termination is None or termination.per == "step" else "1/s",
                 "trace(R) decrease per check below which estimation stops (§6.6; None: never)"),
             "u3_guard": Parameter(g, "rad^2/s^2", "e_theta'e_theta at or below which u3 = 0"),
+            "plant_integrals": Parameter(self.plant_integrals, "", "Z0 and U from the plant's running "
+                                         "integrals (Measurement.integrals) instead of the controller's own"),
         }
 
     # ------------------------------------------------------------------------------------- contract
@@ -283,6 +301,23 @@ class AdaptiveController(Controller):
         k = self.derivative(t, x, m, r)
         return x + h / 6 * (k + 2 * k + 2 * k + k)
 
+    def use_plant_integrals(self, on: bool) -> None:
+        """Switch ``plant_integrals`` (before the first sample: the states' meaning changes with it)."""
+        self.plant_integrals = bool(on)
+        self._terms_cache = None
+        self._eval_cache = None
+        self._drop_prepared()
+
+    def step(self, t: float, h: float, m: Measurement, r: Reference) -> ControlOutput:
+        """Controller.step; with ``plant_integrals`` the command's part of U, int [u; 0], advances by the
+        command held over the sample (what the plant is driven with: exact), the rest of Z0 and U comes
+        from the plant's integrals at the samples (so Z0 and U are held at their sample values over it)."""
+        out = super().step(t, h, m, r)
+        if self.plant_integrals and self.xc[self._i_flag0]:
+            u = out.u if (self.Kt is None or self.voltage_limit is None) else self.Kt * out.voltage
+            self.xc[self._sl_xit] += h * u
+        return out
+
     def output(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> ControlOutput:
         # with the derivative: the RK4 stage k1 of ``step`` (or a monolithic integrator's derivative call at
         # the same point) is then served by the evaluation cache
@@ -290,6 +325,7 @@ class AdaptiveController(Controller):
             return self._frozen_output(t, xc, self._prepared(m, r))  # inside step, estimation stopped
         self._last_lam = None
         ev = self.evaluate(t, xc, m, r, with_derivative=True)
+        self._last_regression = (ev.Z0, ev.U)
         Lam = self._last_lam  # InformationLS.unpack of this xc when evaluated just now
         frozen = self._frozen
         if Lam is not None and frozen is not None and frozen[1] is Lam:
@@ -367,12 +403,14 @@ class AdaptiveController(Controller):
             # Z0(t0) = U(t0) = 0: subtract the initial momenta (zero for the report's start from rest).
             terms = self._fresh_terms(q, qd)
             Xi0, xi0 = self.ireg.initial_integrals(terms)
+            if self.plant_integrals:  # the states are offsets on the plant's integrals (zero at its start)
+                Xi0, xi0 = Xi0 - p.PXi, xi0 - p.Pxi
             xc[sl["Xi"]] = Xi0.ravel()
             xc[sl["xi"]] = xi0
             flags[1], flags[2] = 1.0, t
         T = self.model_update_interval
         if T > 0 and (self._hold is None or t - self._hold.t >= T * (1.0 - 1e-9)):
-            self._refresh_hold(t, xc, q, qd)
+            self._refresh_hold(t, xc, p)
         rule = self.termination
         if rule is not None and flags[0]:
             term = xc[sl["term"]]
@@ -401,11 +439,21 @@ class AdaptiveController(Controller):
         self._terms_cache = (key, terms)
         return terms
 
-    def _refresh_hold(self, t: float, xc: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
-        terms = self._fresh_terms(q, qd)
-        Z0, U = self.ireg.outputs(terms, xc[self._sl["Xi"]].reshape(self.nq, N_PARAMS), xc[self._sl["xi"]])
+    def _refresh_hold(self, t: float, xc: np.ndarray, p: _Prepared) -> None:
+        terms = self._fresh_terms(p.q, p.qd)
+        Xi, xi = self._integrals(xc, p)
+        Z0, U = self.ireg.outputs(terms, Xi, xi)
         self._hold = _Hold(t, terms, Z0, U)
         self._eval_cache = None
+
+    def _integrals(self, xc: np.ndarray, p: _Prepared) -> tuple[np.ndarray, np.ndarray]:
+        """The running integrals (Xi, xi) at the state xc and the prepared measurement: the states, plus the
+        plant's integrals when they are used (the states are then their offsets, set at the first sample)."""
+        Xi = xc[self._sl_Xi].reshape(self.nq, N_PARAMS)
+        xi = xc[self._sl_xi]
+        if self.plant_integrals:
+            return Xi + p.PXi, xi + p.Pxi
+        return Xi, xi
 
     def evaluate(self, t: float, xc: np.ndarray, m: Measurement, r: Reference,
                  with_derivative: bool = False) -> Evaluation:
@@ -436,6 +484,12 @@ class AdaptiveController(Controller):
         thdr = np.asarray(r.theta_dot, float)
         thddr = np.asarray(r.theta_ddot, float)
         key = (qq.tobytes(), thr.tobytes(), thdr.tobytes(), thddr.tobytes())
+        if self.plant_integrals:
+            if m.integrals is None:
+                raise ValueError("plant_integrals: the measurement carries no plant integrals "
+                                 "(Measurement.integrals; IntegratedRegressor.state_integrand)")
+            PI = np.asarray(m.integrals, dtype=float)
+            key += (PI.tobytes(),)
         p = self._prep_last
         if p is None or p.key != key:
             n, nt = self.nq, self.n_theta
@@ -456,6 +510,13 @@ class AdaptiveController(Controller):
             p.passive = np.dot(self.ireg.passive_map, qq)  # D theta_d + Kc theta, K beta (+ D_s beta_d)
             p.pbn = -p.passive[nt:]
             p.fresh = p.S = p.dx0_frozen = p.held_for = None
+            p.PXi = p.Pxi = None
+            if self.plant_integrals:
+                k = n * N_PARAMS
+                if PI.shape != (self.ireg.state_integrand_size,):
+                    raise ValueError(f"measurement: expected {self.ireg.state_integrand_size} plant integrals, "
+                                     f"got shape {PI.shape}")
+                p.PXi, p.Pxi = PI[:k].reshape(n, N_PARAMS), PI[k:k + n]
             self._prep_last = p
         if m is self._step_m and r is self._step_r:
             self._prep_step = p
@@ -465,7 +526,7 @@ class AdaptiveController(Controller):
         """The model terms the law uses at (m, r): the hold's (parameter hold, §6.5) or fresh ones at m."""
         if self.model_update_interval > 0:
             if self._hold is None:  # output before any on_sample: hold the present state
-                self._refresh_hold(t, xc, p.q, p.qd)
+                self._refresh_hold(t, xc, p)
             return self._hold.terms
         S = p.fresh
         if S is None:
@@ -505,8 +566,9 @@ class AdaptiveController(Controller):
             S = p.S
             dx0 = p.dx0 = np.zeros(self._n_states)
             dx0[self._sl_ie] = p.dq
-            dx0[self._sl_Xi] = S.integrand.ravel()
-            dx0[self._sl_xi] = self._terms_constants(S)[4] - p.passive
+            if not self.plant_integrals:  # else: the plant integrates them (Xi, xi: offsets, see step)
+                dx0[self._sl_Xi] = S.integrand.ravel()
+                dx0[self._sl_xi] = self._terms_constants(S)[4] - p.passive
         return dx0
 
     def _evaluate(self, t, xc, p: _Prepared, with_derivative, full: bool = True):
@@ -570,6 +632,9 @@ class AdaptiveController(Controller):
         if held:
             hold = self._hold
             Z0, U = hold.Z0, hold.U
+        elif self.plant_integrals:
+            Xi, xi = self._integrals(xc, p)
+            Z0, U = S.momentum + Xi, xi - S.Mqd  # IntegratedRegressor.outputs
         else:
             Z0 = S.momentum + xc[self._sl_Xi].reshape(n, N_PARAMS)  # IntegratedRegressor.outputs
             U = xc[self._sl_xi] - S.Mqd
@@ -603,8 +668,9 @@ class AdaptiveController(Controller):
                     if self.sigma:
                         dLam -= self.sigma * Lam
                         deta -= self.sigma * eta
-                dxi = dx[self._sl_xit]
-                dxi += u_applied  # xi' = [u; 0] + c0
+                if not self.plant_integrals:  # else int [u; 0] advances by the held command (step)
+                    dxi = dx[self._sl_xit]
+                    dxi += u_applied  # xi' = [u; 0] + c0
             else:
                 if p.dx0_frozen is None:
                     p.dx0_frozen = np.zeros(self._n_states)
@@ -705,7 +771,7 @@ def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool 
                    model_update_interval: float = 0.0, rho: float | None = None, R0=None, terminate=None,
                    alpha1: float | None = None, sigma: float = 0.0, u3_guard: float = 1e-12,
                    poles_nominal=(-3.0, -4.0), poles_vibratory=(-1.0, -2.0), voltage_limit=None,
-                   backend: str = "auto", **preset_options) -> AdaptiveController:
+                   backend: str = "auto", plant_integrals: bool = False, **preset_options) -> AdaptiveController:
     """The Ch. 6 controller on a preset's known arm (the preset with ``payload="none"``).
 
     Defaults (``None``) follow the appendix of adaptive-ch6.md: with ``model_update_interval == 0`` the
@@ -714,8 +780,8 @@ def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool 
     poles (-3, -4) nominal and (-1, -2) vibratory (L4239: K_p = 7, K_I = 12 and 3, 2).
     ``initial``: "zero" (Table 6.11), "over" (Table 6.12) or 10 values; None: "zero" when adaptive, "over"
     when not (the §6.7 non-adaptive run). ``terminate``: None (default), False, True (the §6.6 rule), a
-    per-step threshold or a TerminationRule. ``backend``: kernels of the model terms (AdaptiveController).
-    Further keyword options go to the preset.
+    per-step threshold or a TerminationRule. ``backend``: kernels of the model terms, ``plant_integrals``:
+    Z0 and U from the plant's running integrals (AdaptiveController). Further keyword options go to the preset.
     """
     if "payload" in preset_options:
         raise ValueError("preset option 'payload' is fixed: the controller's known model has no payload")
@@ -737,6 +803,6 @@ def ch6_controller(preset_name: str = "ch6-6link", initial=None, adaptive: bool 
     return AdaptiveController(known, Kp=gains.Kp, KI=gains.KI, rho=rho, alpha1=alpha1, sigma=sigma, R0=R0,
                               a0=a0, adaptive=adaptive, model_update_interval=model_update_interval,
                               termination=_termination(terminate), u3_guard=u3_guard,
-                              voltage_limit=voltage_limit, backend=backend)
+                              voltage_limit=voltage_limit, backend=backend, plant_integrals=plant_integrals)
 
 

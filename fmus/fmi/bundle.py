@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from .slave import FlexarmSlave
 
-__all__ = ["CONFIG_FILE", "read_config", "package_manifest", "use_bundled_packages", "check_origins"]
+__all__ = ["CONFIG_FILE", "read_config", "package_manifest", "use_bundled_packages", "check_requirements", "check_origins"]
 
 CONFIG_FILE = "flexarm_fmu.json"
 """Build manifest the builder writes into resources/: model and module name, start values, bundle hashes."""
@@ -40,8 +40,16 @@ def package_manifest(root: Path) -> dict[str, str]:
     return out
 
 
-SEEN_SOURCES: dict[tuple[str, str], dict[str, str | None]] = {}
-"""(top-level module, folder it was loaded from) -> sha256 per file, as first seen in this process."""
+SOURCES_ATTRIBUTE = "__flexarm_sources__"
+"""Where a loaded top-level module keeps the sha256 of its files as first seen in this process, per folder it
+was loaded from. On the module object, not in this module: FMUs carry their own copies of this module (the
+co-simulation ones as ``fmus.fmi.bundle``, the Model Exchange ones as ``fmus_me.fmi.bundle``), and what one
+FMU loaded must be known to every other (its extraction may be gone by then: fmpy.simulate_fmu deletes it)."""
+
+
+def seen_sources(module, folder: str) -> dict[str, str | None]:
+    """The file digests recorded for ``module`` as loaded from ``folder`` (created empty)."""
+    return module.__dict__.setdefault(SOURCES_ATTRIBUTE, {}).setdefault(folder, {})
 
 
 def extend_package_path(module, folder: str) -> None:
@@ -70,10 +78,36 @@ def use_bundled_packages(slave_file: str) -> None:
         names = os.listdir(folder)
     except OSError:
         return
+    check_requirements(folder)
     for name in names:
         module = sys.modules.get(name)
         if module is not None and os.path.isfile(os.path.join(folder, name, "__init__.py")):
             extend_package_path(module, os.path.join(folder, name))
+
+
+def check_requirements(folder: str | os.PathLike) -> None:
+    """Import each package of the FMU's ``requirements.txt`` (in ``folder``, its resources/); on a missing
+    one print one line naming it to the process's stderr and raise ImportError. Why stderr: pythonfmu 0.7.0's
+    binary passes a failed instantiation's exception to the FMI logger only with loggingOn (debug logging),
+    and prints nothing itself, so an importer would otherwise say only "Failed to instantiate model"."""
+    req = os.path.join(folder, "requirements.txt")
+    try:
+        with open(req, encoding="utf-8") as f:
+            lines = [ln.strip() for ln in f if ln.strip() and not ln.startswith("#")]
+    except OSError:
+        return
+    import importlib
+    import re
+
+    for line in lines:
+        name = re.split(r"[<>=!~ ;\[]", line, maxsplit=1)[0]
+        try:
+            importlib.import_module(name)
+        except ImportError as exc:
+            text = (f"{_who(folder)} cannot start: the host's Python ({sys.executable}, {sys.version.split()[0]}) "
+                    f"cannot import {name!r}, which the FMU needs ({line}, resources/requirements.txt): {exc}")
+            print(text, file=sys.stderr, flush=True)
+            raise ImportError(text) from None
 
 
 def is_inside(path: str | os.PathLike, folder: str | os.PathLike) -> bool:
@@ -122,20 +156,18 @@ def check_origins(self: "FlexarmSlave") -> None:
         if origin is None or not self.resources:
             continue
         folder = os.path.realpath(Path(origin).parent)
-        key = (name, folder)
         if not is_slave:
             extend_package_path(sys.modules[name], os.path.join(self.resources, name))
+        seen = seen_sources(sys.modules[name], folder)
         if is_inside(origin, self.resources):
-            seen = SEEN_SOURCES.setdefault(key, {})
             for rel, digest in files.items():  # what was loaded is what was bundled
                 seen.setdefault(rel, digest)
             continue
-        seen = SEEN_SOURCES.setdefault(key, {})
         for rel in files:  # per file: FMUs may bundle different files of one package
             if rel not in seen:
                 f = Path(folder) / rel
                 seen[rel] = hashlib.sha256(f.read_bytes()).hexdigest() if f.is_file() else None
-        differing = [rel for rel, digest in files.items() if SEEN_SOURCES[key].get(rel) != digest]
+        differing = [rel for rel, digest in files.items() if seen.get(rel) != digest]
         if not differing:
             continue
         if is_slave:

@@ -18,13 +18,13 @@ says:
 Integer step counting throughout (t_k = t0 + k h). Plant integration: fixed-step RK4 or SDIRK2 with
 ``substeps`` per base step, the plant input held over each base step.
 
-:func:`reference_run` builds this reference from a prepared scenario run (harness/runs ``Prepared``: the
+:func:`reference_plant` gives a prepared run's true arm, trajectory and start state (shared with the continuous
+reference, harness.reference.continuous); :func:`reference_run` builds this reference from a prepared scenario run (harness/runs ``Prepared``: the
 run's own parameter values, the FMUs' start values plus the scenario's overrides), with the controller the
 run's controller FMU builds (controllers.constructors, the same constructor the FMU calls).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
@@ -37,12 +37,12 @@ from fmus.catalog import BACKENDS, INTEGRATORS
 from harness.engine.system import steps_of
 from harness.engine.update_modes import UPDATE_MODES, UpdateMode
 from plant.dynamics import Dynamics
-from plant.integrators import Stepper
+from plant.integrators import Stepper, substep_count
 from plant.kinematics import tip_position
 from plant.parameters import plant_description, robot_info
 
 __all__ = ["MODES", "ReferenceResult", "simulate_reference", "reference_run", "reference_controller",
-           "parameter_values"]
+           "reference_plant", "parameter_values"]
 
 MODES = ("continuous",) + UPDATE_MODES
 """How the reference samples the controller: continuously, or as update mode A, B or C."""
@@ -93,9 +93,6 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
         raise ValueError("derivative_to_plant needs the controller sampled at every base step, undelayed "
                          "(what the co-simulation can carry: harness.runs.assembly)")
 
-    def measure(x):
-        return Measurement.from_state(x, nt, nb)
-
     def ref_at(t):
         p, v, a = trajectory.evaluate(t)
         return Reference(np.asarray(p, float), np.asarray(v, float), np.asarray(a, float))
@@ -110,6 +107,23 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
         if folded:
             return dyn.state_derivative(x, voltage=voltage, tau_ext=ext)
         return dyn.state_derivative(x, tau=u, tau_ext=ext)
+
+    # A sampled adaptive controller on the plant's regression integrals (fmus/runtime.py): they are integrated
+    # here with the plant's state, by the same method and substeps, as the plant FMU does. Inside the ODE
+    # (continuous) the controller's own integrals are already exact: it keeps them.
+    integrand = None
+    if getattr(controller, "plant_integrals", False):
+        if mode == "continuous":
+            controller.plant_integrals = False
+        else:
+            integrand = controller.ireg.state_integrand
+            integrals = np.zeros(controller.ireg.state_integrand_size)
+
+    def measure(x):
+        m = Measurement.from_state(x, nt, nb)
+        if integrand is not None:
+            m.integrals = integrals.copy()
+        return m
 
     controller.reset()
     x = np.asarray(x0, dtype=float).copy()
@@ -169,8 +183,17 @@ def simulate_reference(dyn: Dynamics, controller: Controller, trajectory, x0: np
                 key = id(cmd)
                 if key not in stepper_cache:
                     stepper_cache.clear()
-                    stepper_cache[key] = Stepper(lambda tt, xx, c=cmd: plant_rhs(tt, xx, c), integrator, h / substeps)
-                x = stepper_cache[key].advance(t, x, h)
+                    if integrand is None:
+                        rhs_k = lambda tt, xx, c=cmd: plant_rhs(tt, xx, c)  # noqa: E731
+                    else:
+                        def rhs_k(tt, zz, c=cmd):
+                            return np.concatenate((plant_rhs(tt, zz[:2 * nq], c), integrand(zz[:2 * nq])))
+                    stepper_cache[key] = Stepper(rhs_k, integrator, h / substeps)
+                if integrand is None:
+                    x = stepper_cache[key].advance(t, x, h)
+                else:
+                    z = stepper_cache[key].advance(t, np.concatenate((x, integrals)), h)
+                    x, integrals = z[:2 * nq], z[2 * nq:]
         except Exception as exc:  # an integration failure is a divergence of this run, not a crash
             status, message = "diverged", f"integration failed at t = {t:.6g} s: {exc}"
             break
@@ -219,6 +242,28 @@ def reference_run(prepared, perturb: float = 0.0, h: float | None = None, contin
     L-stable, for loops whose sampled form needs tiny steps), one step of ``h`` per step: the
     continuous-control reading the sources simulated."""
     sc, p = prepared.scenario, prepared
+    dyn, traj, x0 = reference_plant(prepared)
+    x0[0] += perturb
+    h = sc.base_step if h is None else h
+    internal = p.value("plant", "internal_step")
+    substeps = substep_count(h, internal)  # the plant FMU's count (plant.integrators)
+    mode = sc.update_mode
+    interval = sc.update_interval if h == sc.base_step else h
+    if mode == "B" and abs(interval - h) < 1e-12 * h:
+        mode = "A"  # sampled at every base step: the reference's mode A (the parameter hold is the controller's)
+    integrator = INTEGRATORS[int(p.value("plant", "integrator"))]
+    if continuous_with is not None:
+        mode, integrator, substeps = "continuous", continuous_with, 1
+    return simulate_reference(dyn, reference_controller(prepared), traj, x0, sc.duration, h, mode=mode,
+                              update_interval=interval, integrator=integrator, substeps=substeps,
+                              record_interval=sc.record_interval, step_hook=step_hook)
+
+
+def reference_plant(prepared) -> tuple[Dynamics, Quintic, np.ndarray]:
+    """(Dynamics of the true arm with the motors folded in, the reference quintic, x0 = [q0; qd0]) of a
+    prepared run, from the run's plant and trajectory parameter values (the plant FMU's mapping,
+    plant.parameters): what every reference of a run integrates (this module's and harness.reference.continuous)."""
+    sc, p = prepared.scenario, prepared
     info = robot_info(sc.robot)
     plant = p.info("plant").variables
     desc = plant_description(
@@ -233,17 +278,4 @@ def reference_run(prepared, perturb: float = 0.0, h: float | None = None, contin
     parts = [p.vector("plant", "theta0"), p.vector("plant", "beta0") if p.n_beta else [],
              p.vector("plant", "theta_dot0"), p.vector("plant", "beta_dot0") if p.n_beta else []]
     x0 = np.concatenate([np.asarray(x, dtype=float) for x in parts])
-    x0[0] += perturb
-    h = sc.base_step if h is None else h
-    internal = p.value("plant", "internal_step")
-    substeps = max(1, math.ceil(h / internal * (1.0 - 1e-12)))
-    mode = sc.update_mode
-    interval = sc.update_interval if h == sc.base_step else h
-    if mode == "B" and abs(interval - h) < 1e-12 * h:
-        mode = "A"  # sampled at every base step: the reference's mode A (the parameter hold is the controller's)
-    integrator = INTEGRATORS[int(p.value("plant", "integrator"))]
-    if continuous_with is not None:
-        mode, integrator, substeps = "continuous", continuous_with, 1
-    return simulate_reference(dyn, reference_controller(prepared), traj, x0, sc.duration, h, mode=mode,
-                              update_interval=interval, integrator=integrator, substeps=substeps,
-                              record_interval=sc.record_interval, step_hook=step_hook)
+    return dyn, traj, x0

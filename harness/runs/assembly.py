@@ -17,7 +17,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from fmus.catalog import robot_facts
+from fmus.catalog import BACKENDS, robot_facts
 from harness.engine.errors import ConfigError, did_you_mean
 from harness.engine.fmu import FmuInfo, range_problem
 from harness.engine.manipulators import Manipulator, SetAt
@@ -143,6 +143,9 @@ STANDARD_CONNECTIONS: tuple[tuple[str, str, str, str | None], ...] = (
     ("motors", "handed_speed_derivative", "plant", "motors"),
     ("controller", "torque", "plant", "no motors"),  # without motors the controller's u drives the arm
     ("controller", "handed_speed_derivative", "plant", "no motors"),
+    # the Ch. 6 regression integrals the plant integrates for a sampled Adaptive controller (fmus/runtime.py)
+    ("plant", "regression_Xi", "controller", None), ("plant", "regression_xi", "controller", None),
+    ("plant", "regression_time", "controller", None),
 )
 """The connections every scenario gets, element by element where both ends declare the variable."""
 
@@ -165,10 +168,21 @@ def _instances(sc: Scenario, build_dir, log) -> tuple[System, dict[str, Path]]:
     return system, fmus
 
 
+SCENARIO_BACKEND = BACKENDS.index("auto")
+"""The plant kernel code a scenario runs unless it sets ``plant.backend``."""
+
+
 def _set_parameters(sc: Scenario, system: System) -> None:
     """The scenario's parameter values (preset options were merged into plant/motors parameters by the
     scenario), each checked against the FMU's variables and declared range; a bad one is named by the
     --set that gave it, else by the scenario file."""
+    plant = system.instances.get("plant")
+    if plant is not None and "backend" in plant.info.variables:
+        # The plant FMU's own default is the portable lagrange kernel (what another tool gets); a scenario
+        # asks for "auto" (Pinocchio where installed: the ch6 run takes 5.6 s instead of 70 s), unless it
+        # sets plant.backend itself. Which kernel ran is the FMU's backend_used output (summary.json:
+        # plant_backend), so a result says what made it.
+        plant.parameters["backend"] = float(SCENARIO_BACKEND)
     set_origin = {}
     for text in sc.sets:
         key = text.split("=", 1)[0].strip()
@@ -263,6 +277,26 @@ def _connect(sc: Scenario, system: System) -> None:
             system.connect(src, dst)
     for c in sc.connections:
         system.connect(c.src, c.dst, delay=c.delay)
+    _regression_switch(sc, system)
+
+
+REGRESSION_OUTPUTS = ("regression_Xi", "regression_xi", "regression_time")
+"""The plant's regression integrals (fmus/runtime.py): plumbing between plant and controller, not recorded."""
+
+
+def _regression_switch(sc: Scenario, system: System) -> None:
+    """Switch the plant's regression integrals off when nothing reads them (a ch6 arm under CTC, or an
+    Adaptive controller on its own quadrature), so such runs do not pay for them; a scenario's own value wins."""
+    plant = system.instances.get("plant")
+    if plant is None or "regression_integrals" not in plant.info.variables:
+        return
+    if "regression_integrals" in sc.parameters.get("plant", {}):
+        return
+    readers = {c.dst_instance for c in system.connections
+               if c.src_instance == "plant" and c.src_variable.split("[")[0] in REGRESSION_OUTPUTS}
+    own = [r for r in readers if float(sc.parameters.get(r, {}).get("regression_quadrature", 0.0)) == 1.0]
+    if not readers - set(own):
+        plant.parameters["regression_integrals"] = 0.0
 
 
 def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None, *, log=None) -> Prepared:
@@ -287,7 +321,11 @@ def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None,
         apply_update_mode(system, "controller", sc.update_mode, sc.update_interval)
         _check_handoff(sc, system)
     record = [f"{role}.{n}" for role, inst in system.instances.items() for n, v in inst.info.variables.items()
-              if v.causality == "output" and v.type == "Real" and n.split("[")[0] not in HANDOFF_SIGNALS]
+              if v.causality == "output" and v.type == "Real" and n.split("[")[0] not in HANDOFF_SIGNALS
+              and not n.startswith("regression_")]
+    if "plant.backend_used" in record:  # a fact of the run, not a signal: the last column of results.csv
+        record.remove("plant.backend_used")
+        record.append("plant.backend_used")
     if sc.disturbance is not None:
         record += [f"plant.{n}" for n in elements(system.instances["plant"].info, "disturbance")]
     return Prepared(scenario=sc, system=system, manipulators=manipulators, record=record, fmus=fmus,

@@ -22,7 +22,8 @@ a value that is not finite is written as null:
   at theta_ref(t): the eq-28 joint path itself bows off the line, so this is the tracking error at the tip);
 * settings: ``robot``, ``controller``, ``base_step``, ``duration``, ``update_mode``, ``update_interval``,
   ``algorithm``, ``record_interval``, ``sets`` (the --set overrides), ``source``, ``description``, ``interface``
-  (``cs`` | ``me``); on the Model Exchange path also ``solver``, ``rtol``, ``atol`` and ``solver_stats`` (right-hand
+  (``cs`` | ``me``), ``plant_backend`` (the dynamics kernel the plant FMU ran, from its ``backend_used``
+  output: ``lagrange`` | ``rnea`` | ``pinocchio``; null when not recorded); on the Model Exchange path also ``solver``, ``rtol``, ``atol`` and ``solver_stats`` (right-hand
   sides, Jacobians, LU decompositions, segments, events); and ``notes``, ``warnings`` (the system's validation
   warnings), ``files``.
 
@@ -39,7 +40,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from fmus.catalog import desired_tip, payload_parameters, task_line
+from fmus.catalog import BACKENDS, desired_tip, payload_parameters, task_line
 from harness.engine.files import write_atomic
 from harness.engine.signals import signal_name
 from harness.engine.timeseries import TimeSeries
@@ -209,6 +210,15 @@ _NO_DATA_KEYS = ("rms_tracking_error_deg", "max_tracking_error_deg", "final_trac
 """Metrics that say something about the run after t_0, null when no row after t_0 was recorded."""
 
 
+def _plant_backend(series) -> str | None:
+    """The kernel named by the plant's ``backend_used`` output in the last row (None if not recorded)."""
+    name = "plant.backend_used"
+    if name not in series.names or not len(series):
+        return None
+    code = series[name][-1]
+    return BACKENDS[int(code)] if math.isfinite(code) and 0 <= code < len(BACKENDS) else None
+
+
 def summarize(prepared, series, result, status: str, message: str, csv: str | os.PathLike | None = None) -> dict[str, Any]:
     """The summary of one run (see the module docstring). ``csv``: its results.csv (read back when the
     series in memory is a thinned copy of a long run).
@@ -242,7 +252,7 @@ def summarize(prepared, series, result, status: str, message: str, csv: str | os
         "update_interval": sc.update_interval, "algorithm": sc.algorithm, "sets": list(sc.sets),
         "source": sc.source, "description": sc.description,
         "notes": notes, "warnings": list(result.warnings or prepared.warnings),
-        "interface": sc.interface,
+        "interface": sc.interface, "plant_backend": _plant_backend(s),
     })
     if sc.interface == "me":  # the Model Exchange path: how the one ODE was integrated, and at what cost
         out.update({"solver": sc.solver.method, "rtol": sc.solver.rtol, "atol": sc.solver.atol_value,

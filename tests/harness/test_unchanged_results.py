@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 GOLDEN = Path(__file__).parent / "golden" / "ch6-6link-100hz-zero_0.3s.csv"
-SCENARIO, SETS = "ch6-6link-100hz-zero", ["duration=0.3"]
+SCENARIO, SETS = "ch6-6link-100hz-zero", ["duration=0.3", "controller.regression_quadrature=1"]
+"""(regression_quadrature = 1: the estimator's held-sample rule, as before issue 15 gave it the plant's integrals)"""
 
 
 def _versions() -> dict:
@@ -45,7 +46,8 @@ def run(build_dir=None):
     r = simulate(p.system, sc.duration, record=p.record, record_interval=sc.record_interval,
                  observers=[DivergenceMonitor(p)], manipulators=p.manipulators)
     r.raise_for_status()
-    return list(r.series.names), np.column_stack([r.series.times, r.series.data])
+    keep = [j for j, n in enumerate(r.series.names) if n != "plant.backend_used"]  # a column added since (issue 19)
+    return [r.series.names[j] for j in keep], np.column_stack([r.series.times, r.series.data[:, keep]])
 
 
 def write(path: Path) -> None:

@@ -36,7 +36,8 @@ VARIANTS = "twolink-rigid-step-pd"  # variants ced, ctc
 
 
 def _quiet(scenario_fmus, *sets):
-    return ["--quiet", "--build-dir", scenario_fmus] + [a for s in sets for a in ("--set", s)]
+    # the co-simulation path (twolink-rigid-ctc defaults to the Model Exchange path, which streams no rows)
+    return ["--quiet", "--build-dir", scenario_fmus] + [a for s in ("interface=cs",) + sets for a in ("--set", s)]
 
 
 # ----------------------------------------------------------------------------------------- full disk, I/O errors
@@ -61,7 +62,7 @@ def test_a_full_disk_cuts_results_at_a_row_boundary_and_names_the_file(scenario_
     import harness.engine.files as files
     from harness.engine.files import OutputError
 
-    p = build_system(load_scenario(SCENARIO, ["duration=2"]), scenario_fmus)
+    p = build_system(load_scenario(SCENARIO, ["interface=cs", "duration=2"]), scenario_fmus)
     monkeypatch.setattr(files, "os_write", _DiskFull(60_000))  # results.csv rows are ~500 bytes
     monkeypatch.setattr(Recorder, "block_bytes", 4096)  # a write every few rows
     out = tmp_path / "out"
@@ -97,7 +98,7 @@ def test_a_real_full_disk_exits_3_naming_the_file(scenario_fmus, tmp_path):
     """ENOSPC from a real file system (a tmpfs just big enough for system.ssp): exit 3, one line naming the
     file, results.csv (if begun) cut at a row boundary, no part file."""
     ssp = tmp_path / "probe.ssp"
-    assert cli_inproc("export-ssp", SCENARIO, "--out", ssp, "--build-dir", scenario_fmus)[0] == 0
+    assert cli_inproc("export-ssp", SCENARIO, "--set", "interface=cs", "--out", ssp, "--build-dir", scenario_fmus)[0] == 0
     size = (ssp.stat().st_size + 40_000) // 1024
     proc, copy = _small_disk_run(tmp_path, size, ["run", SCENARIO, "--out", "out"] +
                                  _quiet(scenario_fmus, "duration=20"))
@@ -114,7 +115,7 @@ def test_a_failed_export_leaves_no_part_file_and_no_folder(scenario_fmus, tmp_pa
     """system.ssp larger than the file size limit (RLIMIT_FSIZE, EFBIG): exit 3 naming system.ssp, neither
     system.ssp nor system.ssp.part left, and the folder the run made removed again."""
     ssp = tmp_path / "probe.ssp"
-    assert cli_inproc("export-ssp", SCENARIO, "--out", ssp, "--build-dir", scenario_fmus)[0] == 0
+    assert cli_inproc("export-ssp", SCENARIO, "--set", "interface=cs", "--out", ssp, "--build-dir", scenario_fmus)[0] == 0
     limit = ssp.stat().st_size // 2
     out = tmp_path / "made" / "out"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -214,10 +215,10 @@ def test_outputs_written_through_the_api_are_atomic(scenario_fmus, tmp_path, mon
     from harness.engine.files import OutputError
 
     out = tmp_path / "out"
-    run_scenario(SCENARIO, out, quiet=True, build_dir=scenario_fmus, sets=["duration=0.1"])
+    run_scenario(SCENARIO, out, quiet=True, build_dir=scenario_fmus, sets=["interface=cs", "duration=0.1"])
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     monkeypatch.setattr(files, "os_write", _DiskFull(100))
-    p = build_system(load_scenario(SCENARIO, ["duration=0.1"]), scenario_fmus)
+    p = build_system(load_scenario(SCENARIO, ["interface=cs", "duration=0.1"]), scenario_fmus)
     with pytest.raises(OutputError) as err:
         run_one(p, out)  # system.ssp is the first file written
     assert "system.ssp" in str(err.value)
