@@ -6,11 +6,12 @@ from __future__ import annotations
 
 import json
 import struct
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
-__all__ = ["STATE_MAGIC", "check_state_value", "copy_value", "encode_state", "decode_state"]
+__all__ = ["STATE_MAGIC", "check_state_value", "check_state_header", "copy_value", "encode_state", "decode_state",
+           "decode_state_deferred"]
 
 STATE_MAGIC = b"FLXS1"
 
@@ -26,6 +27,27 @@ def check_state_value(name: str, value: Any) -> None:
 
 def copy_value(value: Any) -> Any:
     return value.copy() if isinstance(value, np.ndarray) else value
+
+
+def check_state_header(state: Any, model: str) -> None:
+    """What every setFMUState checks before it touches the model: a dict, not a deferred decoding error
+    (:func:`decode_state_deferred`), saved by a model of this class. Raises TypeError/ValueError."""
+    if not isinstance(state, dict):
+        raise TypeError(f"FMU state must be a dict, got {type(state).__name__}")
+    if "__error__" in state:
+        raise ValueError(state["__error__"])
+    if state.get("__model__") != model:
+        raise ValueError(f"state of model {state.get('__model__')!r} given to {model}")
+
+
+def decode_state_deferred(data: bytes, describe: Callable[[BaseException], str]) -> dict[str, Any]:
+    """:func:`decode_state`, with a failure returned as ``{"__error__": reason}``: the wrappers call the
+    deserializer on the class, where an exception could not be reported properly, so the reason waits
+    for setFMUState (:func:`check_state_header`), which logs it and fails."""
+    try:
+        return decode_state(data)
+    except Exception as exc:
+        return {"__error__": f"cannot deserialize FMU state: {describe(exc)}"}
 
 
 def encode_state(state: Mapping[str, Any]) -> bytes:

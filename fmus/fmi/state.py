@@ -6,7 +6,8 @@ from typing import TYPE_CHECKING, Any, Mapping
 
 import numpy as np
 
-from .codec import check_state_value, copy_value, decode_state, encode_state
+from .codec import (check_state_header, check_state_value, copy_value, decode_state, decode_state_deferred,
+                    encode_state)
 from .repairs import describe, fmi_callback
 
 _ndarray = np.ndarray
@@ -82,12 +83,7 @@ class SavedState:
 
     @fmi_callback
     def _set_fmu_state(self, state):
-        if not isinstance(state, dict):
-            raise TypeError(f"FMU state must be a dict, got {type(state).__name__}")
-        if "__error__" in state:
-            raise ValueError(state["__error__"])
-        if state.get("__model__") != type(self).__name__:
-            raise ValueError(f"state of model {state.get('__model__')!r} given to {type(self).__name__}")
+        check_state_header(state, type(self).__name__)
         expected = set(self._capture())
         got = set(state) - {"__model__"}
         if got != expected:
@@ -101,9 +97,4 @@ class SavedState:
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        # Called on the class, so an exception could not be reported properly: defer it to
-        # _set_fmu_state, which logs and fails with the reason.
-        try:
-            return decode_state(data)
-        except Exception as exc:
-            return {"__error__": f"cannot deserialize FMU state: {describe(exc)}"}
+        return decode_state_deferred(data, describe)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..fmi.codec import copy_value, decode_state, encode_state
+from ..fmi.codec import check_state_header, copy_value, decode_state_deferred, encode_state
 from .repairs import describe, fatal
 
 __all__ = ["SavedState"]
@@ -39,12 +39,7 @@ class SavedState:
 
     def _set_fmu_state(self, state):
         try:
-            if not isinstance(state, dict):
-                raise TypeError(f"FMU state must be a dict, got {type(state).__name__}")
-            if "__error__" in state:
-                raise ValueError(state["__error__"])
-            if state.get("__model__") != type(self).__name__:
-                raise ValueError(f"state of model {state.get('__model__')!r} given to {type(self).__name__}")
+            check_state_header(state, type(self).__name__)
             buf = state["buf"]
             if not (isinstance(buf, np.ndarray) and buf.shape == self._buf.shape):
                 raise ValueError("state does not match this model's variables")
@@ -72,7 +67,4 @@ class SavedState:
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        try:  # called on the class: an error is reported by _set_fmu_state
-            return decode_state(data)
-        except Exception as exc:
-            return {"__error__": f"cannot deserialize FMU state: {describe(exc)}"}
+        return decode_state_deferred(data, describe)
