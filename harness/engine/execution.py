@@ -83,7 +83,7 @@ from typing import Any, Iterable
 from .algorithms import ALGORITHM_CLASSES as _ALGORITHM_CLASSES, Algorithm, Link
 from .errors import ConfigError, Interrupted, SimulationError
 from .manipulators import Manipulator
-from .observers import Observer, Recorder
+from .observers import Observer, Recorder, tell_ended
 from .pool import InstancePool
 from .signals import StopRequest, stop_on_signals, stop_on_sigint
 from .slave import FmuLog, Simulator
@@ -344,13 +344,7 @@ class Execution:
         that did not fail, unless the run was interrupted). Idempotent; returns problems."""
         if self.phase == "terminated":
             return []
-        problems: list[str] = []
-        if self.phase in ("initialized", "failed"):
-            for o in self.observers:
-                try:
-                    o.simulation_ended(self, self.step_count, self.time, self.error)
-                except Exception as exc:  # an observer must not keep FMUs alive
-                    problems.append(f"observer {type(o).__name__}: {exc}")
+        problems = tell_ended(self) if self.phase in ("initialized", "failed") else []
         for sim in self.simulators.values():
             problems.extend(sim.close(keep=self._keep))
         self.phase = "terminated"

@@ -59,7 +59,7 @@ from .errors import ConfigError, Interrupted, SimulationError
 from .execution import RunResult, StopRequest
 from .manipulators import Manipulator, Overrides, SetAt
 from .me_unit import MeUnit, f64_buffer, vr_array
-from .observers import Observer, Recorder
+from .observers import Observer, Recorder, tell_ended
 from .slave import FmuLog
 from .system import System, split_name, steps_of
 
@@ -536,13 +536,7 @@ class MeExecution:
         """Tell observers the run ended, then terminate and free every FMU. Idempotent; returns problems."""
         if self.phase == "terminated":
             return []
-        problems: list[str] = []
-        if self.phase in ("initialized", "failed"):
-            for o in self.observers:
-                try:
-                    o.simulation_ended(self, self.step_count, self.time, self.error)
-                except Exception as exc:
-                    problems.append(f"observer {type(o).__name__}: {exc}")
+        problems = tell_ended(self) if self.phase in ("initialized", "failed") else []
         for unit in self.simulators.values():
             problems.extend(unit.free())
         self.phase = "terminated"

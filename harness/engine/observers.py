@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from .execution import Execution
     from .slave import Simulator
 
-__all__ = ["Observer", "Recorder", "ProgressBar", "want_progress"]
+__all__ = ["Observer", "Recorder", "ProgressBar", "want_progress", "tell_ended"]
 
 
 class Observer:
@@ -40,6 +40,17 @@ class Observer:
                          error: BaseException | None) -> None:
         pass
 
+
+def tell_ended(execution) -> list[str]:
+    """Tell every observer of a run (co-simulation or Model Exchange) that it ended; an observer's failure
+    becomes a problem line instead of an exception, because the caller must still free the FMUs."""
+    problems: list[str] = []
+    for o in execution.observers:
+        try:
+            o.simulation_ended(execution, execution.step_count, execution.time, execution.error)
+        except Exception as exc:
+            problems.append(f"observer {type(o).__name__}: {exc}")
+    return problems
 
 
 class Recorder(Observer):
