@@ -33,6 +33,7 @@ from .builder import FMUS_DIR, RUNTIME_FILES, BuildError, build_fmu, read_manife
 from .builder_me import ME_PACKAGE, me_runtime_sources, verify_me_fmu
 from .catalog import RUNTIME_FMUS_FILES, Entry, entries
 from .fmi.bundle import package_manifest
+from .staging import sha256_file
 
 try:
     import fcntl
@@ -136,14 +137,6 @@ def _read_cache(out: Path) -> dict:
     return {"format": 1, "fmus": {}}
 
 
-def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def fmu_facts(path: str | os.PathLike) -> dict:
     """What the cache manifest records of an FMU file: sha256, GUID (FMI 3.0: the instantiation token), model
     identifier, binaries."""
@@ -154,7 +147,7 @@ def fmu_facts(path: str | os.PathLike) -> dict:
     cs = md.find("CoSimulation")
     if cs is None:
         cs = md.find("ModelExchange")
-    return {"sha256": _sha256_file(path), "guid": md.get("guid", md.get("instantiationToken")),
+    return {"sha256": sha256_file(path), "guid": md.get("guid", md.get("instantiationToken")),
             "model_identifier": cs.get("modelIdentifier") if cs is not None else None, "binaries": binaries}
 
 

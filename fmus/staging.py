@@ -46,7 +46,13 @@ class BuildError(RuntimeError):
 
 
 def sha256_file(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    """The file's sha256, read in 1 MiB chunks (an FMU may be large). harness/engine/fmu.py keeps its own
+    copy: the engine imports nothing of fmus (import-linter contract engine-interop-fmi-only)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def inside_extracted_fmu(origin: str | None) -> bool:
