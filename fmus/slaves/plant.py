@@ -37,6 +37,10 @@ checks it). With L > 0 the motor sends the sensitivity of its end-of-step torque
 speed by L/R; the error is first order in H. The rotor inertia stays in the arm (``armature``), where the
 report puts it (Lambda1 = Lambda1' + J, eq 3.58).
 
+A controller may hand its own derivative gain over with its command (``derivative_to_plant``, Mishra's
+flexible arm): ``handed_speed_derivative``, a full nt x nt matrix (row-major) added to the diagonal
+dtau/dtheta_dot, so the law above holds with a full matrix (docs/flexible-twolink.md).
+
 The inputs default to 0, so a plant without a motor FMU takes ``torque`` directly (the two-link presets'
 ideal direct-drive motors: torque = voltage, no damping, nothing stiff to couple).
 
@@ -88,6 +92,11 @@ class ArmPlant(FlexarmSlave):
             f"joint-side motor torque on {j} at the step start (linear torque law, design 3.4)" for j in joints])
         self.add_input("torque_speed_derivative", size=nt, unit=[f"{u}.s/{a}" for u, a in zip(fu, tu)],
                        description=[f"d torque / d theta_dot of {j} (0: torque held over the step)" for j in joints])
+        # a controller's derivative gain handed over with its command (derivative_to_plant), row-major nt x nt
+        # (Mishra 2022's CED Kv is a full matrix); added to the diagonal above
+        self.add_input("handed_speed_derivative", size=nt * nt, unit=[f"{u}.s/{a}" for u in fu for a in tu],
+                       description=[f"d torque on {joints[i]} / d theta_dot of {joints[j]} handed over by the "
+                                    f"controller (0: none)" for i in range(nt) for j in range(nt)])
         self.add_input("torque_angle_derivative", size=nt, unit=[f"{u}/{a}" for u, a in zip(fu, tu)],
                        description=[f"d torque / d theta of {j} (motor shaft spring)" for j in joints])
         self.add_input("disturbance", size=nt, unit=fu, description=[f"external torque on {j}" for j in joints])
@@ -132,12 +141,18 @@ class ArmPlant(FlexarmSlave):
         self.update_derived_outputs()
 
     def step(self, t, h):
+        nt = self._info.n_theta
+        handed = self.handed_speed_derivative
+        gain = self.torque_speed_derivative
+        if handed.any():  # the full matrix: the motors' damping on the diagonal plus the handed gain
+            gain = handed.reshape(nt, nt).copy()
+            gain[np.diag_indices(nt)] += self.torque_speed_derivative
         if self._integrand is not None:
             self._x[:], self._I[:] = self._arm.advance_with_integrals(
-                t, self._x, self._I, h, self._integrand, self.torque, self.torque_speed_derivative,
+                t, self._x, self._I, h, self._integrand, self.torque, gain,
                 self.torque_angle_derivative, self.disturbance)
         else:
-            self._x[:] = self._arm.advance(t, self._x, h, self.torque, self.torque_speed_derivative,
+            self._x[:] = self._arm.advance(t, self._x, h, self.torque, gain,
                                            self.torque_angle_derivative, self.disturbance)
         self._publish()
 

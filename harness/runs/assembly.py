@@ -138,7 +138,11 @@ STANDARD_CONNECTIONS: tuple[tuple[str, str, str, str | None], ...] = (
     ("plant", "theta_dot", "motors", "motors"),
     ("motors", "torque", "plant", "motors"),  # the linear torque law of design §3.4: torque and its derivatives
     ("motors", "torque_speed_derivative", "plant", "motors"), ("motors", "torque_angle_derivative", "plant", "motors"),
+    # a controller's handed-over derivative gain (derivative_to_plant): through the motors, or straight on
+    ("controller", "voltage_speed_derivative", "motors", "motors"),
+    ("motors", "handed_speed_derivative", "plant", "motors"),
     ("controller", "torque", "plant", "no motors"),  # without motors the controller's u drives the arm
+    ("controller", "handed_speed_derivative", "plant", "no motors"),
     # the Ch. 6 regression integrals the plant integrates for a sampled Adaptive controller (fmus/runtime.py)
     ("plant", "regression_Xi", "controller", None), ("plant", "regression_xi", "controller", None),
     ("plant", "regression_time", "controller", None),
@@ -241,6 +245,24 @@ def standard_connections(system: System) -> list[tuple[str, str]]:
     return out
 
 
+HANDOFF_SIGNALS = ("voltage_speed_derivative", "handed_speed_derivative")
+"""The derivative hand-off's wires (a gain matrix per exchange, constant for the CED law): not recorded."""
+
+
+def _check_handoff(sc: Scenario, system: System) -> None:
+    """A controller that hands its derivative gain to the plant (``derivative_to_plant``) must send a fresh
+    command at every exchange, undelayed: the plant linearises the torque law about its own step start, so
+    a command held over several plant steps would restart the derivative part at each of them."""
+    inst = system.instances["controller"]
+    if not float(inst.parameters.get("derivative_to_plant", 0.0)):
+        return
+    delayed = any(c.delay for c in system.connections_from("controller"))
+    if inst.step_multiplier != 1 or delayed:
+        raise ConfigError(f"{sc.where}: controller.derivative_to_plant = 1 needs the controller stepped at the base "
+                          f"step without delay (update mode {sc.update_mode}, update_interval "
+                          f"{sc.update_interval:g} s, base_step {sc.base_step:g} s)")
+
+
 def _connect(sc: Scenario, system: System) -> None:
     """The standard connections less those the scenario removes or replaces, then the scenario's own."""
     conns = standard_connections(system)
@@ -297,8 +319,10 @@ def build_system(scenario: Scenario, build_dir: str | os.PathLike | None = None,
         apply_me_update_mode(system, "controller", sc.update_mode, sc.update_interval)
     else:
         apply_update_mode(system, "controller", sc.update_mode, sc.update_interval)
+        _check_handoff(sc, system)
     record = [f"{role}.{n}" for role, inst in system.instances.items() for n, v in inst.info.variables.items()
-              if v.causality == "output" and v.type == "Real" and not n.startswith("regression_")]
+              if v.causality == "output" and v.type == "Real" and n.split("[")[0] not in HANDOFF_SIGNALS
+              and not n.startswith("regression_")]
     if "plant.backend_used" in record:  # a fact of the run, not a signal: the last column of results.csv
         record.remove("plant.backend_used")
         record.append("plant.backend_used")
