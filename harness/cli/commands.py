@@ -11,7 +11,7 @@ harness/runs, harness/studies or fmus, and the ``register_*`` functions that add
                   [--executor local|dask --scheduler ADDRESS]
     flexarm export-ssp SCENARIO --out FILE.ssp [--set k=v]... [--as-is] [--build-dir DIR]
     flexarm reproduce [--quick] [--out DIR] [--jobs N] [--runs DIR] [--fresh]
-    flexarm study [--quick] [--out DIR] [--jobs N] [--fresh]
+    flexarm study [--quick] [--out DIR] [--jobs N] [--fresh] [--ranges [--factorial]]
     flexarm bench [--quick] [--out DIR] [--markdown FILE] [--quiet] [--build-dir DIR]
 
 Errors a user can cause (unknown scenario, bad --set, unreadable or invalid scenario file, unknown
@@ -151,6 +151,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 def cmd_study(args: argparse.Namespace) -> int:
     """The update-rate study alone (report §6.6 and beyond): STUDY.md."""
+    if args.ranges:  # the slow study of what the seed cannot pin (harness.studies.ch6_ranges)
+        from harness.studies.ch6_ranges import study_ranges
+
+        res = study_ranges(Path(args.out) / "ranges", jobs=args.jobs, factorial=args.factorial)
+        print(f"ranges: wrote {', '.join(str(f) for f in res['files'])}")
+        return 0
     study(args.out, quick=args.quick, jobs=args.jobs, reuse=not args.fresh)
     return 0
 
@@ -252,6 +258,9 @@ def register_study(sub) -> None:
     p.add_argument("--quick", action="store_true", help="the 100 Hz reproductions, 3 s sweep at 1/10/100 ms")
     p.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel runs (default 2)")
     p.add_argument("--fresh", action="store_true", help="re-run even when a run folder can be reused")
+    p.add_argument("--ranges", action="store_true", help="instead: the Ch. 6 quantities the seed cannot pin, as "
+                   "ranges over its unknowns (threshold, start deflection, springs, twist; slow): OUT/ranges")
+    p.add_argument("--factorial", action="store_true", help="with --ranges: every combination of the unknowns")
 
 
 def register_bench(sub) -> None:

@@ -33,8 +33,11 @@ from harness.runs.run import run_scenario
 from harness.runs.scenarios import load_scenario
 from harness.runs.workers import process_pool
 
+from harness.engine.files import write_atomic
+
 from .claim_tools import Runs
-from .report_md import key_numbers, study_md
+from .report_md import key_numbers, md, study_md
+from .update_baseline import T_MID, baseline_row, comparison_md, difference_rows, trace_at, write_tables
 
 __all__ = ["run_many", "ABLATION", "INTERVALS_MS", "MODES", "STABLE_ERROR_DEG", "sweep_tasks", "run_study",
            "stability_limits", "plot_summary", "ctc_scenario_file", "study", "REPRODUCTIONS"]
@@ -164,7 +167,18 @@ def status_text(s: dict) -> str:
     return "not applicable" if _not_applicable(s) else str(s.get("status"))
 
 
-def _row(key: dict, s: dict) -> dict[str, Any]:
+def _trace_mid(folder: Path | None) -> float | None:
+    """trace R at 1.67 s (L4466) from a run's results.csv (None without the file, the trace or the time)."""
+    f = None if folder is None else Path(folder) / "results.csv"
+    if f is None or not f.is_file():
+        return None
+    from harness.engine.timeseries import TimeSeries
+
+    ts = TimeSeries.from_csv(f)
+    return trace_at(ts.times, ts["controller.trace_R"], T_MID) if "controller.trace_R" in ts else None
+
+
+def _row(key: dict, s: dict, folder: Path | None = None) -> dict[str, Any]:
     def arr(k):
         v = s.get(k)
         return np.asarray([np.nan if x is None else x for x in v], float) if isinstance(v, list) and v else None
@@ -181,7 +195,7 @@ def _row(key: dict, s: dict) -> dict[str, Any]:
         "final_estimate_error_norm": s.get("final_estimate_error_norm"),
         "estimation_stop_time_s": s.get("estimation_stop_time_s"),
         "trace_R_at_stop": s.get("trace_R_at_stop"), "final_trace_R": s.get("final_trace_R"),
-        "message": s.get("message"),
+        "trace_R_mid": _trace_mid(folder), "message": s.get("message"),
     })
     fin = arr("final_tracking_error_deg")
     row["final_err_deg"] = float(np.nanmax(np.abs(fin))) if fin is not None else None
@@ -257,14 +271,19 @@ STUDY_QUICK_SWEEP = dict(intervals_ms=(1, 10, 100), modes=MODES, controllers=("A
 
 
 def run_study(out_dir: str | os.PathLike, quick: bool = False, jobs: int = 2, reuse: bool = True,
-              progress=None, sweep: dict | None = None, ablation_duration: float | None = None) -> dict:
-    """The sweep and the ablation; returns {"rows", "limits", "ablation", "figure"} (the reproductions and
-    the non-adaptive run are scenarios of the list, run by :mod:`harness.studies.reproduce`). ``sweep``: keywords of
-    :func:`sweep_tasks` (default: the full sweep, or :data:`QUICK_SWEEP` when ``quick``).
-    ``ablation_duration``: shortens the ablation runs (default: full length, 1 s when ``quick``); ``quick``
-    also drops the overestimated ablation run."""
+              progress=None, sweep: dict | None = None, ablation_duration: float | None = None,
+              baseline: bool = False) -> dict:
+    """The sweep, the ablation and the sweep's continuous baseline; returns {"rows", "limits", "ablation",
+    "figure", "baselines", "comparison", "tables"} (the reproductions and the non-adaptive run are scenarios
+    of the list, run by :mod:`harness.studies.reproduce`). ``sweep``: keywords of :func:`sweep_tasks`
+    (default: the full sweep, or :data:`QUICK_SWEEP` when ``quick``). ``ablation_duration``: shortens the
+    ablation runs (default: full length, 1 s when ``quick``); ``quick`` also drops the overestimated ablation
+    run. ``baseline``: also compute each swept controller's continuous loop
+    (:func:`harness.studies.update_baseline.baseline_row`, cached under ``out_dir/baseline``) in the parent
+    while the pool runs the sweep, and write the per-interval difference from it."""
     out = Path(out_dir)
-    items = sweep_tasks(out, **(sweep if sweep is not None else QUICK_SWEEP if quick else {}))
+    kw = dict(sweep if sweep is not None else QUICK_SWEEP if quick else {})
+    items = sweep_tasks(out, **kw)
     if ablation_duration is None and quick:
         ablation_duration = 1.0
     abl_items = []
@@ -276,18 +295,49 @@ def run_study(out_dir: str | os.PathLike, quick: bool = False, jobs: int = 2, re
         abl_items.append((name, (ref, sets, out / name, True)))
     for ref in dict.fromkeys(t[0] for _, t in items + abl_items):  # build missing FMUs once, in the parent
         build_system(load_scenario(ref))
-    results = run_many([t for _, t in items] + [t for _, t in abl_items], jobs=jobs, reuse=reuse, progress=progress)
-    rows = [_row(k, s) for (k, _), s in zip(items, results[:len(items)])]
+    controllers = list(dict.fromkeys(k["controller"] for k, _ in items)) if baseline else []
+    T = float(kw.get("duration") or load_scenario("ch6-6link-100hz-zero").duration)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1) as side:  # the parent is idle while the pool runs: the baseline
+        pending = {c: side.submit(baseline_row, out, c, T, reuse=reuse) for c in controllers}
+        results = run_many([t for _, t in items] + [t for _, t in abl_items], jobs=jobs, reuse=reuse,
+                           progress=progress)
+        baselines = {c: f.result() for c, f in pending.items()}
+    rows = [_row(k, s, Path(t[2])) for (k, t), s in zip(items, results[:len(items)])]
     ablation = {name: s for (name, _), s in zip(abl_items, results[len(items):])}
     fig = plot_summary(rows, out / "update_rate_summary.png")
     import csv
+    import io
 
-    with open(out / "update_rate.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["controller"])
-        w.writeheader()
-        w.writerows(rows)
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else ["controller"])
+    w.writeheader()
+    w.writerows(rows)
+    write_atomic(out / "update_rate.csv", buf.getvalue())
+    comparison = difference_rows(rows, baselines) if baselines else []
+    tables = write_tables(out, comparison) if comparison else ()
     return {"rows": rows, "limits": stability_limits(rows), "ablation": ablation, "figure": fig,
-            "ablation_dirs": {name: Path(t[2]) for name, t in abl_items}}
+            "ablation_dirs": {name: Path(t[2]) for name, t in abl_items}, "baselines": baselines,
+            "comparison": comparison, "tables": tables}
+
+
+def baseline_md(res: dict) -> list[str]:
+    """STUDY.md's section: the sweep against the continuous loop, and the baselines' diag R."""
+    if not res.get("comparison"):
+        return []
+    L = ["## The update interval against the continuous loop", "",
+         "Each sampled row as value (difference from the continuous loop of the same controller and settings: "
+         "the continuous reference of docs/continuous-reference.md, LSODA at rtol 1e-6, the termination rule "
+         "checked every 10 ms, the report's update step L4790). The baseline rows are marked; "
+         "`update_rate_vs_continuous.csv` holds the same numbers.", ""]
+    L += comparison_md(res["comparison"])
+    for c, b in res["baselines"].items():
+        if b.get("diag_R_mid") is not None:
+            L += ["", f"{c} continuous baseline, diag R (m, m r_x, m r_y, m r_z, I_xx, I_xy, I_xz, I_yy, I_yz, "
+                  f"I_zz) at 1.67 s: {md(np.round(b['diag_R_mid'], 4).tolist())}; at the stop or end: "
+                  f"{md(np.round(b['diag_R_stop'], 4).tolist())}"]
+    return L
 
 
 # ------------------------------------------------------------------------------------------------ flexarm study
@@ -318,7 +368,7 @@ def study(out_dir: str | os.PathLike = "study", quick: bool = False, jobs: int =
     sweep = dict(STUDY_QUICK_SWEEP if quick else {})
     if duration is not None:
         sweep["duration"] = duration
-    res = run_study(out, jobs=jobs, reuse=reuse, sweep=sweep, ablation_duration=duration,
+    res = run_study(out, jobs=jobs, reuse=reuse, sweep=sweep, ablation_duration=duration, baseline=True,
                     progress=lambda t, s: say(f"  {Path(t[2]).name}: {status_text(s)}"))
     runs = Runs(out / "runs")
     key = key_numbers(runs)
@@ -326,13 +376,16 @@ def study(out_dir: str | os.PathLike = "study", quick: bool = False, jobs: int =
              f"Generated by `flexarm study{' --quick' if quick else ''}` in {time.time() - t0:.0f} s. "
              "The full comparison with both sources is `docs/REPORT.md` (`flexarm reproduce`).", ""]
     lines += key + [""] + study_md(res, "update_rate_summary.png", runs, STABLE_ERROR_DEG)
-    md = out / "STUDY.md"
-    md.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    lines += [""] + baseline_md(res)
+    md_path = write_atomic(out / "STUDY.md", "\n".join(lines) + "\n")
     for line in key[2:]:  # the measured ones (STUDY.md also lists what this form did not run)
         if line.startswith("| ") and not line.startswith("|---") and "not measured" not in line:
             say("  " + " | ".join(c.strip() for c in line.strip("|").split("|")))
     say("largest stable interval (ms): " + ", ".join(
         f"{c} {m}: {v if v is not None else 'none'}" for (c, m), v in sorted(res["limits"].items())
         if v != "not applicable"))
-    say(f"study: wrote {md} and {res['figure']} (the report: docs/REPORT.md)")
-    return md
+    for c, b in res["baselines"].items():
+        say(f"continuous baseline ({c}): stop {b.get('estimation_stop_time_s')}, trace R(1.67 s) "
+            f"{b.get('trace_R_mid')}, peak err {b.get('peak_err_deg'):.4g} deg")
+    say(f"study: wrote {md_path}, {res['figure']} and update_rate_vs_continuous.csv/.md (the report: docs/REPORT.md)")
+    return md_path
