@@ -177,12 +177,29 @@ def continuous_run(initial: str, r: Reading, rtol: float = 1e-6) -> dict:
             "trace_R_mid_continuous": float(ctrl.trace_R(xc)), "diag_R_mid": np.diag(ctrl.covariance(xc)).tolist()}
 
 
+def _key(kind: str, initial: str, r: Reading, t_max: float) -> str:
+    th = "none" if r["threshold"] is None else f"{r['threshold']:g}"
+    tail = f"-{t_max:g}s" if kind == "100 Hz" else ""
+    return f"{'hz100' if kind == '100 Hz' else 'cont'}-{initial}-th{th}-{r['start']}-{r['placement']}-{r['twist']}{tail}"
+
+
 def _task(args):
-    kind, initial, r, t_max, stepping = args
+    """One run, or its cached row (``cache/<key>.json``, written complete or not at all, so an interrupted
+    study resumes where it stopped; an error row is never cached)."""
+    kind, initial, r, t_max, stepping, cache = args
+    f = None if cache is None else Path(cache) / f"{_key(kind, initial, r, t_max)}.json"
+    if f is not None and f.is_file():
+        try:
+            return json.loads(f.read_text())
+        except ValueError:
+            pass
     try:
-        return sampled_run(initial, r, t_max, stepping) if kind == "100 Hz" else continuous_run(initial, r)
+        row = sampled_run(initial, r, t_max, stepping) if kind == "100 Hz" else continuous_run(initial, r)
     except Exception as exc:  # a run that fails is a row with its error, not a lost study
         return {"kind": kind, "initial": initial, **r, "status": "error", "message": f"{type(exc).__name__}: {exc}"}
+    if f is not None:
+        write_atomic(f, json.dumps(row, default=float))
+    return row
 
 
 def ranges(rows: Sequence[dict]) -> list[dict]:
@@ -245,11 +262,12 @@ def ranges_md(rows: Sequence[dict], rng: Sequence[dict]) -> list[str]:
 
 def study_ranges(out_dir, *, thresholds=THRESHOLDS, starts=STARTS, placements=PLACEMENTS, twists=TWISTS,
                  sets=("zero", "over"), t_max: float = 6.0, jobs: int = 2, continuous: bool = True,
-                 factorial: bool = False, progress=print) -> dict:
+                 factorial: bool = False, reuse: bool = True, progress=print) -> dict:
     """Run the readings of :func:`readings` (100 Hz for each threshold; continuous once per
     start/placement/twist), write ``ranges.csv`` and ``RANGES.md`` into ``out_dir``; returns {"rows",
     "ranges", "files"}. One unknown at a time by default (the range over those runs bounds the full one from
-    inside); ``factorial``: every combination."""
+    inside); ``factorial``: every combination. ``reuse``: keep each finished run in ``out_dir/cache`` and
+    read it back on the next call (the rows depend only on the reading and ``t_max``)."""
     for s in sets:
         if s not in ("zero", "over"):
             raise ValueError(f"initial set: expected 'zero' or 'over', got {s!r}")
@@ -259,7 +277,8 @@ def study_ranges(out_dir, *, thresholds=THRESHOLDS, starts=STARTS, placements=PL
     if continuous:
         plan += [("continuous", s, r) for s in sets for r in readings(None, starts, placements, twists, factorial)]
     stepping = _plant_stepping()  # after every input is checked
-    tasks = [(kind, s, r, t_max, stepping) for kind, s, r in plan]
+    cache = Path(out_dir) / "cache" if reuse else None
+    tasks = [(kind, s, r, t_max, stepping, cache) for kind, s, r in plan]
     from harness.runs.workers import process_pool
 
     rows = []

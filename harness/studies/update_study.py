@@ -384,8 +384,10 @@ def study(out_dir: str | os.PathLike = "study", quick: bool = False, jobs: int =
     say("largest stable interval (ms): " + ", ".join(
         f"{c} {m}: {v if v is not None else 'none'}" for (c, m), v in sorted(res["limits"].items())
         if v != "not applicable"))
+    g = lambda x: "none" if x is None else f"{x:.4g}"  # noqa: E731
     for c, b in res["baselines"].items():
-        say(f"continuous baseline ({c}): stop {b.get('estimation_stop_time_s')}, trace R(1.67 s) "
-            f"{b.get('trace_R_mid')}, peak err {b.get('peak_err_deg'):.4g} deg")
+        est = (f", trace R(1.67 s) {g(b.get('trace_R_mid'))}, stop {g(b.get('estimation_stop_time_s'))} s"
+               if b.get("final_trace_R") is not None else "")
+        say(f"continuous baseline ({c}): RMS err {g(b.get('rms_err_deg'))} deg, peak err {g(b.get('peak_err_deg'))} deg{est}")
     say(f"study: wrote {md_path}, {res['figure']} and update_rate_vs_continuous.csv/.md (the report: docs/REPORT.md)")
     return md_path
