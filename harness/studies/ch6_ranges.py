@@ -250,7 +250,7 @@ def ranges_md(rows: Sequence[dict], rng: Sequence[dict]) -> list[str]:
           "| kind | set | threshold | start | springs | twist | status | stop (s) | trace R at stop | trace R 1.67 s | "
           "diag R | I_xx share of trace R |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        tr = r.get("trace_R_at_stop") if r["kind"] == "100 Hz" else r.get("trace_R_mid_continuous")
+        tr = r.get("trace_R_at_stop")  # the continuous §6.4.6 runs have no termination
         dg = r.get("diag_R_at_stop") if r["kind"] == "100 Hz" else r.get("diag_R_mid")
         share = f"{dg[4] / sum(dg):.0%}" if dg else "—"
         mid = r.get("trace_R_mid") if r["kind"] == "100 Hz" else r.get("trace_R_mid_continuous")
