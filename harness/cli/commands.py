@@ -154,7 +154,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.ranges:  # the slow study of what the seed cannot pin (harness.studies.ch6_ranges)
         from harness.studies.ch6_ranges import study_ranges
 
-        res = study_ranges(Path(args.out) / "ranges", jobs=args.jobs, factorial=args.factorial)
+        res = study_ranges(Path(args.out) / "ranges", jobs=args.jobs, factorial=args.factorial, reuse=not args.fresh)
         print(f"ranges: wrote {', '.join(str(f) for f in res['files'])}")
         return 0
     study(args.out, quick=args.quick, jobs=args.jobs, reuse=not args.fresh)
