@@ -270,6 +270,15 @@ STUDY_QUICK_SWEEP = dict(intervals_ms=(1, 10, 100), modes=MODES, controllers=("A
 """The sweep of ``flexarm study --quick``: every mode and both controllers at three intervals, 3 s runs."""
 
 
+def _baseline_or_error(out: Path, controller: str, duration: float, reuse: bool) -> dict:
+    """The continuous baseline, or a row with status error and the reason (the sweep's tables still come)."""
+    try:
+        return baseline_row(out, controller, duration, reuse=reuse)
+    except Exception as exc:
+        return {"controller": controller, "mode": "continuous", "interval_ms": 0, "status": "error",
+                "message": f"continuous baseline: {type(exc).__name__}: {exc}"}
+
+
 def run_study(out_dir: str | os.PathLike, quick: bool = False, jobs: int = 2, reuse: bool = True,
               progress=None, sweep: dict | None = None, ablation_duration: float | None = None,
               baseline: bool = False) -> dict:
@@ -300,7 +309,7 @@ def run_study(out_dir: str | os.PathLike, quick: bool = False, jobs: int = 2, re
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=1) as side:  # the parent is idle while the pool runs: the baseline
-        pending = {c: side.submit(baseline_row, out, c, T, reuse=reuse) for c in controllers}
+        pending = {c: side.submit(_baseline_or_error, out, c, T, reuse) for c in controllers}
         results = run_many([t for _, t in items] + [t for _, t in abl_items], jobs=jobs, reuse=reuse,
                            progress=progress)
         baselines = {c: f.result() for c, f in pending.items()}
