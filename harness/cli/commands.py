@@ -10,7 +10,8 @@ harness/runs, harness/studies or fmus, and the ``register_*`` functions that add
     flexarm sweep SCENARIO --param NAME --values a,b,c [--jobs N] [--out DIR] [--set k=v]... [--build-dir DIR]
                   [--executor local|dask --scheduler ADDRESS]
     flexarm export-ssp SCENARIO --out FILE.ssp [--set k=v]... [--as-is] [--build-dir DIR]
-    flexarm reproduce [--quick] [--out DIR] [--jobs N] [--runs DIR] [--fresh]
+    flexarm reproduce [--quick] [--out DIR] [--jobs N] [--runs DIR] [--fresh] [--cap NAME=S]... [--skip NAME]...
+                      [--no-experiments]
     flexarm study [--quick] [--out DIR] [--jobs N] [--fresh]
     flexarm bench [--quick] [--out DIR] [--markdown FILE] [--quiet] [--build-dir DIR]
 
@@ -39,7 +40,7 @@ from harness.interop.ssp import export_ssp
 from harness.interop.thirdparty import portable
 from harness.runs.assembly import build_system
 from harness.runs.run import fmt, run_scenario, summary_lines
-from harness.runs.scenarios import list_scenarios_lines, load_scenario
+from harness.runs.scenarios import list_scenarios, list_scenarios_lines, load_scenario
 from harness.runs.sweep import split_values, sweep
 from harness.studies.bench import bench, markdown, table_lines
 from harness.studies.reproduce import reproduce
@@ -143,9 +144,30 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _caps(items) -> dict[str, float]:
+    """``--cap NAME=SECONDS`` (NAME a scenario or a prefix of scenario names) -> {NAME: seconds}."""
+    caps = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        try:
+            seconds = float(value)
+        except ValueError:
+            seconds = float("nan")
+        if not sep or not name or not seconds > 0:
+            raise UsageError(f"--cap wants NAME=SECONDS with SECONDS > 0, got {item!r}")
+        caps[name] = seconds
+    return caps
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Run every case of both sources through the FMUs and write REPORT.md."""
-    reproduce(args.out, quick=args.quick, jobs=args.jobs, runs_dir=args.runs, reuse=not args.fresh)
+    caps, skip = _caps(args.cap), list(args.skip or ())
+    known = list_scenarios()
+    for name in list(caps) + skip:
+        if not any(n == name or n.startswith(name) for n in known):
+            raise UsageError(f"--cap/--skip: no scenario is or starts with {name!r}")
+    reproduce(args.out, quick=args.quick, jobs=args.jobs, runs_dir=args.runs, reuse=not args.fresh, caps=caps,
+              skip=skip, experiments=not args.no_experiments)
     return 0
 
 
@@ -244,6 +266,12 @@ def register_reproduce(sub) -> None:
     p.add_argument("--jobs", type=int, default=2, metavar="N", help="parallel runs (default 2)")
     p.add_argument("--runs", default=None, metavar="DIR", help="scenario run folder (default: OUT/runs)")
     p.add_argument("--fresh", action="store_true", help="re-run even when a run folder can be reused")
+    p.add_argument("--cap", action="append", metavar="NAME=S",
+                   help="run scenario NAME (or every scenario starting with NAME) for S seconds only (repeatable)")
+    p.add_argument("--skip", action="append", metavar="NAME",
+                   help="leave scenario NAME (or every scenario starting with NAME) out (repeatable)")
+    p.add_argument("--no-experiments", action="store_true",
+                   help="do not run the experiments of the differing claims (cached ones are still shown)")
 
 
 def register_study(sub) -> None:

@@ -116,24 +116,6 @@ class Diverged(Exception):
     pass
 
 
-def continuous_note(runs: Runs, names) -> str:
-    """What the continuous-control reference of the same scenario did (harness.studies.reproduce.continuous_check),
-    for the runs that have one: tells a divergence of the sampled loop from one of the model."""
-    notes = []
-    for n in names:
-        try:
-            c = runs.summary(f"{n}-continuous-reference")
-        except CannotEvaluate:
-            continue
-        what = "ran to the end" if c["status"] == "ok" else f"stopped at {f(c['t_end'])} s ({c['status']})"
-        notes.append(f"the continuous-control reference of {n} (controller at every stage of SDIRK2, "
-                     f"{f(c['h'] * 1e3)} ms) {what}, max |beta| {f(max(c['max_deflection']))}")
-    if not notes:
-        return ""
-    return "; " + "; ".join(notes) + (" (continuous control reaches the same deflections: the growth is the "
-                                       "model's, not the 20 us sampling's)" if all("stopped" in x for x in notes) else "")
-
-
 def sim(fn, *names, early: bool = False):
     """A simulation claim on the runs ``names``. When a run did not end ok, the claim is still measured on the
     recorded part, and the verdict is "differs" unless ``early`` (the claim is about the start of the run)."""
@@ -148,13 +130,7 @@ def sim(fn, *names, early: bool = False):
                 part, inner = None, f"not measurable on the recorded part ({type(e2).__name__})"
             if early and part is not None:
                 return Verdict(f"{inner}; note: {exc}", part.verdict, "the claim concerns the start of the run")
-            why = "our run did not complete (a divergence bound was exceeded)"
-            why += continuous_note(ctx.runs, names)
-            if any(n.startswith("t3776") for n in names):
-                why += ("; the modified law's u3 = -(mu/eta'eta) eta drives eta to zero in finite time "
-                        "(docs/controllers.md): the runs use the damped u3 (delta = 1e5, a conditioning reading), "
-                        "which is then close to zero and leaves the beta coupling gamma uncompensated; eq 5.60 "
-                        "itself (delta = 0) diverges too, at a time set by round-off")
+            why = "our run did not complete (a divergence bound was exceeded): see the experiment column"
             return Verdict(f"{exc}; {inner}", "differs", why)
         return fn(ctx.runs)
     return ev
@@ -273,15 +249,10 @@ def improper_ratio(runs, suffix: str = "") -> float:
 
 def s13(runs):
     r = improper_ratio(runs)
-    measured, why_bad = f"RMS tracking error ratio improper P / proper P: {f(r, 6)}", "not drastically worse (threshold 2x)"
-    try:  # the same pair under eq 5.60 (harness.studies.reproduce runs it in the full form)
-        r0 = improper_ratio(runs, "-eq5.60")
-        measured += f"; with eq 5.60 (delta = 0): {f(r0)}"
-        why_bad += ("; P acts only through u3, and the damped u3 (delta = 1e5) is close to zero once eta has "
-                    "collapsed, so the two P give the same response" + ("" if r0 > 2.0 else
-                                                                          "; with eq 5.60 not either"))
-    except (CannotEvaluate, Diverged):
-        pass
+    measured = f"RMS tracking error ratio improper P / proper P: {f(r, 6)}"
+    why_bad = ("not drastically worse (threshold 2x): P acts only through u3 (v = P2 e1 + P4 e2 + P5 e3) and the "
+               "minimum-norm u3 enforces eta'u3 + mu = 0 whatever P is, so in a continuous loop both P give "
+               "nearly the same motion")
     return agree(r > 2.0, measured, "stable and drastically worse (> 2x)", why_bad)
 
 
@@ -373,8 +344,9 @@ def a6_9(runs):
                     f"(source ~{late}), still falling: {bool(tr[-1] < tr[at(s, s.times[-1] - 1.0)])}")
         ok &= a < lim
     return agree(bool(ok), "; ".join(vals), "",
-                  "R(0) = 1e3 I and rho read from L4265-L4270; trace R falls with the excitation, i.e. with "
-                  "the trajectory (Table 6.10) and the plant's link springs")
+                  "trace R falls with the excitation the motion gives, i.e. with readings the seed leaves open "
+                  "(spring placement of the lost Fig. 6.5, twist convention, start deflection: "
+                  "docs/continuous-reference.md); the experiments show it is not the numerics")
 
 
 def t_conv(s, err, true, idx, tol=0.05):
@@ -449,9 +421,10 @@ def stop(name, t_src, tr_src, extra=None):
             meas += "; " + extra(runs, t)
         ok = abs(t - t_src) <= 0.1 * t_src and abs(tr - tr_src) <= 0.1 * tr_src
         return agree(ok, meas, "within 10 %",
-                      "the stop time is where trace R's drop per update falls below 0.5, i.e. where the "
-                      "excitation weakens: it moves with the trajectory timing (Table 6.10 reading), the "
-                      "regressor's update instants (mode A parameter hold, measurement at the update) and R(0)")
+                      "the stop is the instant trace R's drop per 10 ms update crosses the threshold, where the "
+                      "excitation weakens: a threshold crossing that moves with the threshold itself (experiment) "
+                      "and, by ~1 s each, with the spring placement, start deflection and twist convention the "
+                      "seed leaves open (issue 15); the seed's value cannot be pinned by its text")
     return ev
 
 

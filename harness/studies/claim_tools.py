@@ -18,7 +18,7 @@ import numpy as np
 from harness.engine.timeseries import TimeSeries
 from harness.runs.summary import read_summary
 
-__all__ = ["Claim", "Verdict", "CannotEvaluate", "Runs", "Context", "run_test_nodes", "REPO", "DEG", "err", "nt",
+__all__ = ["Claim", "Verdict", "CannotEvaluate", "Runs", "Context", "Experiment", "Reading", "run_test_nodes", "REPO", "DEG", "err", "nt",
            "nb", "beta", "volt", "est", "rms", "win", "at", "f", "cannot", "agree", "safe", "tests", "passed"]
 
 REPO = Path(__file__).resolve().parents[2]
@@ -33,8 +33,40 @@ class Verdict:
     why: str = ""
 
 
+@dataclass(frozen=True)
+class Reading:
+    """One way of running a claim's scenarios in an :class:`Experiment`: ``sets`` are ``--set`` overrides
+    applied to every scenario the experiment varies (``tag`` names the run folders: ``<scenario>~<tag>``)."""
+
+    label: str
+    tag: str
+    sets: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """The experiment that shows why a claim's measurement differs from the source: the claim's own evaluator
+    re-applied to its scenarios run under each :class:`Reading` (``kind``: "converged" -- the same run at a
+    tighter tolerance or half the step; "sampled path" / "continuous loop" -- the other interface, which
+    integrates the loop differently; "readings" -- the values a reading of the seed can take).
+    ``scenarios``: which of the claim's scenarios the readings change (default: all)."""
+
+    kind: str
+    question: str
+    readings: tuple[Reading, ...]
+    scenarios: tuple[str, ...] = ()
+
+    def varied(self, claim_scenarios: tuple[str, ...]) -> tuple[str, ...]:
+        return self.scenarios or claim_scenarios
+
+
 @dataclass
 class Claim:
+    """A checkable claim. ``judged_on`` says which run a simulation claim is judged on: "me" (the seeds'
+    continuous loops, on the Model Exchange path) or "cs" (the sampled co-simulation: the 100 Hz study); the
+    report shows each of ``scenarios`` with the interface, solver and tolerance or step it ran with.
+    ``experiments``: what the report shows when the verdict is "differs" (:class:`Experiment`)."""
+
     id: str
     note: str
     lines: str
@@ -44,6 +76,8 @@ class Claim:
     kind: str = "design"  # design | test | sim
     scenarios: tuple[str, ...] = ()
     section: str = ""
+    judged_on: str = ""  # sim claims: "me" | "cs"
+    experiments: tuple[Experiment, ...] = ()
 
 
 class CannotEvaluate(Exception):
@@ -76,6 +110,15 @@ class Runs:
                 raise CannotEvaluate(f"{name}: no results.csv")
             self._series[key] = TimeSeries.from_csv(f)
         return self._series[key]
+
+    def aliased(self, alias: dict[str, str]) -> "Runs":
+        """The same runs with scenario ``name`` read from folder ``alias[name]`` (an experiment's variant run),
+        so an evaluator written for the scenario measures the variant."""
+        if self.dir is None:
+            return self
+        extra = dict(self.extra)
+        extra.update({n: self.dir / folder for n, folder in alias.items()})
+        return Runs(self.dir, extra)
 
     def ok(self, name: str, variant: str | None = None) -> tuple[bool, str]:
         s = self.summary(name, variant)

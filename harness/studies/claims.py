@@ -14,6 +14,8 @@ reason.
 from __future__ import annotations
 
 from . import claim_evaluators as ev
+from .claim_experiments import (CONVERGED_ME, CONVERGED_PAPER, DELTA, HALF_STEP, NO_DEFLECTION_BOUND, SAMPLED,
+                                THRESHOLD)
 from .claim_tools import CannotEvaluate, Claim, Context, Runs, Verdict, cannot, run_test_nodes, safe, tests
 
 __all__ = ["Claim", "Verdict", "Runs", "Context", "CannotEvaluate", "CLAIMS", "claims_by_id", "evaluate_all",
@@ -25,12 +27,31 @@ M, C5, A6, CED = "models-ch2-4.md", "controllers-ch5.md", "adaptive-ch6.md", "ce
 
 
 def _c(id, note, lines, statement, value, evaluate, kind="design", scenarios=(), section=""):
-    return Claim(id, note, lines, statement, value, safe(evaluate), kind, tuple(scenarios), section)
+    judged_on, experiments = RUNS.get(id, ("", ()))
+    return Claim(id, note, lines, statement, value, safe(evaluate), kind, tuple(scenarios), section, judged_on,
+                 tuple(experiments))
 
 
 def _t(id, note, lines, statement, value, *nodes, section=""):
     return _c(id, note, lines, statement, value, tests(*nodes), "test", section=section)
 
+
+# Which run each simulation claim is judged on, and the experiments its row shows when it differs. The seeds'
+# continuous loops (T3-776, §6.4.6, the paper) on the Model Exchange path; the 100 Hz study on the sampled path.
+_CH5 = ("me", (DELTA,))
+_CH6_CONT = ("me", (SAMPLED,))
+_CH6_100HZ = ("cs", (THRESHOLD, HALF_STEP))
+_PAPER = ("me", (CONVERGED_PAPER, SAMPLED))
+RUNS: dict[str, tuple[str, tuple]] = {
+    **{f"C5-S{k}": _CH5 for k in range(1, 16)}, "A6-19": _CH5,
+    "A6-5": _CH6_CONT, "A6-6": _CH6_CONT, "A6-7": _CH6_CONT,
+    "A6-8": ("me", (SAMPLED, CONVERGED_ME)), "A6-9": ("me", (SAMPLED, CONVERGED_ME)),
+    "A6-10": _CH6_CONT, "A6-11": _CH6_CONT, "A6-12": ("me", (SAMPLED, CONVERGED_ME)), "A6-13": _CH6_CONT,
+    "A6-14": ("cs", (HALF_STEP,)), "A6-15": _CH6_100HZ, "A6-16": _CH6_100HZ, "A6-17": _CH6_100HZ,
+    "A6-18": ("cs", (HALF_STEP,)),
+    "CED-Fig3": _PAPER, "CED-Fig4": _PAPER, "CED-Fig5": _PAPER, "CED-SecV": ("me", (NO_DEFLECTION_BOUND,)),
+}
+"""claim id -> (judged_on, experiments)."""
 
 TA = "tests/plant/test_analysis.py::"
 TP = "tests/plant/test_physics.py::"
@@ -133,9 +154,11 @@ CLAIMS: list[Claim] = [
        "tests/controllers/test_trajectory.py::test_report_eq_5_70_normalised_polynomial",
        "tests/controllers/test_trajectory.py::test_boundary_conditions_exact", section="ch5"),
     _c("C5-S1", C5, "L2635", "0.1 ms step stable; a larger (unstated) step unstable", "unstated step",
-       cannot("our plant FMU treats the stiff motor poles implicitly (scenario notes), so the explicit-method step "
-               "limit of the report's integrator is not a property of our set-up; the report gives no step value "
-               "to compare"), kind="sim", section="ch5"),
+       cannot("not a property of our runs: the seed's runs are continuous, so ours are (the Model Exchange path, "
+               "an adaptive implicit solver); and under eq 5.60 the loop has a mode near -5e6 1/s that no explicit "
+               "0.1 ms step resolves (fixed-step RK4 agrees with the converged reference only at h = 2e-7 s: "
+               "docs/continuous-reference.md, convergence evidence 2), so the seed's step remark cannot be "
+               "reproduced as stated; the seed gives no larger step to compare"), kind="sim", section="ch5"),
     _c("C5-S2", C5, "L2704, Fig. 5.5 a-f", "Case 1 joints converge to the references", "qualitative",
        ev.sim(ev.conv("t3776-case1"), "t3776-case1"), "sim", ("t3776-case1",), "ch5"),
     _c("C5-S3", C5, "L2704, Fig. 5.5 g-l", "Case 1 deflections settle to static gravity values, small residual "

@@ -9,12 +9,38 @@ import numpy as np
 
 from .claim_tools import CannotEvaluate
 
-__all__ = ["md", "key_numbers", "study_md"]
+__all__ = ["md", "key_numbers", "study_md", "settings_text", "summary_settings"]
 
 
 def md(text: Any) -> str:
     """Text for a Markdown table cell."""
     return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _first(v):
+    return next(iter(v.values()), None) if isinstance(v, dict) else v
+
+
+def _seconds(x) -> str:
+    x = float(x)
+    return f"{x * 1e3:g} ms" if x < 1 else f"{x:g} s"
+
+
+def settings_text(interface, solver=None, rtol=None, base_step=None, update_mode=None, update_interval=None) -> str:
+    """How a run integrates its loop, in a few words: "ME, BDF rtol 1e-06" or "CS, step 1 ms, mode A every 10 ms"."""
+    if interface == "me":
+        return f"ME, {solver} rtol {float(rtol):g}"
+    out = f"CS, step {_seconds(base_step)}" if base_step else "CS"
+    if update_interval and base_step and abs(float(update_interval) - float(base_step)) > 1e-12:
+        out += f", mode {update_mode} every {_seconds(update_interval)}"
+    return out
+
+
+def summary_settings(summary: dict) -> str:
+    """:func:`settings_text` of a run's summary.json (with variants: the first variant's, they share them)."""
+    g = lambda k: _first(summary.get(k))
+    return settings_text(g("interface") or "cs", g("solver"), g("rtol"), g("base_step"), g("update_mode"),
+                         g("update_interval"))
 
 
 def study_md(study: dict, fig_rel: str, runs, stable_error_deg: float) -> list[str]:
@@ -63,41 +89,50 @@ def study_md(study: dict, fig_rel: str, runs, stable_error_deg: float) -> list[s
 
 def key_numbers(runs) -> list[str]:
     """The key numbers of the 100 Hz and continuous Ch. 6 runs against the report's."""
-    L = ["## Key numbers: source vs measured", "", "| quantity | source | measured | deviation |", "|---|---|---|---|"]
+    L = ["## Key numbers: source vs measured", "", "| quantity | run | source | measured | deviation |",
+         "|---|---|---|---|---|"]
 
-    def add(q, src, fn):
+    def add(q, name, src, fn):
+        try:
+            run = f"{name} ({summary_settings(runs.summary(name))})"
+        except CannotEvaluate:
+            run = f"{name} (not run)"
         try:
             val = fn()
         except (CannotEvaluate, KeyError, TypeError, IndexError) as exc:
-            L.append(f"| {q} | {src} | not measured ({md(exc)}) | — |")
+            L.append(f"| {q} | {run} | {src} | not measured ({md(exc)}) | — |")
             return
         if val is None:
-            L.append(f"| {q} | {src} | none (never happened in our run) | — |")
+            L.append(f"| {q} | {run} | {src} | none (never happened in our run) | — |")
             return
         dev = f"{val - src:+.3g} ({100 * (val - src) / src:+.0f} %)" if isinstance(src, (int, float)) else "—"
-        L.append(f"| {q} | {src} | {val:.4g} | {dev} |")
+        L.append(f"| {q} | {run} | {src} | {val:.4g} | {dev} |")
 
     def tr_at(name, t):
         s = runs.series(name)
         return float(s["controller.trace_R"][int(np.argmin(np.abs(s.times - t)))])
 
-    add("100 Hz zero-initial: estimation stop time (s)", 1.07,
-        lambda: runs.summary("ch6-6link-100hz-zero").get("estimation_stop_time_s"))
-    add("100 Hz zero-initial: trace R at stop", 41.9, lambda: runs.summary("ch6-6link-100hz-zero").get("trace_R_at_stop"))
-    add("100 Hz overestimated: estimation stop time (s)", 1.89,
-        lambda: runs.summary("ch6-6link-100hz-over").get("estimation_stop_time_s"))
-    add("100 Hz overestimated: trace R at stop", 147.0, lambda: runs.summary("ch6-6link-100hz-over").get("trace_R_at_stop"))
-    add("continuous, zero-initial: trace R at 1.67 s (source: below)", 32.0, lambda: tr_at("ch6-6link-adaptive-zero", 1.67))
-    add("continuous, overestimated: trace R at 1.67 s (source: below)", 220.0,
-        lambda: tr_at("ch6-6link-adaptive-over", 1.67))
-    add("continuous, zero-initial: final trace R (source: about)", 4.0,
-        lambda: runs.summary("ch6-6link-adaptive-zero").get("final_trace_R"))
-    add("continuous, overestimated: final trace R (source: about)", 16.0,
-        lambda: runs.summary("ch6-6link-adaptive-over").get("final_trace_R"))
-    add("3-link: trace R plateau", 706.7, lambda: runs.summary("ch6-3link-adaptive").get("final_trace_R"))
-    L += ["", "Where these differ, the modelling readings that move them: the Table 6.10 trajectory timing and the "
-          "6-link link-spring stiffness set the excitation (how fast trace R falls); R(0) and rho are read from "
-          "L4265-L4270 and L4790; in the 100 Hz runs the regressor is sampled at the update instants (mode A) and "
-          "the 0.5 threshold is per 10 ms update; the 3-link arm (Tables 6.2-6.5) is a reconstruction because "
-          "its tables are lost. No parameter was tuned to hit these numbers."]
+    z100, o100, zc, oc = ("ch6-6link-100hz-zero", "ch6-6link-100hz-over", "ch6-6link-adaptive-zero",
+                          "ch6-6link-adaptive-over")
+    add("100 Hz zero-initial: estimation stop time (s)", z100, 1.07,
+        lambda: runs.summary(z100).get("estimation_stop_time_s"))
+    add("100 Hz zero-initial: trace R at stop", z100, 41.9, lambda: runs.summary(z100).get("trace_R_at_stop"))
+    add("100 Hz overestimated: estimation stop time (s)", o100, 1.89,
+        lambda: runs.summary(o100).get("estimation_stop_time_s"))
+    add("100 Hz overestimated: trace R at stop", o100, 147.0, lambda: runs.summary(o100).get("trace_R_at_stop"))
+    add("continuous, zero-initial: trace R at 1.67 s (source: below)", zc, 32.0, lambda: tr_at(zc, 1.67))
+    add("continuous, overestimated: trace R at 1.67 s (source: below)", oc, 220.0, lambda: tr_at(oc, 1.67))
+    add("continuous, zero-initial: final trace R (source: about)", zc, 4.0, lambda: runs.summary(zc).get("final_trace_R"))
+    add("continuous, overestimated: final trace R (source: about)", oc, 16.0,
+        lambda: runs.summary(oc).get("final_trace_R"))
+    add("3-link: trace R plateau", "ch6-3link-adaptive", 706.7,
+        lambda: runs.summary("ch6-3link-adaptive").get("final_trace_R"))
+    L += ["", "The continuous runs are the seed's §6.4.6 loops on the Model Exchange path; the 100 Hz runs the sampled "
+          "path with the estimator's integrals from the plant. Why they differ is shown by the experiments of claims "
+          "A6-5, A6-9 and A6-15/16 below: a 100 Hz stop is the instant trace R's drop per 10 ms update crosses the "
+          "0.5 threshold, so it moves with the threshold and with the readings the seed leaves open (spring "
+          "placement of the lost Fig. 6.5, start deflection, twist convention: about 1 s each, issue 15); the "
+          "continuous traces are converged and agree with the sampled path, so they are set by the excitation "
+          "under those readings. The 3-link arm (Tables 6.2-6.5 lost) is a reconstruction. No parameter was tuned "
+          "to hit these numbers."]
     return L

@@ -1,10 +1,15 @@
 """``flexarm reproduce``: run every case of both sources through the FMUs and the master, and write REPORT.md.
 
-:func:`reproduce` runs the scenarios of the harness list (harness.runs.run), the update-rate study
+:func:`reproduce` runs the scenarios of the harness list (harness.runs.run) at their own settings (the seeds'
+continuous loops on the Model Exchange path, the 100 Hz runs on the sampled path), the update-rate study
 (harness.studies.update_study), recomputes the design tables (harness.reference.tables), evaluates every claim of the four
-reference notes (harness.studies.claims) and writes ``REPORT.md`` with its figures (``report/*.png``) into the output
-folder. The measured values in the report are all computed by this run; the source's values appear only in
-the "source" columns.
+reference notes (harness.studies.claims), then runs the experiments of the claims that differ
+(harness.studies.claim_experiments: the same scenarios at a tighter tolerance or step, on the other path, or
+under the seed's other readings; harness.studies.claim_report) and writes ``REPORT.md`` with its figures
+(``report/*.png``) into the output folder. The measured values in the report are all computed by this run; the
+source's values appear only in the "source" columns. Every run is cached in the runs folder and reused by the
+next invocation with the same overrides (``reuse``); ``caps`` shortens and ``skip`` leaves out scenarios (the
+report says which).
 
 Quick form (``--quick``, the CI test): one scenario per source section with shortened durations, the
 structural test nodes not re-run, and a reduced update-rate sweep (2 points, 1 s).
@@ -12,23 +17,24 @@ structural test nodes not re-run, and a reduced update-rate sweep (2 points, 1 s
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import math
 import os
 import shutil
 import time
 from pathlib import Path
+from typing import Sequence
 
 
 import numpy as np
 
 from fmus.catalog import task_line
-from harness.reference.monolithic import reference_run
+from harness.engine.files import write_atomic
 from harness.reference.tables import render_all
-from harness.runs.assembly import build_system
-from harness.runs.scenarios import list_scenarios, load_scenario
+from harness.runs.scenarios import list_scenarios
 
 from . import claims as claims_mod
+from .claim_experiments import DELTA, variant_folder
+from .claim_report import claims_table, evaluate_experiments, experiment_tasks
 from .claim_tools import CannotEvaluate
 from .claim_tools import beta as deflections
 from .claim_tools import err as tracking_error
@@ -60,59 +66,43 @@ QUICK = {"twolink-rigid-ced": 2.0, "t3776-case2": 0.3, "ch6-6link-100hz-zero": 1
 """Quick form: one scenario per simulated source section, and its shortened duration (s)."""
 
 FULL_CAPS: dict[str, float] = {}
-"""Durations capped in the full form (none: every scenario runs its full duration; the 25 s flexible-arm
-runs at 20 us steps are the longest, ~20-30 min each on this machine)."""
+"""Durations capped in the full form by default (none: every scenario runs its full duration; the flexible
+CED on the Model Exchange path is the longest, its 25 s at BDF rtol 1e-8; ``caps`` / ``--cap`` shortens
+any scenario, ``skip`` / ``--skip`` leaves one out)."""
 
 
-# ------------------------------------------------------------------------------------------------ running
-EQ_5_60_SUFFIX = "-eq5.60"
-EQ_5_60_SETS = ["controller.eta_damping=0.0"]
-"""The Ch. 5 scenarios run a second time with the report's own u3 (eq 5.60, no damping), in the full form: the
-outcome depends on this reading, and the report shows both (:func:`_u3_reading_table`)."""
-
-CONTINUOUS_CHECKS = ("twolink-flexible-ctc",)
-"""Scenarios whose sampled runs are also checked against a continuous-control monolithic reference (the
-controller evaluated at every stage of the L-stable SDIRK2 at 1 ms, the paper's continuous control): the
-flexible arm's 20 us sampled loop and its continuous form are compared in the claims."""
-CONTINUOUS_SUFFIX = "continuous-reference"
+def _matches(name: str, patterns) -> bool:
+    """A scenario is named by its full name or a prefix of it (``twolink-flexible`` names both flexible runs)."""
+    return any(name == p or name.startswith(p) for p in patterns)
 
 
-def continuous_check(name: str, runs_dir: Path, reuse: bool = True, h: float = 1e-3) -> dict:
-    """Run the scenario's continuous-control reference (harness.reference.monolithic.reference_run with
-    ``continuous_with="sdirk2"``); writes and returns ``runs_dir/<name>-continuous-reference/summary.json``
-    (status, message, t_end, max |beta| per coordinate, max tracking error per joint in deg, wall s)."""
-    out = runs_dir / f"{name}-{CONTINUOUS_SUFFIX}"
-    f = out / "summary.json"
-    if reuse and f.is_file():
-        return json.loads(f.read_text())
-    t0 = time.time()
-    prepared = build_system(load_scenario(name))
-    ref = reference_run(prepared, h=h, continuous_with="sdirk2")
-    nt = prepared.n_theta
-    err = np.degrees(np.abs(ref.q[:, :nt] - ref.reference))
-    summary = {"scenario": name, "variant": CONTINUOUS_SUFFIX, "status": ref.status, "message": ref.message or "ok",
-               "t_end": float(ref.time[-1]), "h": h, "integrator": "sdirk2",
-               "max_deflection": np.max(np.abs(ref.q[:, nt:prepared.n_theta + prepared.n_beta]), axis=0).tolist(),
-               "max_tracking_error_deg": np.max(err, axis=0).tolist(), "wall_s": time.time() - t0}
-    out.mkdir(parents=True, exist_ok=True)
-    f.write_text(json.dumps(summary, indent=1))
-    return summary
+def _cap(name: str, caps: dict[str, float]) -> float | None:
+    hits = [v for p, v in caps.items() if name == p or name.startswith(p)]
+    return min(hits) if hits else None
 
 
-def _tasks(runs_dir: Path, quick: bool, caps: dict[str, float]):
-    names = list_scenarios()
-    tasks = []
+def _tasks(runs_dir: Path, quick: bool, caps: dict[str, float], skip=()) -> list:
+    """The scenario runs: the quick form's three, or every shipped scenario (longest first) at its own settings,
+    less ``skip``, with the ``caps`` durations."""
     if quick:
-        for name, d in QUICK.items():
-            tasks.append((name, [f"duration={d!r}"], runs_dir / name, True))
-        return tasks
-    order = sorted(names, key=lambda n: (not n.startswith(("t3776", "twolink-flex")), n))  # longest first
+        return [(name, [f"duration={d!r}"], runs_dir / name, True) for name, d in QUICK.items()]
+    order = sorted(list_scenarios(), key=lambda n: (not n.startswith(("twolink-flex", "t3776", "ch6-6link-adaptive")), n))
+    tasks = []
     for name in order:
-        sets = [f"duration={caps[name]!r}"] if name in caps else []
-        tasks.append((name, sets, runs_dir / name, True))
-    for name in SECTION_RUNS["ch5"]:
-        tasks.append((name, EQ_5_60_SETS, runs_dir / f"{name}{EQ_5_60_SUFFIX}", False))
+        if _matches(name, skip):
+            continue
+        cap = _cap(name, caps)
+        tasks.append((name, [f"duration={cap!r}"] if cap is not None else [], runs_dir / name, True))
     return tasks
+
+
+def _with_caps(tasks: list, caps: dict[str, float]) -> list:
+    """An experiment's runs take the same duration caps as the scenario they vary."""
+    out = []
+    for name, sets, folder, plots in tasks:
+        cap = _cap(name, caps)
+        out.append((name, ([f"duration={cap!r}"] if cap is not None else []) + list(sets), folder, plots))
+    return out
 
 
 # ------------------------------------------------------------------------------------------------ figures
@@ -261,39 +251,36 @@ def _readings(runs, names) -> list[str]:
     return out
 
 
-def _claims_table(results) -> list[str]:
-    rows = ["| claim | lines | source says | source value | we measure | verdict | why |", "|---|---|---|---|---|---|---|"]
-    for c, v in results:
-        verdict = {"agrees": "agrees", "differs": "**differs**"}.get(v.verdict, v.verdict)
-        rows.append(f"| {c.id} | {md(c.lines)} | {md(c.statement)} | {md(c.source_value)} | {md(v.measured)} | "
-                    f"{verdict} | {md(v.why)} |")
-    return rows
-
-
 def _u3_reading_table(runs) -> list[str]:
-    """Ch. 5 under both u3 readings: the scenarios' damped u3 (delta = 1e5) and eq 5.60 (delta = 0)."""
-    L = ["### The u3 reading: damped (the scenarios, delta = 1e5) against eq 5.60 (delta = 0)", "",
-         "Eq 5.60 drives eta to zero in finite time; its sampled loop amplifies round-off ~1e3-fold per ms, so "
-         "the details of its run (a divergence time, say) are set by round-off. The damped u3 is well-conditioned "
-         "but, once eta has collapsed (within 1 ms), close to zero, so P, which acts only through u3, hardly "
-         "shapes the response (docs/controllers.md). The table shows whether the outcome depends on this "
-         "reading: where both columns agree, the difference from the report lies elsewhere.", "",
-         "| scenario | damped: status | damped: RMS err over joints (deg) | eq 5.60: status | "
-         "eq 5.60: RMS err over joints (deg) |", "|---|---|---|---|---|"]
-
-    def cell(name):
+    """Ch. 5 under the readings of the eq 5.60 regulariser the DELTA experiment ran (the scenarios' delta = 1e-2
+    beside delta = 0, 1 and 1e5), for the scenarios whose claims differ (the others are not re-run)."""
+    def cell(name, folder=None):
         try:
-            s = runs.summary(name)
+            s = runs.summary(folder or name)
         except CannotEvaluate:
-            return "not run", "—"
+            return None
         st = s["status"] if s["status"] == "ok" else f"{s['status']} at {s['t_end']:.3g} s"
-        e = np.asarray([np.nan if x is None else x for x in s.get("rms_tracking_error_deg") or []], float)
-        return st, (f"{float(np.sqrt(np.nanmean(e ** 2))):.4g}" if e.size else "—")
+        e = np.asarray([np.nan if x is None else x for x in s.get("max_tracking_error_deg") or []], float)
+        fin = np.asarray([np.nan if x is None else x for x in s.get("final_tracking_error_deg") or []], float)
+        return (f"{st}; max \\|e\\| {float(np.nanmax(e)):.3g} deg" if e.size else st) + (
+            f", final max \\|e\\| {float(np.nanmax(np.abs(fin))):.3g} deg" if fin.size else "")
 
+    rows = []
     for name in SECTION_RUNS["ch5"]:
-        (a, ea), (b, eb) = cell(name), cell(f"{name}{EQ_5_60_SUFFIX}")
-        L.append(f"| {name} | {a} | {ea} | {b} | {eb} |")
-    return L + [""]
+        cells = [cell(name)] + [cell(name, variant_folder(name, r)) for r in DELTA.readings]
+        if any(c is not None for c in cells[1:]):
+            rows.append(f"| {name} | " + " | ".join(c or "not run" for c in cells) + " |")
+    if not rows:
+        return []
+    head = " | ".join(r.label for r in DELTA.readings)
+    return ["### The eq 5.60 regulariser: the scenarios' delta = 1e-2 against the readings tried", "",
+            "Eq 5.60 (u3 = -mu eta / eta'eta, seed L2538-L2542) assumes eta != 0, but the law drives eta to zero in "
+            "finite time, where it is singular; the scenarios take u3 = -mu eta / (eta'eta + delta) with delta = 1e-2. "
+            "A large delta caps \\|u3\\| at \\|mu\\| / (2 sqrt(delta)), switching u3 off (1e5: the earlier reading, "
+            "under which Cases 1 and 2 are unstable: harness.reference.ch5_readings, docs/continuous-reference.md). "
+            "Same Model Exchange path and solver as the scenarios; only the scenarios whose claims differ are re-run.",
+            "", f"| scenario | delta = 1e-2 (the scenarios) | {head} |", "|---|---|" + "---|" * len(DELTA.readings)
+            ] + rows + [""]
 
 
 def _design_tables(key: str) -> list[str]:
@@ -315,32 +302,43 @@ def _figures(runs, fig_dir: Path) -> dict[str, list[str]]:
     return out
 
 
-def _header(quick: bool, caps: dict, jobs: int, n_tasks: int, run_wall: float, reused: int, seconds: float,
-            results) -> list[str]:
+def _header(quick: bool, caps: dict, skip, jobs: int, n_tasks: int, n_exp: int, run_wall: float, reused: int,
+            seconds: float, results) -> list[str]:
     """The report's title, what generated it and how, and the claim counts."""
     counts = {k: sum(1 for _, v in results if v.verdict == k) for k in ("agrees", "differs", "cannot be evaluated")}
     L = [f"# flexarm reproduction report{' (quick form)' if quick else ''}", "",
          f"Generated by `flexarm reproduce{' --quick' if quick else ''}` on "
          f"{_dt.datetime.now().strftime('%Y-%m-%d %H:%M')} in {seconds:.0f} s ({jobs} jobs; the "
-         f"{n_tasks} scenario runs took {run_wall:.0f} s of run time, {reused} of them reused from an earlier "
-         "invocation with the same settings). Every value in "
+         f"{n_tasks} scenario runs and {n_exp} experiment runs took {run_wall:.0f} s of run time, {reused} of them "
+         "reused from an earlier invocation with the same settings). Every value in "
          "the *measured* columns is computed by this run (FMUs and the fmpy master for simulations, plant/ and "
          "controllers/ for the design tables, the unit tests for the structural identities); the *source* columns "
          "are the report's and the paper's numbers as the reference notes give them (design §5: compared, never "
          "copied).", "",
+         "Each claim row names the run it is judged on (scenario; ME = the Model Exchange path, the FMUs in one "
+         "ODE solved by the stated scipy solver and rtol, for the seeds' continuous loops; CS = the sampled "
+         "co-simulation at the stated step, for the 100 Hz study) and, when it differs, the experiment that shows "
+         "why: the claim's own measurement repeated on its scenarios at a tighter tolerance or step "
+         "(\"converged\"), on the other path (\"sampled path\"), or under the seed's other readings "
+         "(\"readings\"), each with its result (harness/studies/claim_experiments.py).", "",
          f"Claims: {len(results)} in all; {counts['agrees']} agree, {counts['differs']} differ, "
          f"{counts['cannot be evaluated']} cannot be evaluated (each says why).", ""]
     if quick:
         L += ["**Quick form**: one scenario per simulated section with shortened durations "
-              f"({', '.join(f'{k} {v} s' for k, v in QUICK.items())}), a 2-point update sweep of 1 s runs, and the "
-              "structural test nodes not re-run; most simulation claims therefore say which run is missing.", ""]
-    elif caps:
-        L += ["Durations capped in this form (reading): " + ", ".join(f"{k} {v} s" for k, v in caps.items()) +
-              " (the flexible arm needs 20 us steps; its claims are measured on the capped runs).", ""]
+              f"({', '.join(f'{k} {v} s' for k, v in QUICK.items())}), a 2-point update sweep of 1 s runs, the "
+              "structural test nodes and the experiments not run; most simulation claims therefore say which run "
+              "is missing.", ""]
+    else:
+        if caps:
+            L += ["**Durations capped in this form** (`--cap`): " + ", ".join(f"{k} {v} s" for k, v in caps.items()) +
+                  "; the claims on these scenarios are measured on the capped runs.", ""]
+        if skip:
+            L += ["**Scenarios left out of this form** (`--skip`): " + ", ".join(skip) +
+                  "; their claims say the run is missing.", ""]
     return L
 
 
-def _sections(runs, results, fig_files: dict[str, list[str]], quick: bool) -> list[str]:
+def _sections(runs, results, fig_files: dict[str, list[str]], quick: bool, experiments: dict) -> list[str]:
     """One section per source chapter: settings, readings, figures, design tables, claims."""
     L: list[str] = []
     for key, title, names in SECTIONS:
@@ -358,48 +356,54 @@ def _sections(runs, results, fig_files: dict[str, list[str]], quick: bool) -> li
         if key == "ch5" and not quick:
             L += _u3_reading_table(runs)
         L += _design_tables(key)
-        L += ["### Claims", ""] + _claims_table(sec) + [""]
+        L += ["### Claims", ""] + claims_table(sec, runs, experiments, quick) + [""]
     return L
 
 
 def reproduce(out_dir: str | os.PathLike = "reproduce", quick: bool = False, jobs: int = 2,
               runs_dir: str | os.PathLike | None = None, reuse: bool = True, study_dir: str | os.PathLike | None = None,
-              progress=print) -> Path:
+              progress=print, caps: dict[str, float] | None = None, skip: Sequence[str] = (),
+              experiments: bool = True) -> Path:
     """Run everything and write ``out_dir/REPORT.md`` (figures in ``out_dir/report/``); returns the report path.
 
     ``runs_dir``: where the scenario runs go (default ``out_dir/runs``); a run folder whose summary.json has
     the same overrides is reused when ``reuse``. ``study_dir``: the update-rate study's runs (default
-    ``out_dir/update-study``)."""
+    ``out_dir/update-study``). Full form only: ``caps`` {scenario or prefix: duration s} shortens runs,
+    ``skip`` (scenarios or prefixes) leaves them out, ``experiments=False`` does not run the experiments of the
+    differing claims (their rows then say so)."""
     t0 = time.time()
     out = Path(out_dir)
     fig_dir = out / "report"
     fig_dir.mkdir(parents=True, exist_ok=True)
     runs_dir = Path(runs_dir) if runs_dir is not None else out / "runs"
     study_dir = Path(study_dir) if study_dir is not None else out / "update-study"
-    caps = {} if quick else FULL_CAPS
-    tasks = _tasks(runs_dir, quick, caps)
+    caps = {} if quick else {**FULL_CAPS, **(caps or {})}
+    skip = () if quick else tuple(skip)
+    tasks = _tasks(runs_dir, quick, caps, skip)
     say = progress or (lambda *a: None)
+    show = lambda t, s: say(f"  {Path(t[2]).name}: {status_text(s)} (t_end {s.get('t_end')}, {s.get('wall_s') or 0:.0f} s)")
     say(f"reproduce: {len(tasks)} scenario runs ({'quick' if quick else 'full'} form), {jobs} jobs")
     reused = sum(1 for t in tasks if reuse and reusable(Path(t[2]), t[1]) is not None)
-    summaries = run_many(tasks, jobs=jobs, reuse=reuse,
-                         progress=lambda t, s: say(f"  {Path(t[2]).name}: {status_text(s)}"))
-    run_wall = sum(float(s.get("wall_s") or 0.0) for s in summaries)
-    if not quick:
-        for name in CONTINUOUS_CHECKS:
-            s = continuous_check(name, runs_dir, reuse=reuse)
-            say(f"  {name} {CONTINUOUS_SUFFIX}: {s['status']} at {s['t_end']:.3g} s")
+    summaries = run_many(tasks, jobs=jobs, reuse=reuse, progress=show)
     say("reproduce: update-rate study")
-    study = run_study(study_dir, quick=quick, jobs=jobs, reuse=reuse,
-                      progress=lambda t, s: say(f"  {Path(t[2]).name}: {status_text(s)}"))
+    study = run_study(study_dir, quick=quick, jobs=jobs, reuse=reuse, progress=show)
     runs = claims_mod.Runs(runs_dir)
     say("reproduce: claims")
     results = claims_mod.evaluate_all(runs, quick=quick)
+    exp_tasks = [] if quick or not experiments else _with_caps(
+        experiment_tasks(results, runs_dir, skip=lambda n: _matches(n, skip)), caps)
+    if exp_tasks:
+        say(f"reproduce: {len(exp_tasks)} experiment runs (for the claims that differ)")
+        reused += sum(1 for t in exp_tasks if reuse and reusable(Path(t[2]), t[1]) is not None)
+        summaries += run_many(exp_tasks, jobs=jobs, reuse=reuse, progress=show)
+        runs = claims_mod.Runs(runs_dir)
+    done = {} if quick else evaluate_experiments(results, runs)  # from the cache too when experiments=False
+    run_wall = sum(float(s.get("wall_s") or 0.0) for s in summaries)
     fig_files = _figures(runs, fig_dir)
     shutil.copyfile(study["figure"], fig_dir / "update_rate_summary.png")
-    header = _header(quick, caps, jobs, len(tasks), run_wall, reused, time.time() - t0, results)
-    L = header + key_numbers(runs) + [""] + _sections(runs, results, fig_files, quick)
+    header = _header(quick, caps, skip, jobs, len(tasks), len(exp_tasks), run_wall, reused, time.time() - t0, results)
+    L = header + key_numbers(runs) + [""] + _sections(runs, results, fig_files, quick, done)
     L += study_md(study, "report/update_rate_summary.png", runs, STABLE_ERROR_DEG) + [""]
-    report = out / "REPORT.md"
-    report.write_text("\n".join(L) + "\n", encoding="utf-8")
+    report = write_atomic(out / "REPORT.md", "\n".join(L) + "\n")
     say(f"reproduce: wrote {report} in {time.time() - t0:.0f} s")
     return report
