@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from .claim_tools import Experiment, Reading
 
-__all__ = ["CONVERGED_ME", "CONVERGED_PAPER", "HALF_STEP", "SAMPLED", "DELTA", "THRESHOLD", "NO_DEFLECTION_BOUND",
+__all__ = ["CONVERGED_ME", "CONVERGED_PAPER", "HALF_STEP", "HALF_STEP_100HZ", "SAMPLED", "DELTA", "THRESHOLD", "NO_DEFLECTION_BOUND",
            "variant_folder"]
 
 CONVERGED_ME = Experiment(
@@ -33,6 +33,9 @@ CONVERGED_PAPER = Experiment(
 HALF_STEP = Experiment(
     "converged", "is it the exchange step? (the same sampled run at a 0.5 ms base step, updates still every 10 ms)",
     (Reading("base step 0.5 ms", "h0.5ms", ("base_step=0.0005",)),))
+HALF_STEP_100HZ = Experiment(HALF_STEP.kind, HALF_STEP.question, HALF_STEP.readings,
+                             scenarios=("ch6-6link-100hz-zero", "ch6-6link-100hz-over"))
+"""HALF_STEP on the 100 Hz runs of a claim that compares them with the continuous (Model Exchange) ones."""
 SAMPLED = Experiment(
     "sampled path", "does an independent integration of the same loop agree? (interface = cs: the controller "
     "sampled and held at the 1 ms exchange step, its integrals from the plant FMU's own integrator)",

@@ -14,8 +14,8 @@ reason.
 from __future__ import annotations
 
 from . import claim_evaluators as ev
-from .claim_experiments import (CONVERGED_ME, CONVERGED_PAPER, DELTA, HALF_STEP, NO_DEFLECTION_BOUND, SAMPLED,
-                                THRESHOLD)
+from .claim_experiments import (CONVERGED_ME, CONVERGED_PAPER, DELTA, HALF_STEP, HALF_STEP_100HZ,
+                                NO_DEFLECTION_BOUND, SAMPLED, THRESHOLD)
 from .claim_tools import CannotEvaluate, Claim, Context, Runs, Verdict, cannot, run_test_nodes, safe, tests
 
 __all__ = ["Claim", "Verdict", "Runs", "Context", "CannotEvaluate", "CLAIMS", "claims_by_id", "evaluate_all",
@@ -47,7 +47,7 @@ RUNS: dict[str, tuple[str, tuple]] = {
     "A6-5": _CH6_CONT, "A6-6": _CH6_CONT, "A6-7": _CH6_CONT,
     "A6-8": ("me", (SAMPLED, CONVERGED_ME)), "A6-9": ("me", (SAMPLED, CONVERGED_ME)),
     "A6-10": _CH6_CONT, "A6-11": _CH6_CONT, "A6-12": ("me", (SAMPLED, CONVERGED_ME)), "A6-13": _CH6_CONT,
-    "A6-14": ("cs", (HALF_STEP,)), "A6-15": _CH6_100HZ, "A6-16": _CH6_100HZ, "A6-17": _CH6_100HZ,
+    "A6-14": ("cs", (HALF_STEP_100HZ,)), "A6-15": _CH6_100HZ, "A6-16": _CH6_100HZ, "A6-17": _CH6_100HZ,
     "A6-18": ("cs", (HALF_STEP,)),
     "CED-Fig3": _PAPER, "CED-Fig4": _PAPER, "CED-Fig5": _PAPER, "CED-SecV": ("me", (NO_DEFLECTION_BOUND,)),
 }

@@ -41,7 +41,7 @@ from .claim_tools import err as tracking_error
 from .claim_tools import est as estimates
 from .claim_tools import nb as n_beta
 from .claim_tools import nt as n_theta
-from .report_md import key_numbers, md, study_md
+from .report_md import key_numbers, md, study_md, summary_settings
 from .update_study import STABLE_ERROR_DEG, reusable, run_many, run_study, status_text
 
 __all__ = ["reproduce", "SECTIONS", "QUICK", "FULL_CAPS"]
@@ -214,20 +214,21 @@ def _scenario_figure(runs, name: str, fig_dir: Path) -> list[str]:
 
 # ------------------------------------------------------------------------------------------------ report
 def _settings_rows(runs, names) -> list[str]:
-    rows = ["| scenario | source | robot / controller | base step | duration run | update mode / interval | "
-            "overrides | status |", "|---|---|---|---|---|---|---|---|"]
+    rows = ["| scenario | source | robot / controller | path (solver, rtol or step) | base step | duration run | "
+            "update mode / interval | overrides | status |", "|---|---|---|---|---|---|---|---|---|"]
     for n in names:
         try:
             s = runs.summary(n)
         except CannotEvaluate:
-            rows.append(f"| {n} | — | — | — | — | — | — | not run in this form |")
+            rows.append(f"| {n} | — | — | — | — | — | — | — | not run in this form |")
             continue
         def first(k):
             v = s.get(k)
             return next(iter(v.values())) if isinstance(v, dict) else v
         ctrl = s.get("controller")
         ctrl = ", ".join(f"{k}: {v}" for k, v in ctrl.items()) if isinstance(ctrl, dict) else ctrl
-        rows.append(f"| {n} | {md(first('source'))} | {first('robot')} / {md(ctrl)} | {first('base_step')} s | "
+        rows.append(f"| {n} | {md(first('source'))} | {first('robot')} / {md(ctrl)} | {summary_settings(s)} | "
+                    f"{first('base_step')} s | "
                     f"{md(first('duration'))} s (ended {s.get('t_end'):.4g} s) | {first('update_mode')} / "
                     f"{first('update_interval')} s | {md(' '.join(first('sets') or []) or 'none')} | "
                     f"{md(s.get('status'))} |")
