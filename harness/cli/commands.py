@@ -11,7 +11,7 @@ harness/runs, harness/studies or fmus, and the ``register_*`` functions that add
                   [--executor local|dask --scheduler ADDRESS]
     flexarm export-ssp SCENARIO --out FILE.ssp [--set k=v]... [--as-is] [--build-dir DIR]
     flexarm reproduce [--quick] [--out DIR] [--jobs N] [--runs DIR] [--fresh] [--cap NAME=S]... [--skip NAME]...
-                      [--no-experiments]
+                      [--no-experiments] [--no-study]
     flexarm study [--quick] [--out DIR] [--jobs N] [--fresh]
     flexarm bench [--quick] [--out DIR] [--markdown FILE] [--quiet] [--build-dir DIR]
 
@@ -167,7 +167,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if not any(n == name or n.startswith(name) for n in known):
             raise UsageError(f"--cap/--skip: no scenario is or starts with {name!r}")
     reproduce(args.out, quick=args.quick, jobs=args.jobs, runs_dir=args.runs, reuse=not args.fresh, caps=caps,
-              skip=skip, experiments=not args.no_experiments)
+              skip=skip, experiments=not args.no_experiments, with_study=not args.no_study)
     return 0
 
 
@@ -272,6 +272,7 @@ def register_reproduce(sub) -> None:
                    help="leave scenario NAME (or every scenario starting with NAME) out (repeatable)")
     p.add_argument("--no-experiments", action="store_true",
                    help="do not run the experiments of the differing claims (cached ones are still shown)")
+    p.add_argument("--no-study", action="store_true", help="leave the update-rate study out (flexarm study runs it)")
 
 
 def register_study(sub) -> None:
