@@ -95,8 +95,11 @@ class Runs:
 
     def folder(self, name: str, variant: str | None = None) -> Path:
         base = self.extra.get(name) or (self.dir / name if self.dir is not None else None)
+        run = name if base is None or base.name == name else f"{name} as {base.name}"
         if base is None or not (base / "summary.json").exists():
-            raise CannotEvaluate(f"scenario {name} was not run in this form of reproduce")
+            raise CannotEvaluate(f"scenario {run} was not run in this form of reproduce")
+        if variant is None and _interrupted(base / "summary.json"):  # stopped by the user: no result to judge
+            raise CannotEvaluate(f"scenario {run} was interrupted before its end (not a result)")
         return base / variant if variant else base
 
     def summary(self, name: str, variant: str | None = None) -> dict:
@@ -123,6 +126,13 @@ class Runs:
     def ok(self, name: str, variant: str | None = None) -> tuple[bool, str]:
         s = self.summary(name, variant)
         return s.get("status") == "ok", f"{s.get('status')} (t_end {s.get('t_end'):.3g} s)"
+
+
+def _interrupted(summary: Path) -> bool:
+    try:
+        return read_summary(summary).get("status") == "interrupted"
+    except Exception:  # an unreadable summary is reported where it is read
+        return False
 
 
 @dataclass

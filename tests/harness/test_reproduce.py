@@ -163,7 +163,7 @@ def _fake_run(folder, interface="me", t_end=1.0, **extra):
     import json
 
     folder.mkdir(parents=True)
-    s = {"scenario": folder.name, "status": "ok", "t_end": t_end, "interface": interface, "solver": "BDF",
+    s = {"scenario": folder.name, "status": extra.pop("status", "ok"), "t_end": t_end, "interface": interface, "solver": "BDF",
          "rtol": 1e-6, "base_step": 1e-3, "update_mode": "B", "update_interval": 1e-3, "sets": [], **extra}
     (folder / "summary.json").write_text(json.dumps(s))
 
@@ -228,3 +228,11 @@ def test_reproduce_cli_refuses_unknown_cap_and_skip_names(tmp_path):
                               capture_output=True, text=True, timeout=120, cwd=Path(__file__).resolve().parents[2])
         assert proc.returncode == 2, (extra, proc.stderr)
         assert proc.stderr.count("\n") == 1 and ("--cap" in proc.stderr or "--skip" in proc.stderr), proc.stderr
+
+
+def test_an_interrupted_run_is_not_judged(tmp_path):
+    """A run stopped by a signal (status interrupted, e.g. a killed reproduce) leaves its summary.json; a claim on
+    it cannot be evaluated rather than "differs"."""
+    _fake_run(tmp_path / "t3776-case1", status="interrupted")
+    v = claims.claims_by_id()["C5-S2"].evaluate(claims.Context(runs=claims.Runs(tmp_path)))
+    assert v.verdict == "cannot be evaluated" and "interrupted" in v.why
