@@ -132,7 +132,7 @@ def key_numbers(runs) -> list[str]:
           "A6-5, A6-9 and A6-15/16 below: a 100 Hz stop is the instant trace R's drop per 10 ms update crosses the "
           "0.5 threshold, so it moves with the threshold and with the readings the seed leaves open (spring "
           "placement of the lost Fig. 6.5, start deflection, twist convention: about 1 s each, issue 15); the "
-          "continuous traces are converged and agree with the sampled path, so they are set by the excitation "
-          "under those readings. The 3-link arm (Tables 6.2-6.5 lost) is a reconstruction. No parameter was tuned "
+          "continuous traces are set by the excitation under those readings, and A6-9's experiments give them "
+          "on the sampled path and at rtol / 10, i.e. how far the numerics move them. The 3-link arm (Tables 6.2-6.5 lost) is a reconstruction. No parameter was tuned "
           "to hit these numbers."]
     return L
