@@ -132,7 +132,7 @@ class _Prepared:
     the output and the four RK4 stages of ``Controller.step``, or an output/derivative pair."""
 
     __slots__ = ("key", "q", "qd", "q_ref", "qd_ref", "dq", "qdd_d", "e0", "passive", "pbn", "fresh", "S",
-                 "Z1", "h0", "E", "KTs", "W", "dx0", "dx0_frozen", "dx0_held", "held_for", "PXi", "Pxi")
+                 "Z1", "h0", "E", "KTs", "W", "dx0", "dx0_frozen", "dx0_held", "held_for", "PXi", "Pxi", "Gq")
 
 
 def _positive(value, field_name: str) -> float:
@@ -224,6 +224,8 @@ class AdaptiveController(Controller):
         self._sl_xit = slice(sl["xi"].start, sl["xi"].start + nt)
         self._zeros_b = np.zeros(nb)
         self._last_lam = None
+        # the derivative hand-off (speed_feedback): the motor damping block of the known arm's passive forces
+        self._handed_gain = np.ascontiguousarray(self.ireg.passive_map[:nt, n:n + nt])
         Kt = model.Kt if model.description.has_actuators else None
         super().__init__(nt, nb, Kt=Kt, voltage_limit=voltage_limit)
         self.parameters = {
@@ -301,6 +303,46 @@ class AdaptiveController(Controller):
         k = self.derivative(t, x, m, r)
         return x + h / 6 * (k + 2 * k + 2 * k + k)
 
+    # ------------------------------------------------------------------ the derivative hand-off
+    # Sampled at 1 ms, the law's u1 (6.79) cancels the motor damping D theta_dot of f_k (6.66-6.69) with the
+    # speed held over the sample, against the plant's -D theta_dot acting continuously: an explicit step on the
+    # motor pole (-D/J ~ -3200 1/s on ch6-6link), which bends the sampled trajectory away from the continuous
+    # loop's (trace R of the §6.4.6 zero run: 15 % at 1.67 s). Handed to the plant (derivative_to_plant) the
+    # cancellation acts inside the plant's step: u = u_k + D (theta_dot - theta_dot_k). The shaft stiffness
+    # Kc theta is the other such term; Kc = 0 on both Ch. 6 presets, so it is not handed over.
+    #
+    # The integrated regression then needs the integral of that applied input (U, eq 6.41): over the samples
+    # int u = sum_k h (u_k - D theta_dot_k) + D (theta(t) - theta(t0)) exactly, for a constant D. The xi
+    # states accumulate the first part (step), U adds D theta at the sample (_handed_integral), and the
+    # initial offsets take -D theta(t0) (on_sample). Only in sampled use (inside step): in continuous use
+    # (the Model Exchange twin, the references' continuous mode) the switch changes nothing.
+    @property
+    def derivative_to_plant(self) -> bool:
+        return self._derivative_to_plant
+
+    @derivative_to_plant.setter
+    def derivative_to_plant(self, on: bool) -> None:
+        if on and self.voltage_limit is not None:
+            # a clipped voltage drops its row of the handed gain at some samples: D theta would no longer
+            # telescope (see above); Ch. 6 has no voltage limit
+            raise ValueError("derivative_to_plant: the adaptive law hands the motor damping to the plant only "
+                             "without a voltage limit (voltage_limit = 0)")
+        self._derivative_to_plant = bool(on)
+
+    def speed_feedback(self, t, xc, m: Measurement, r: Reference) -> np.ndarray:
+        """d u / d theta_dot of the law's part linear in the speeds with constant coefficients: the cancelled
+        motor damping, diag(D) (Controller.speed_feedback; the comment above)."""
+        return self._handed_gain
+
+    def _handed_integral(self, p: _Prepared) -> np.ndarray | None:
+        """[D theta; 0] at the prepared measurement while the hand-off is in use (inside step), else None."""
+        if not self._derivative_to_plant or p is not self._prep_step or p is None:
+            return None
+        g = p.Gq
+        if g is None:
+            g = p.Gq = np.concatenate((self._handed_gain @ p.q[:self.n_theta], self._zeros_b))
+        return g
+
     def use_plant_integrals(self, on: bool) -> None:
         """Switch ``plant_integrals`` (before the first sample: the states' meaning changes with it)."""
         self.plant_integrals = bool(on)
@@ -313,9 +355,12 @@ class AdaptiveController(Controller):
         command held over the sample (what the plant is driven with: exact), the rest of Z0 and U comes
         from the plant's integrals at the samples (so Z0 and U are held at their sample values over it)."""
         out = super().step(t, h, m, r)
-        if self.plant_integrals and self.xc[self._i_flag0]:
-            u = out.u if (self.Kt is None or self.voltage_limit is None) else self.Kt * out.voltage
-            self.xc[self._sl_xit] += h * u
+        if self.xc[self._i_flag0]:
+            if self.plant_integrals:
+                u = out.u if (self.Kt is None or self.voltage_limit is None) else self.Kt * out.voltage
+                self.xc[self._sl_xit] += h * u
+            if out.speed_gain is not None:  # the hand-off: int u = sum h (u_k - D theta_dot_k) + D theta (above)
+                self.xc[self._sl_xit] -= h * (self._handed_gain @ np.asarray(m.theta_dot, dtype=float))
         return out
 
     def output(self, t: float, xc: np.ndarray, m: Measurement, r: Reference) -> ControlOutput:
@@ -405,6 +450,9 @@ class AdaptiveController(Controller):
             Xi0, xi0 = self.ireg.initial_integrals(terms)
             if self.plant_integrals:  # the states are offsets on the plant's integrals (zero at its start)
                 Xi0, xi0 = Xi0 - p.PXi, xi0 - p.Pxi
+            g = self._handed_integral(p)
+            if g is not None:  # U adds D theta at each sample: start it from zero (the hand-off, above)
+                xi0 = xi0 - g
             xc[sl["Xi"]] = Xi0.ravel()
             xc[sl["xi"]] = xi0
             flags[1], flags[2] = 1.0, t
@@ -452,7 +500,10 @@ class AdaptiveController(Controller):
         Xi = xc[self._sl_Xi].reshape(self.nq, N_PARAMS)
         xi = xc[self._sl_xi]
         if self.plant_integrals:
-            return Xi + p.PXi, xi + p.Pxi
+            Xi, xi = Xi + p.PXi, xi + p.Pxi
+        g = self._handed_integral(p)
+        if g is not None:  # the handed-over damping's part of int [u; 0] (the hand-off, above)
+            xi = xi + g
         return Xi, xi
 
     def evaluate(self, t: float, xc: np.ndarray, m: Measurement, r: Reference,
@@ -510,7 +561,7 @@ class AdaptiveController(Controller):
             p.passive = np.dot(self.ireg.passive_map, qq)  # D theta_d + Kc theta, K beta (+ D_s beta_d)
             p.pbn = -p.passive[nt:]
             p.fresh = p.S = p.dx0_frozen = p.held_for = None
-            p.PXi = p.Pxi = None
+            p.PXi = p.Pxi = p.Gq = None
             if self.plant_integrals:
                 k = n * N_PARAMS
                 if PI.shape != (self.ireg.state_integrand_size,):
@@ -632,7 +683,7 @@ class AdaptiveController(Controller):
         if held:
             hold = self._hold
             Z0, U = hold.Z0, hold.U
-        elif self.plant_integrals:
+        elif self.plant_integrals or self._derivative_to_plant:
             Xi, xi = self._integrals(xc, p)
             Z0, U = S.momentum + Xi, xi - S.Mqd  # IntegratedRegressor.outputs
         else:

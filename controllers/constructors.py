@@ -120,11 +120,11 @@ def controller_from_parameters(kind: str, robot: str, parameters: Parameters) ->
         raise ValueError(f"no controller kind {kind!r}; kinds: {', '.join(CONSTRUCTORS)}") from None
     ctrl = make(robot, parameters)
     # the derivative hand-off (Controller.speed_feedback): declared by every controller FMU, taken by the
-    # laws with a linear speed feedback (CTC, CED); absent (older FMUs, direct callers) means off
+    # laws with a linear speed feedback (CTC, CED, Adaptive); absent (older FMUs, direct callers) means off
     if choice(parameters.get("derivative_to_plant", 0.0), "derivative_to_plant", ON_OFF) == "on":
         if type(ctrl).speed_feedback is Controller.speed_feedback:
             raise ValueError(f"derivative_to_plant: the {kind} law has no derivative gain to hand to the plant "
-                             f"(CTC and CED have)")
+                             f"(CTC, CED and Adaptive have)")
         ctrl.derivative_to_plant = True
     return ctrl
 

@@ -229,7 +229,8 @@ def declare_derivative_handoff(slave) -> None:
     twin evaluates the law continuously, where the switch changes nothing."""
     slave.add_parameter("derivative_to_plant", unit="1", start=0.0, min=0.0, max=1.0,
                         description="0: command held over the step; 1: the law's d u/d theta_dot goes to the "
-                                    "plant, which integrates u_k + G (theta_dot - theta_dot_k) in its step (CTC, CED)")
+                                    "plant, which integrates u_k + G (theta_dot - theta_dot_k) in its step (CTC, CED; Adaptive: "
+                                    "the cancelled motor damping)")
 
 
 def declare_command_outputs(slave, info: RobotInfo, **dependence) -> None:
