@@ -8,8 +8,8 @@ plant's own integration order. Checked here through the catalog FMUs on the FMPy
 
 * the identity Z0(t_k) a_true = U(t_k) at every sample to 1e-6 of max |U| (the old rule: ~8e-2);
 * trace R and the estimates of the §6.4.6 runs within 5 % of the continuous loop (the Model Exchange path,
-  itself within 1 % of the converged reference: tests/harness/test_me_vs_reference.py), except trace R of the
-  zero-estimate run (strict xfail, the reason below);
+  itself within 1 % of the converged reference: tests/harness/test_me_vs_reference.py), with the law's
+  cancellation of the motor damping handed to the plant (``derivative_to_plant``, the reason below);
 * integrals that do not reach the controller stop the run with a message naming them.
 
 Short forms run in the default suite; the seed's times (1.67 s, 10 s) are marked slow.
@@ -97,38 +97,40 @@ def _estimates(build_dir, out, name, sets, duration):
     return prepared, np.asarray(s.times), np.asarray(s["controller.trace_R"]), a
 
 
-def sampled_vs_continuous(build_dir, out, name, duration, sets=()):
-    """(relative difference of trace R, of the estimates) at ``duration`` between the co-simulation at 1 ms
-    and the continuous loop (ME). Estimates are scaled per parameter by max(|a_true|, |a_continuous|)."""
+def sampled_vs_continuous(build_dir, out, name, duration, *variants):
+    """[(relative difference of trace R, of the estimates)] at ``duration`` between the co-simulation at 1 ms
+    (with each of ``variants``, lists of sets; default the scenario as it is) and the continuous loop (ME).
+    Estimates are scaled per parameter by max(|a_true|, |a_continuous|)."""
     prepared, t_me, tr_me, a_me = _estimates(build_dir, out / "me", name, ["interface=me"], duration)
-    _, t_cs, tr_cs, a_cs = _estimates(build_dir, out / "cs", name, ["interface=cs"] + list(sets), duration)
-    assert abs(t_me[-1] - duration) < 1e-9 and abs(t_cs[-1] - duration) < 1e-9
     scale = np.maximum(np.abs(np.asarray(true_payload(prepared), dtype=float)), np.abs(a_me[-1]))
-    return (abs(tr_cs[-1] - tr_me[-1]) / tr_me[-1], float(np.max(np.abs(a_cs[-1] - a_me[-1]) / scale)))
+    assert abs(t_me[-1] - duration) < 1e-9
+    rows = []
+    for k, sets in enumerate(variants or ((),)):
+        _, t_cs, tr_cs, a_cs = _estimates(build_dir, out / f"cs{k}", name, ["interface=cs"] + list(sets), duration)
+        assert abs(t_cs[-1] - duration) < 1e-9
+        rows.append((abs(tr_cs[-1] - tr_me[-1]) / tr_me[-1], float(np.max(np.abs(a_cs[-1] - a_me[-1]) / scale))))
+    return rows
 
 
 def test_the_sampled_estimates_agree_with_the_continuous_loop(scenario_fmus, tmp_path):
-    """Short form: the estimates at 0.5 s within 5 % (measured 2.9 %; the held-sample rule: 94 %)."""
-    rel_trace, rel_a = sampled_vs_continuous(scenario_fmus, tmp_path, SCENARIO, 0.5)
-    assert rel_a < 0.05, (rel_trace, rel_a)
+    """Short form of the acceptance: at 0.5 s the estimates within 5 % and trace R within 3 % of the continuous
+    loop (measured at 1 ms: 1.2 % trace R, 0.2 % the worst estimate); without the hand-off of the motor damping
+    (derivative_to_plant = 0) trace R is 14.6 % apart (the estimates 2.9 %), which the trace bound catches."""
+    (rel_trace, rel_a), (held, _) = sampled_vs_continuous(scenario_fmus, tmp_path, SCENARIO, 0.5, [],
+                                                          ["controller.derivative_to_plant=0"])
+    assert rel_a < 0.05 and rel_trace < 0.03, (rel_trace, rel_a)
+    assert held > 0.1, held
 
 
-# trace R = trace(Lam^-1), Lam = R0^-1 + int Z0'Z0, depends on the trajectory alone. On the zero-estimate run
-# the sampled loop's trajectory leaves the continuous one after ~0.3 s (trace R: 0.2 % apart at 0.3 s, 15 % at
-# 0.5-1.67 s at a 1 ms step; 0.25 / 0.1 / 0.05 ms: 13 / 6 / 3 %, first order in the step): the controller
-# cancels the motor damping and shaft stiffness (D theta_dot + Kc theta, its u1 of eq 6.79) with the measurement
-# held over the sample, against a motor pole near -3200 1/s. Integrating that linear part inside the plant step
-# (the torque-law bond, issue "Fidelity II" item 1b) gives 49.35 against 50.25 (1.8 %) at 1 ms in the monolithic
-# reference. Strict: this starts to pass when the bond reaches the Adaptive controller.
-_TRACE_ZERO = pytest.mark.xfail(strict=True, reason="trace R of the zero run: the controller's sampled "
-                                "cancellation of the motor damping (needs the torque-law bond of item 1b)")
-
-
+# trace R = trace(Lam^-1), Lam = R0^-1 + int Z0'Z0, depends on the trajectory alone. Sampled at 1 ms with the
+# command held, the zero-estimate run's trajectory leaves the continuous one after ~0.3 s (trace R 15 % apart at
+# 0.5-1.67 s; 13 / 6 / 3 % at 0.25 / 0.1 / 0.05 ms, first order in the step): the law cancels the motor damping
+# (D theta_dot of its u1, eq 6.79) with the speed held over the sample, against a motor pole near -3200 1/s.
+# With the cancellation handed to the plant (derivative_to_plant, on in the §6.4.6 scenarios) it acts inside the
+# plant's step: 1.8 % at 1.67 s (49.35 against 50.25; over: 0.01 %), the worst estimate 0.15 %.
 @pytest.mark.slow
-@pytest.mark.parametrize("name, quantity", [
-    ("ch6-6link-adaptive-zero", "estimates"), pytest.param("ch6-6link-adaptive-zero", "trace R", marks=_TRACE_ZERO),
-    ("ch6-6link-adaptive-over", "estimates"), ("ch6-6link-adaptive-over", "trace R")])
-def test_the_sampled_estimator_agrees_with_the_continuous_loop_at_1_67_s(scenario_fmus, tmp_path, name, quantity):
+@pytest.mark.parametrize("name", ["ch6-6link-adaptive-zero", "ch6-6link-adaptive-over"])
+def test_the_sampled_estimator_agrees_with_the_continuous_loop_at_1_67_s(scenario_fmus, tmp_path, name):
     """Acceptance: trace R at 1.67 s (the seed's Fig. 6.6 time) and the estimates within 5 %."""
-    rel_trace, rel_a = sampled_vs_continuous(scenario_fmus, tmp_path, name, 1.67)
-    assert (rel_a if quantity == "estimates" else rel_trace) < 0.05, (rel_trace, rel_a)
+    [(rel_trace, rel_a)] = sampled_vs_continuous(scenario_fmus, tmp_path, name, 1.67)
+    assert rel_a < 0.05 and rel_trace < 0.05, (rel_trace, rel_a)

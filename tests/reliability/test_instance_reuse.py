@@ -32,7 +32,9 @@ def _run(build_dir, out, scenario, sets, pool=None, want="ok"):
     # the other run changes what an instance could carry over: gains, update mode, delays, estimates
     ("twolink-rigid-ctc", ["duration=0.3", "update_mode=C", "update_interval=0.003"],
      ["duration=0.2", "update_mode=B", "update_interval=0.01", "plant.payload_mass=2.0"], "ok"),
-    ("ch6-6link-adaptive-zero", ["duration=0.3"], ["duration=0.5", "update_mode=B", "update_interval=0.02"], "ok"),
+    # (the 20 ms hold without the hand-off of the motor damping, which needs a fresh command at every exchange)
+    ("ch6-6link-adaptive-zero", ["duration=0.3"], ["duration=0.5", "update_mode=B", "update_interval=0.02",
+                                                   "controller.derivative_to_plant=0"], "ok"),
     ("t3776-case1", ["duration=0.2"], ["duration=0.1", "update_mode=B", "update_interval=0.002"], "ok"),
     # in between, a run whose plant fails (singular mass matrix at 8.4 ms): the plant is freed, the
     # controller, motors and trajectory are kept with what that run left in them
