@@ -669,6 +669,11 @@ class _PinocchioArm:
         self._fns = (pin.computeJointJacobiansTimeVariation, pin.updateFramePlacement, pin.getFrameJacobian,
                      pin.getFrameJacobianTimeVariation, pin.computeCoriolisMatrix, pin.crba, pin.nonLinearEffects)
         self._gravity = pin.computeGeneralizedGravity
+        n = model.nq
+        # the lean state integrand (integrand_into): x = [q; qd] to Pinocchio's order by one gather, and the
+        # frame Jacobians written into one buffer (no concatenation per call)
+        self._perm2 = None if self.identity else np.concatenate((self.perm, n + self.perm))
+        self._K = np.empty((12, n))
 
     def __getstate__(self):
         return {"_args": self._args}
@@ -683,6 +688,32 @@ class _PinocchioArm:
         self._fns[0](self.pm, self.pd, qp, vp)
         self._fns[1](self.pm, self.pd, self.fid)
         return qp, vp
+
+    def integrand_into(self, x: np.ndarray, out: np.ndarray, ghat: np.ndarray, passive_map: np.ndarray) -> None:
+        """IntegratedRegressor.state_integrand into ``out`` (its size): T, [Jb; Jbd] and Mdot qd - f from fewer
+        calls than :meth:`__call__` (Mdot qd - f = (C + C') qd - (C qd + g) = C' qd - g with Pinocchio's
+        Coriolis matrix C), in our coordinate order, and the integrand block from them, with nothing allocated
+        that the arithmetic does not need: the plant evaluates this at every stage of every substep (8 times
+        per 1 ms step of ch6-6link), where numpy's per-call cost dominates the small products."""
+        n = x.size // 2
+        k = n * N_PARAMS
+        pm, pd, fid, local = self.pm, self.pd, self.fid, self._local
+        jtv, place, jac, djac, coriolis, _, _ = self._fns
+        xp = x if self._perm2 is None else x[self._perm2]
+        qp, vp = xp[:n], xp[n:]
+        jtv(pm, pd, qp, vp)
+        place(pm, pd, fid)
+        g = pd.oMf[fid].rotation.T @ ghat  # T' g_hat, before the next call moves the frame data
+        K = self._K
+        K[:6] = jac(pm, pd, fid, local)
+        K[6:] = djac(pm, pd, fid, local)
+        w = coriolis(pm, pd, qp, vp).T @ vp - self._gravity(pm, pd, qp)  # Mdot qd - f = C' qd - g
+        if not self.identity:
+            K, w = K[:, self.pos], w[self.pos]
+        y = PayloadRegressor._basis_vector(K @ x[n:], g)
+        np.matmul(K.T, (_INTEGRAND_MAP @ y).reshape(12, N_PARAMS), out=out[:k].reshape(n, N_PARAMS))
+        np.subtract(w, passive_map @ x, out=out[k:k + n])
+        out[-1] = 1.0
 
     def __call__(self, q: np.ndarray, qd: np.ndarray):
         """(I*, f, C, T, p, K) at (q, qd), fresh arrays in our coordinate order; K (24 x nq) stacks the
@@ -707,20 +738,6 @@ class _PinocchioArm:
             M = crba(pm, pd, qp)[ix]
             f = nle(pm, pd, qp, vp)[pos]
         return M, f, C, T, P, K
-
-    def integrand_parts(self, q: np.ndarray, qd: np.ndarray):
-        """(T, [Jb; Jbd], Mdot qd - f) at (q, qd), our coordinate order: what the regression's state
-        integrand needs (IntegratedRegressor.state_integrand), from fewer calls than :meth:`__call__`.
-        Mdot qd - f = (C + C') qd - (C qd + g) = C' qd - g with Pinocchio's Coriolis matrix C."""
-        _, _, jac, djac, coriolis, _, _ = self._fns
-        pm, pd, fid, local = self.pm, self.pd, self.fid, self._local
-        qp, vp = self._frame_pass(q, qd)
-        T = np.array(pd.oMf[fid].rotation)
-        K = np.concatenate((jac(pm, pd, fid, local), djac(pm, pd, fid, local)))
-        w = coriolis(pm, pd, qp, vp).T @ vp - self._gravity(pm, pd, qp)
-        if not self.identity:
-            K, w = K[:, self.pos], w[self.pos]
-        return T, K, w
 
 
 def _pinocchio_arm(model: Model, payload: "PayloadRegressor", backend: str) -> _PinocchioArm | None:
@@ -861,15 +878,12 @@ class IntegratedRegressor:
         n = self.nq
         k = n * N_PARAMS
         out = np.empty(self.state_integrand_size)
-        q, qd = x[:n], x[n:]
         if self._pin is not None:  # the same quantities as terms() gives, from what they need only
-            T, K, w = self._pin.integrand_parts(q, qd)
-            out[:k] = PayloadRegressor._integrand_stacked(K, K @ qd, T.T @ self.payload.ghat).ravel()
-            out[k:k + n] = w
-        else:
-            S = self.terms(q, qd)
-            out[:k] = S.integrand.ravel()
-            out[k:k + n] = S.Mdot_qd - S.f
+            self._pin.integrand_into(x, out, self.payload.ghat, self.passive_map)
+            return out
+        S = self.terms(x[:n], x[n:])
+        out[:k] = S.integrand.ravel()
+        out[k:k + n] = S.Mdot_qd - S.f
         out[k:k + n] -= self.passive_map @ x
         out[-1] = 1.0
         return out
