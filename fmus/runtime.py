@@ -121,6 +121,10 @@ def declare_regression_integrals(slave, info) -> None:
                                   for c in nxi])
     slave.add_output("regression_time", unit="s", initial="calculated",
                      description="running integral of 1 (time since the start: the integrals are connected)")
+    # the integrand costs several times the arm's own dynamics: integrated only while a controller estimates
+    slave.add_input("regression_needed", unit="1", start=1.0,
+                    description="1: advance the regression integrals over the step; 0: hold them (the "
+                                "controller reading them has stopped estimating)")
     slave.add_state("_I", np.zeros(nq * N_PARAMS + nq + 1))
 
 
@@ -159,6 +163,9 @@ def declare_regression_inputs(slave, info) -> None:
     # then integrates Z0 and U itself, the held-sample rule); connected, it reads the plant's 0 at its start
     slave.add_input("regression_time", unit="s", start=-1.0,
                     description="plant's running integral of 1 (start -1: not connected, the held-sample rule)")
+    slave.add_output("regression_needed", unit="1", initial="calculated", variability="discrete",
+                     description="1 while the plant's regression integrals are read (estimating), 0 after: the "
+                                 "plant then stops integrating them")
 
 
 class ControllerSlave(LawParameters, FlexarmSlave):

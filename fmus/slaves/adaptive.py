@@ -72,7 +72,7 @@ class AdaptiveSlave(AdaptiveParameters, ControllerSlave):
             on = bool(self._regression_on)
             if self._ctrl.plant_integrals != on:
                 self._ctrl.use_plant_integrals(on)
-            if on and self._samples:
+            if on and self._samples and self._estimated():
                 # the plant's clock (its integral of 1) must run with time since the start: else its
                 # integrals stopped reaching this FMU and Z0, U would be wrong without a sign
                 lag = float(self.regression_time) - (t - self._t0)
@@ -82,7 +82,18 @@ class AdaptiveSlave(AdaptiveParameters, ControllerSlave):
                         "plant's regression integrals (plant.regression_Xi, regression_xi, regression_time) do "
                         "not advance with time (plant.regression_integrals = 0?); connect them or set "
                         "regression_quadrature = 1")
-        return super().step(t, h)
+        ok = super().step(t, h)
+        self.regression_needed = 1.0 if self._ctrl.estimating() else 0.0
+        return ok
+
+    def _estimated(self) -> bool:
+        """Whether the controller estimated over the last step (so the plant advanced its integrals)."""
+        self._push_if_restored(self._ctrl)
+        return self._ctrl.estimating()
+
+    def initialize(self):
+        super().initialize()
+        self.regression_needed = 1.0 if self._ctrl.estimating() else 0.0
 
     def set_diagnostics(self, ctrl):
         super().set_diagnostics(ctrl)

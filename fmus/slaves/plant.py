@@ -52,7 +52,8 @@ controller's known arm (the preset without payload), as extra components of its 
 substeps, evaluated at every stage, never fed back (the state is bitwise what it is without them). Outputs
 ``regression_Xi``, ``regression_xi`` and the clock ``regression_time`` (fmus/runtime.py). The scenario
 assembly switches them off when no controller reads them, so ch6 runs without an Adaptive controller (and
-every other arm) pay nothing.
+every other arm) pay nothing; the input ``regression_needed`` (the controller's, 0 once it stops estimating,
+§6.6 termination) holds them over the steps where nothing reads them.
 
 Parameters: initial state (``theta0``, ``beta0`` from plant.presets.initial_configuration, rates 0), the
 payload (mass, centre of mass, centroidal inertia; checked positive semidefinite), ``gravity``, the lumped
@@ -147,7 +148,7 @@ class ArmPlant(FlexarmSlave):
         if handed.any():  # the full matrix: the motors' damping on the diagonal plus the handed gain
             gain = handed.reshape(nt, nt).copy()
             gain[np.diag_indices(nt)] += self.torque_speed_derivative
-        if self._integrand is not None:
+        if self._integrand is not None and self.regression_needed:
             self._x[:], self._I[:] = self._arm.advance_with_integrals(
                 t, self._x, self._I, h, self._integrand, self.torque, gain,
                 self.torque_angle_derivative, self.disturbance)

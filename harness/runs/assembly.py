@@ -146,6 +146,7 @@ STANDARD_CONNECTIONS: tuple[tuple[str, str, str, str | None], ...] = (
     # the Ch. 6 regression integrals the plant integrates for a sampled Adaptive controller (fmus/runtime.py)
     ("plant", "regression_Xi", "controller", None), ("plant", "regression_xi", "controller", None),
     ("plant", "regression_time", "controller", None),
+    ("controller", "regression_needed", "plant", None),  # the plant integrates them while they are read
 )
 """The connections every scenario gets, element by element where both ends declare the variable."""
 

@@ -134,3 +134,30 @@ def test_the_sampled_estimator_agrees_with_the_continuous_loop_at_1_67_s(scenari
     """Acceptance: trace R at 1.67 s (the seed's Fig. 6.6 time) and the estimates within 5 %."""
     [(rel_trace, rel_a)] = sampled_vs_continuous(scenario_fmus, tmp_path, name, 1.67)
     assert rel_a < 0.05 and rel_trace < 0.05, (rel_trace, rel_a)
+
+
+def test_the_plant_stops_integrating_when_the_controller_stops_estimating(scenario_fmus):
+    """regression_needed: after the §6.6 termination nothing reads the integrals, so the plant holds them (its
+    clock stops at the stop time) and the run is the same bit for bit. (Threshold 3000 per update: a stop at
+    0.07 s.)"""
+    def run(gated):
+        sc = load_scenario("ch6-6link-100hz-zero", ["interface=cs", "duration=0.15",
+                                                    "controller.termination_threshold=3000"])
+        prepared = build_system(sc.resolved_variants()[0], scenario_fmus)
+        if not gated:
+            prepared.system.connections[:] = [c for c in prepared.system.connections
+                                              if c.src_variable != "regression_needed"]
+        result = simulate(prepared.system, sc.duration, manipulators=prepared.manipulators,
+                          record=["plant.regression_time", "controller.estimation_stop_time", "plant.theta[1]",
+                                  "controller.trace_R"])
+        assert classify(result)[0] == "ok", classify(result)
+        return result.series
+
+    gated, always = run(True), run(False)
+    stop = float(np.asarray(gated["controller.estimation_stop_time"])[-1])
+    assert 0.0 < stop < 0.1, stop
+    clock = np.asarray(gated["plant.regression_time"])
+    assert abs(clock[-1] - stop) < 1.5e-3, (clock[-1], stop)  # held from the step after the stop
+    assert abs(np.asarray(always["plant.regression_time"])[-1] - 0.15) < 1e-9
+    for name in ("plant.theta[1]", "controller.trace_R"):
+        np.testing.assert_array_equal(np.asarray(gated[name]), np.asarray(always[name]))
