@@ -118,8 +118,9 @@ def test_every_scenario_builds_a_valid_system(scenario_fmus):
             # plant -> controller (theta, theta_dot, beta, beta_dot), trajectory -> controller (3 nt),
             # controller -> motors (nt), plant -> motors (2 nt), motors -> plant (3 nt), the derivative
             # hand-off: controller -> motors and motors -> plant (nt x nt each); the Ch. 6 arms' sampled
-            # estimator also gets the plant's regression integrals (Xi: 10 per coordinate, xi, the clock)
-            extra = 11 * (nt + nb) + 1 if any(c.src_variable == "regression_time" for c in s.connections) else 0
+            # estimator also gets the plant's regression integrals (Xi: 10 per coordinate, xi, the clock) and
+            # tells the plant whether it still reads them (regression_needed)
+            extra = 11 * (nt + nb) + 2 if any(c.src_variable == "regression_time" for c in s.connections) else 0
             assert bool(extra) == name.startswith("ch6"), name
             assert len(s.connections) == 2 * nt + 2 * nb + 3 * nt + nt + 2 * nt + 3 * nt + 2 * nt * nt + extra, name
             assert all(f"plant.disturbance[{j + 1}]" not in {c.dst for c in s.connections} for j in range(nt))
