@@ -38,6 +38,9 @@ Readings chosen (adaptive-ch6.md §9; each is a parameter or documented here):
   held over it, and the command's part int [u; 0] advances by the command held over the sample, which is
   what the plant is driven with. In the parameter hold the hold's Z0_o, U_o are those exact values at the
   update instants. Inside an ODE (continuous use) the controller's own integrals are already exact.
+* Derivative hand-off (``derivative_to_plant``, sampled use only): the law's cancellation of the motor damping
+  D theta_dot (in u1) goes to the plant, which applies u_k + D (theta_dot - theta_dot_k) inside its step; U
+  takes the applied input's exact integral (``speed_feedback`` and the comment above it).
 * Parameter hold (``model_update_interval`` T_c > 0; the report's scheme, design mode A, F3): at update
   instants (``on_sample`` every T_c) the controller samples the state and holds the known-arm terms
   M_k, f_k, Mdot_k, the payload basis (Jacobians, [(f)_i], [I_i* qd], the Z0 integrand), Z0_o and U_o.
