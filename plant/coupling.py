@@ -84,7 +84,7 @@ class CoupledArm:
             if P is None:
                 return rk4_advance(f, t, x, h, self.internal_step)
             return rk4_advance(f, t, x[P], h, self.internal_step, components=P)[self._P_inv]
-        stepper = Stepper(self.rhs(tau0, dthd, dth), self.method, self.internal_step)
+        stepper = Stepper(self.rhs(tau0, dthd, dth), self.method, self.internal_step, jac=self._jacobian(dthd, dth))
         return stepper.advance(t, x, h)
 
     def advance_with_integrals(self, t: float, x: np.ndarray, integrals: np.ndarray, h: float, integrand,
@@ -123,8 +123,38 @@ class CoupledArm:
         def G(t, z):
             xs = z[:n2]
             return np.concatenate((g(t, xs), integrand(xs)))
-        z = Stepper(G, self.method, self.internal_step).advance(t, z, h)
+        z = Stepper(G, self.method, self.internal_step, jac=self._jacobian(dthd, dth, n_extra=z.size - n2)).advance(t, z, h)
         return z[:n2], z[n2:]
+
+    def _jacobian(self, dthd: np.ndarray, dth: np.ndarray, n_extra: int = 0):
+        """The iteration matrix's Jacobian for sdirk2 (None for RK4): the linear part of the state derivative,
+
+            d/dx [qd; qdd] ~ [[0, I], [I*(q)^-1 S]],   S = d(generalized force)/d[q; qd]
+                                                         = [[dth, 0, dthd, 0], [0, -K, 0, -D_s]],
+
+        i.e. the torque law's gains (the stiff handed derivative gain among them), the springs and the
+        structural damping, exactly; the configuration dependence of I* and of the Coriolis and gravity terms
+        is left out. Simplified Newton only needs an approximate Jacobian (the Newton tolerance, not J, sets
+        the accuracy: plant.integrators); this one costs one I*(q) and one solve per substep instead of the
+        2 nq + 1 state derivatives of the difference Jacobian, and it holds the stiff terms that matter.
+        ``n_extra`` running integrals (advance_with_integrals) get zero columns and rows: they do not feed back."""
+        if self.method != "sdirk2":
+            return None
+        nt, nq, model = self.nt, self.nq, self.dyn.model
+        S = np.zeros((nq, 2 * nq))
+        S[:nt, :nt] = np.diag(dth)
+        S[:nt, nq:nq + nt] = dthd
+        S[nt:, nt:nq] = -model.K
+        S[nt:, nq + nt:] = -model.structural_damping
+        n = 2 * nq + n_extra
+        mass = self.dyn.mass_matrix
+
+        def jac(t, x):
+            J = np.zeros((n, n))
+            J[:nq, nq:2 * nq] = np.eye(nq)
+            J[nq:2 * nq, :2 * nq] = np.linalg.solve(mass(x[:nq]), S)
+            return J
+        return jac
 
     def _lean_law(self, dthd: np.ndarray, dth: np.ndarray):
         """(constant term, state derivative) of the lean path in Pinocchio's order for these gains of the torque
