@@ -123,10 +123,12 @@ class CoupledArm:
         def G(t, z):
             xs = z[:n2]
             return np.concatenate((g(t, xs), integrand(xs)))
-        z = Stepper(G, self.method, self.internal_step, jac=self._jacobian(dthd, dth, n_extra=z.size - n2)).advance(t, z, h)
+        # the difference Jacobian here: its rows of the integrand make the integrals converge with the state
+        # (with zero rows they would lag the last Newton increment, ~1e-11 relative)
+        z = Stepper(G, self.method, self.internal_step).advance(t, z, h)
         return z[:n2], z[n2:]
 
-    def _jacobian(self, dthd: np.ndarray, dth: np.ndarray, n_extra: int = 0):
+    def _jacobian(self, dthd: np.ndarray, dth: np.ndarray):
         """The iteration matrix's Jacobian for sdirk2 (None for RK4): the linear part of the state derivative,
 
             d/dx [qd; qdd] ~ [[0, I], [I*(q)^-1 S]],   S = d(generalized force)/d[q; qd]
@@ -136,8 +138,7 @@ class CoupledArm:
         structural damping, exactly; the configuration dependence of I* and of the Coriolis and gravity terms
         is left out. Simplified Newton only needs an approximate Jacobian (the Newton tolerance, not J, sets
         the accuracy: plant.integrators); this one costs one I*(q) and one solve per substep instead of the
-        2 nq + 1 state derivatives of the difference Jacobian, and it holds the stiff terms that matter.
-        ``n_extra`` running integrals (advance_with_integrals) get zero columns and rows: they do not feed back."""
+        2 nq + 1 state derivatives of the difference Jacobian, and it holds the stiff terms that matter."""
         if self.method != "sdirk2":
             return None
         nt, nq, model = self.nt, self.nq, self.dyn.model
@@ -146,7 +147,7 @@ class CoupledArm:
         S[:nt, nq:nq + nt] = dthd
         S[nt:, nt:nq] = -model.K
         S[nt:, nq + nt:] = -model.structural_damping
-        n = 2 * nq + n_extra
+        n = 2 * nq
         mass = self.dyn.mass_matrix
 
         def jac(t, x):
