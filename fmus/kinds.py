@@ -27,7 +27,8 @@ from controllers.constructors import (C_STAR, CED_CONVENTIONS, CED_FEEDFORWARD, 
 from controllers.estimation import TerminationRule
 from controllers.lyapunov import t3776_case_controller
 from controllers.trajectory import Quintic, table_trajectory
-from plant.dynamics import Dynamics
+from plant.analysis import static_equilibrium
+from plant.dynamics import GRAVITY_READINGS, Dynamics
 from plant.errors import DescriptionError
 from plant.motors import DCMotor, MotorBank
 from plant.parameters import RobotInfo, default_EI, default_stiffness, plant_description
@@ -58,9 +59,19 @@ def declare_arm_parameters(slave, info: RobotInfo) -> None:
                             description=[f"initial deflection: {lab}" for lab in info.beta_labels])
         slave.add_parameter("beta_dot0", size=nb, unit=info.rate_units(bu), start=0.0,
                             description=[f"initial deflection rate: {lab}" for lab in info.beta_labels])
+        # Mishra 2022 Sec. IV: "The joints start from rest at 't = 0 second'": an arm at rest under its own
+        # weight hangs at its static deflection (docs/flexible-twolink.md)
+        slave.add_parameter("static_start", unit="1", start=0.0, min=0.0, max=1.0,
+                            description="1: start at rest at the static deflection beta_s(theta0) of the arm held "
+                                        "at theta0 (beta0 is then not used); 0: at beta0")
     declare_payload(slave, info, "payload", "payload (true plant)")
     slave.add_parameter("gravity", unit="m/s2", start=9.81, min=0.0,
                         description="gravitational acceleration along the preset's vertical")
+    if nb:
+        slave.add_parameter("gravity_reading", unit="1", start=0.0, min=0.0, max=len(GRAVITY_READINGS) - 1,
+                            description="where gravity acts: " + codes_text(GRAVITY_READINGS)
+                                        + " (plane: on every coordinate; joints: the rigid arm's gravity on the "
+                                          "joint rows only, plant.dynamics.Dynamics)")
     if info.slots:
         slave.add_parameter("stiffness", size=len(info.slots), unit=[s.stiffness_unit for s in info.slots],
                             start=default_stiffness(info),
@@ -97,10 +108,14 @@ def declare_backend(slave) -> None:
                                  + codes_text(BACKENDS), **me)
 
 
-def arm_initial_state(slave, info: RobotInfo) -> np.ndarray:
-    """[theta0; beta0; theta_dot0; beta_dot0] from the parameters."""
+def arm_initial_state(slave, info: RobotInfo, dyn: Dynamics | None = None) -> np.ndarray:
+    """[theta0; beta0; theta_dot0; beta_dot0] from the parameters; with ``static_start`` = 1 beta0 is the static
+    deflection at theta0 of ``dyn`` (the arm being run: plant.analysis.static_equilibrium)."""
     nb = info.n_beta
-    parts = [slave.theta0, slave.beta0 if nb else [], slave.theta_dot0, slave.beta_dot0 if nb else []]
+    beta0 = slave.beta0 if nb else []
+    if nb and dyn is not None and int(getattr(slave, "static_start", 0)):
+        beta0, _ = static_equilibrium(dyn, slave.theta0)
+    parts = [slave.theta0, beta0, slave.theta_dot0, slave.beta_dot0 if nb else []]
     return np.concatenate([np.asarray(p, dtype=float) for p in parts])
 
 
@@ -124,7 +139,11 @@ def arm_dynamics(slave, info: RobotInfo) -> Dynamics:
             armature=slave.armature)
     except DescriptionError as exc:
         raise ValueError(f"the parameters give no valid robot: {exc}") from None
-    dyn = Dynamics(desc, backend=backend)
+    reading = code(slave.gravity_reading, "gravity_reading", GRAVITY_READINGS) if info.n_beta else "plane"
+    try:
+        dyn = Dynamics(desc, backend=backend, gravity_reading=reading)
+    except ValueError as exc:
+        raise ValueError(f"gravity_reading / backend: {exc}") from None
     slave.backend_used = float(BACKENDS.index(dyn.backend_name))  # "auto" resolved: what this host ran
     q0 = arm_initial_state(slave, info)[:info.nq]
     eig = np.linalg.eigvalsh(dyn.mass_matrix(q0))

@@ -52,6 +52,7 @@ __all__ = [
     "linearize",
     "natural_frequencies",
     "quasi_static_deflection",
+    "static_equilibrium",
     "translational_coordinates",
 ]
 
@@ -171,6 +172,40 @@ class AccessibilityResult:
     def row(self, label: str) -> np.ndarray:
         """Row of D for a vibratory coordinate given by its label."""
         return self.D[self.labels.index(label)]
+
+
+def static_equilibrium(dyn: Dynamics, theta, tol: float = 1e-13, max_iter: int = 50) -> tuple[np.ndarray, np.ndarray]:
+    """(beta_s, tau_s): the deflection at rest with the joints held at ``theta`` and the joint torques holding
+    it: f2(q, 0) + K beta = 0 (eq 3.59's vibratory rows at rest) solved by Newton from the first-order sag of
+    :func:`quasi_static_deflection`, Jacobian by central differences; tau_s = f1'(q_s, 0), the joint rows.
+    The arm's own gravity reading applies (``Dynamics.gravity_reading``)."""
+    nt, nb = dyn.nt, dyn.nb
+    theta = np.asarray(theta, dtype=float)
+    if nb == 0:
+        return np.zeros(0), dyn.nonlinear_effects(theta, np.zeros(nt))
+    zero = np.zeros(nt + nb)
+    K = dyn.model.K
+
+    def load(beta):
+        q = np.concatenate([theta, beta])
+        return dyn.nonlinear_effects(q, zero) + np.concatenate([np.zeros(nt), K @ beta])
+
+    beta = quasi_static_deflection(dyn, theta)
+    for _ in range(max_iter):
+        r = load(beta)[nt:]
+        if np.max(np.abs(r)) < tol * max(1.0, np.max(np.abs(K @ beta))):
+            break
+        J = np.empty((nb, nb))
+        for i in range(nb):
+            e = 1e-7 * max(1.0, abs(beta[i]))
+            bp, bm = beta.copy(), beta.copy()
+            bp[i] += e
+            bm[i] -= e
+            J[:, i] = (load(bp)[nt:] - load(bm)[nt:]) / (2 * e)
+        beta = beta - np.linalg.solve(J, r)
+    else:
+        raise RuntimeError(f"static deflection at theta = {theta} did not converge (residual {np.max(np.abs(r)):.3g})")
+    return beta, load(beta)[:nt]
 
 
 def _row_ratio(X: np.ndarray, scale: np.ndarray) -> np.ndarray:

@@ -51,6 +51,9 @@ class Blocks:
 _NDARRAY = np.ndarray
 _F64 = np.dtype(np.float64)
 
+GRAVITY_READINGS = ("plane", "joints")
+"""Where gravity acts (Dynamics ``gravity_reading``): on every coordinate, or on the joints as on the rigid arm."""
+
 COND_MAX = 1e12  # condition number above which I* (or a block of it) is treated as singular
 
 
@@ -100,11 +103,22 @@ class Dynamics:
 
     ``backend``: ``"auto"`` (default; see the module docstring), ``"lagrange"``, ``"rnea"`` or
     ``"pinocchio"``. ``backend`` keeps the name asked for, ``backend_name`` the kernel in use.
+
+    ``gravity_reading`` (:data:`GRAVITY_READINGS`): ``"plane"`` (default, physical) lets gravity act on every
+    coordinate of the arm, the vibratory ones included; ``"joints"`` replaces the generalized gravity by that of
+    the undeflected arm on the joint rows only, [g_theta(theta, 0); 0] (Mishra 2022 eq 32-33: the joint
+    torques' gravity G1, G2 "are same as given in equation (1)", the rigid arm's; the flexible part is a
+    disturbance, and a link "undergoing small elastic deformations" is not loaded by its own weight). It is
+    the potential of the rigid arm, V(theta, 0), so energy() stays a conserved quantity. Numpy kernels only.
     """
 
-    def __init__(self, model: Model | RobotDescription, backend: str = "auto"):
+    def __init__(self, model: Model | RobotDescription, backend: str = "auto", gravity_reading: str = "plane"):
         if isinstance(model, RobotDescription):
             model = Model(model)
+        if gravity_reading not in GRAVITY_READINGS:
+            raise ValueError(f"gravity_reading: unknown reading {gravity_reading!r}; available: "
+                             f"{', '.join(GRAVITY_READINGS)}")
+        self.gravity_reading = gravity_reading
         self.model = model
         self.data = model.create_data()
         self.backend = backend
@@ -136,6 +150,7 @@ class Dynamics:
             self._m = lambda q: lagrange.mass_matrix(model, self.data, q)
             self._f = lambda q, qd: lagrange.nonlinear_effects(model, self.data, q, qd)
             self._mf = lambda q, qd: lagrange.mass_and_nle(model, self.data, q, qd)
+            self._joint_gravity_only()
             self._fd_torque, self._sd_torque = self._numpy_linear(A_torque)
             self._fd_voltage, self._sd_voltage = self._numpy_linear(A_voltage)
         elif name == "rnea":
@@ -147,9 +162,13 @@ class Dynamics:
                 self._mf = lambda q, qd: rnea.mass_and_nle(model, q, qd)
             else:  # pragma: no cover - older plant.rnea
                 self._mf = lambda q, qd: (rnea.crba(model, q), rnea.nonlinear_effects(model, q, qd))
+            self._joint_gravity_only()
         elif name == "pinocchio":
             from . import fast
 
+            if gravity_reading != "plane":
+                raise ValueError(f"gravity_reading {gravity_reading!r} needs a numpy backend (lagrange or rnea), "
+                                 f"not pinocchio")
             kern = fast.PinocchioKernel(model)
             self._m, self._f, self._mf = kern.mass_matrix, kern.nonlinear_effects, kern.mass_and_nle
             # ABA takes the generalized force A @ [u; q; qd] directly
@@ -170,6 +189,28 @@ class Dynamics:
         self._fresh = name in ("lagrange", "pinocchio")
         self._has_structural_damping = bool(np.any(model.structural_damping))
         self._pe_data = None  # work data of potential_energy (kept apart from the kernel's)
+
+    def _joint_gravity_only(self) -> None:
+        """Under ``gravity_reading = "joints"``: f and (I*, f) of the kernel with the generalized gravity g(q)
+        replaced by [g_theta(theta, 0); 0] (two more gravity evaluations per call: q and the undeflected arm)."""
+        if self.gravity_reading == "plane":
+            return
+        nt, nq = self.model.n_theta, self.model.nq
+        f, mf = self._f, self._mf
+        still = np.zeros(nq)
+
+        def correction(q):
+            rigid = np.concatenate([q[:nt], np.zeros(nq - nt)])
+            c = -f(q, still)
+            c[:nt] += f(rigid, still)[:nt]
+            return c
+
+        self._f = lambda q, qd: f(q, qd) + correction(q)
+
+        def mf_joints(q, qd):
+            M, fq = mf(q, qd)
+            return M, fq + correction(q)
+        self._mf = mf_joints
 
     def _numpy_linear(self, A: np.ndarray):
         """(fd(q, qd, u), sd(x, u)) for the generalized force A @ [u; q; qd] on a numpy kernel whose I* and f
@@ -381,8 +422,10 @@ class Dynamics:
         q = np.asarray(q, dtype=float)
         if self._pe_data is None:
             self._pe_data = self.model.create_data()
-        pe = lagrange.gravity_potential(self.model, self._pe_data, q)
         beta = q[self.nt:]
+        # gravity_reading "joints": the rigid arm's potential (its joint rows are the gravity applied)
+        q_gravity = q if self.gravity_reading == "plane" else np.concatenate([q[:self.nt], np.zeros_like(beta)])
+        pe = lagrange.gravity_potential(self.model, self._pe_data, q_gravity)
         pe += 0.5 * float(beta @ self.model.K @ beta)
         if motors:
             pe += 0.5 * float(np.sum(self.model.Kc * q[: self.nt] ** 2))

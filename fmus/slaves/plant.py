@@ -102,7 +102,8 @@ class ArmPlant(FlexarmSlave):
         self.add_input("disturbance", size=nt, unit=fu, description=[f"external torque on {j}" for j in joints])
 
         declare_arm_parameters(self, info)
-        self.add_parameter("integrator", unit="1", start=0.0, min=0.0, max=len(INTEGRATORS) - 1,
+        integrator = INTEGRATORS.index(rt.DEFAULT_INTEGRATOR.get(info.name, "rk4"))
+        self.add_parameter("integrator", unit="1", start=float(integrator), min=0.0, max=len(INTEGRATORS) - 1,
                            description="internal integrator: " + rt.codes_text(INTEGRATORS))
         self.add_parameter("internal_step", unit="s", start=rt.DEFAULT_INTERNAL_STEP[info.name],
                            description="largest internal integration step (each doStep uses equal substeps)")
@@ -134,7 +135,7 @@ class ArmPlant(FlexarmSlave):
         self._integrand = rt.regression_integrand(self, self._info)
 
     def initialize(self):
-        self._x[:] = arm_initial_state(self, self._info)
+        self._x[:] = arm_initial_state(self, self._info, self._arm.dyn)
         if self._integrand is not None:
             self._I[:] = 0.0  # running integrals from the start time
         self._publish()

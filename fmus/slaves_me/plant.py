@@ -68,7 +68,7 @@ class ArmPlantME(MeModel, Fmi3SlaveBase):
         self._kin = self._dyn.model.create_data()
 
     def initialize(self):
-        self._buf[self._state_idx] = arm_initial_state(self, self._info)
+        self._buf[self._state_idx] = arm_initial_state(self, self._info, self._dyn)
 
     def derivatives(self):
         ext = None

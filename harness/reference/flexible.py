@@ -1,8 +1,8 @@
 """The flexible two-link study re-posed (Mishra 2022 §V; issue 15 item 3): what the arm is before it is run.
 
-* :func:`static_equilibrium`: the static deflection beta_s of the arm held at theta (K beta + g_beta(theta,
-  beta) = 0 solved by Newton from the first-order sag of plant.analysis.quasi_static_deflection) and the
-  joint torques that hold it there;
+* :func:`static_equilibrium` (plant.analysis, where the plant FMUs' ``static_start`` uses it too): the static
+  deflection beta_s of the arm held at theta (K beta + g_beta(theta, beta) = 0 by Newton) and the joint
+  torques that hold it there;
 * :func:`link_frequencies`: locked-joint structural frequencies (plant.analysis.natural_frequencies) at the
   static deflection;
 * :func:`tip_sag`: how far the tool point hangs below the rigid arm's tip there;
@@ -28,43 +28,11 @@ import numpy as np
 import scipy.linalg
 
 from controllers.base import Controller, Measurement, Reference
-from plant.analysis import linearize, natural_frequencies, quasi_static_deflection
+from plant.analysis import linearize, natural_frequencies, static_equilibrium
 from plant.dynamics import Dynamics
 from plant.kinematics import tip_position
 
 __all__ = ["static_equilibrium", "link_frequencies", "tip_sag", "sampled_loop_radius", "sampled_loop_matrix"]
-
-
-def static_equilibrium(dyn: Dynamics, theta, tol: float = 1e-13, max_iter: int = 50) -> tuple[np.ndarray, np.ndarray]:
-    """(beta_s, tau_s): the deflection at rest with the joints held at ``theta`` and the joint torques holding
-    it. Newton on r(beta) = [generalized gravity + K beta] on the vibratory rows, Jacobian by differences."""
-    nt, nb = dyn.nt, dyn.nb
-    theta = np.asarray(theta, dtype=float)
-    if nb == 0:
-        return np.zeros(0), dyn.nonlinear_effects(theta, np.zeros(nt))
-    zero = np.zeros(nt + nb)
-    K = dyn.model.K
-
-    def load(beta):
-        q = np.concatenate([theta, beta])
-        return dyn.nonlinear_effects(q, zero) + np.concatenate([np.zeros(nt), K @ beta])
-
-    beta = quasi_static_deflection(dyn, theta)
-    for _ in range(max_iter):
-        r = load(beta)[nt:]
-        if np.max(np.abs(r)) < tol * max(1.0, np.max(np.abs(K @ beta))):
-            break
-        J = np.empty((nb, nb))
-        for i in range(nb):
-            e = 1e-7 * max(1.0, abs(beta[i]))
-            bp, bm = beta.copy(), beta.copy()
-            bp[i] += e
-            bm[i] -= e
-            J[:, i] = (load(bp)[nt:] - load(bm)[nt:]) / (2 * e)
-        beta = beta - np.linalg.solve(J, r)
-    else:
-        raise RuntimeError(f"static deflection at theta = {theta} did not converge (residual {np.max(np.abs(r)):.3g})")
-    return beta, load(beta)[:nt]
 
 
 def link_frequencies(dyn: Dynamics, theta, beta=None) -> np.ndarray:

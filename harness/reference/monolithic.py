@@ -36,7 +36,8 @@ from controllers.trajectory import Quintic
 from fmus.catalog import BACKENDS, INTEGRATORS
 from harness.engine.system import steps_of
 from harness.engine.update_modes import UPDATE_MODES, UpdateMode
-from plant.dynamics import Dynamics
+from plant.analysis import static_equilibrium
+from plant.dynamics import GRAVITY_READINGS, Dynamics
 from plant.integrators import Stepper, substep_count
 from plant.kinematics import tip_position
 from plant.parameters import plant_description, robot_info
@@ -272,10 +273,13 @@ def reference_plant(prepared) -> tuple[Dynamics, Quintic, np.ndarray]:
         stiffness=p.vector("plant", "stiffness") if "stiffness[1]" in plant else (),
         stiffness_scale=p.value("plant", "stiffness_scale") if "stiffness_scale" in plant else 1.0,
         EI=p.value("plant", "EI") if "EI" in plant else None, armature=p.vector("plant", "armature"))
-    dyn = Dynamics(desc, backend=BACKENDS[int(p.value("plant", "backend"))])
+    reading = GRAVITY_READINGS[int(p.value("plant", "gravity_reading"))] if "gravity_reading" in plant else "plane"
+    dyn = Dynamics(desc, backend=BACKENDS[int(p.value("plant", "backend"))], gravity_reading=reading)
     traj = Quintic.from_deltas(p.vector("trajectory", "theta_r0"), p.vector("trajectory", "delta"),
                                p.vector("trajectory", "tf"))
     parts = [p.vector("plant", "theta0"), p.vector("plant", "beta0") if p.n_beta else [],
              p.vector("plant", "theta_dot0"), p.vector("plant", "beta_dot0") if p.n_beta else []]
+    if "static_start" in plant and int(p.value("plant", "static_start")):  # the plant FMU's static start
+        parts[1] = static_equilibrium(dyn, parts[0])[0]
     x0 = np.concatenate([np.asarray(x, dtype=float) for x in parts])
     return dyn, traj, x0
