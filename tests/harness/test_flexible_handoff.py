@@ -6,8 +6,8 @@ the plant as a full matrix (the ``torque_speed_derivative`` bond, Controller.spe
   spectral radius is the continuous loop's exp(h max Re lambda) to within 1e-7;
 * the plant integrates a full d tau / d theta_dot matrix exactly as a monolithic integration of
   u_k + G (theta_dot - theta_dot_k);
-* on the FMU path at 1 ms the co-simulation equals the monolithic reference to round-off, and the two
-  scenarios stay within their bounds.
+* on the FMU path at 1 ms the co-simulation equals the monolithic reference to round-off (the runs' bounds
+  and their agreement with the continuous reference: tests/harness/test_flexible_readings.py).
 """
 from __future__ import annotations
 
@@ -116,29 +116,8 @@ def test_cosim_at_1ms_equals_the_reference(build_dir, name):
     assert dev < 1e-8, dev
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", CASES)
-def test_scenario_at_1ms_stays_bounded(build_dir, name, tmp_path):
-    """The first 0.5 s at a 1 ms exchange (the whole 25 s: the slow test below)."""
-    from harness.runs.run import run_scenario
-    from harness.runs.scenarios import load_scenario
-
-    sc = load_scenario(name, ["interface=cs", "duration=0.5"])
-    assert sc.base_step == H
-    summary = run_scenario(sc, tmp_path, build_dir=build_dir, quiet=True, plots=False, write_ssp=False)
-    assert summary["status"] == "ok", summary["message"]
-    assert np.max(summary["max_deflection"]) < 0.5
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", CASES)
-def test_full_scenario_at_1ms_stays_bounded(build_dir, name, tmp_path):
-    from harness.runs.run import run_scenario
-    from harness.runs.scenarios import load_scenario
-
-    summary = run_scenario(load_scenario(name, ["interface=cs"]), tmp_path, build_dir=build_dir, quiet=True,
-                           plots=False, write_ssp=False)
-    assert summary["status"] == "ok", summary["message"]
+# the runs at 1 ms over 1 s against the continuous reference, and over the paper's duration (slow):
+# tests/harness/test_flexible_readings.py
 
 
 def test_the_desired_tip_path_itself_bows_off_the_line_so_fig3_is_judged_against_it():
