@@ -145,18 +145,19 @@ def readings_rows(out: Path, duration: float | None, build_dir=None) -> list[dic
     rows = []
     d = [] if duration is None else [f"duration={duration}"]
     tag = "full" if duration is None else f"{duration:g}"
-    # the 1 ms runs first: the acceptance runs, and the cheaper ones
-    for path, fn in (("cs 1 ms", cosim), ("continuous", continuous)):
-        for label, name in CASES:
-            for reading, sets in READINGS:
-                key = reading.split(" (")[0].replace(", ", "-").replace(" ", "-")
-                run = _cached(out, f"read-{label}-{key}-{path.split()[0]}-{tag}",
-                              lambda fn=fn, sets=sets: fn(name, [*d, *sets], build_dir))
-                rows.append({"controller": label, "reading": reading, "path": path, "status": run["status"],
-                             "t_end": run["t_end"], "max_abs_beta": max(run["max_deflection"]),
-                             "max_tip_path_error_m": run["max_tip_path_error_m"],
-                             "rms_tip_path_error_m": run["rms_tip_path_error_m"],
-                             "max_torque": run["max_torque"], "wall_per_sim_s": run["wall_per_sim_s"]})
+    # the scenarios' own reading first (READINGS[0]: the 1 ms runs of the acceptance, then the continuous
+    # loop), then the other readings
+    order = [(path, case, reading) for reading in READINGS
+             for path in (("cs 1 ms", cosim), ("continuous", continuous)) for case in CASES]
+    for (path, fn), (label, name), (reading, sets) in order:
+        key = reading.split(" (")[0].replace(", ", "-").replace(" ", "-")
+        run = _cached(out, f"read-{label}-{key}-{path.split()[0]}-{tag}",
+                      lambda fn=fn, name=name, sets=sets: fn(name, [*d, *sets], build_dir))
+        rows.append({"controller": label, "reading": reading, "path": path, "status": run["status"],
+                     "t_end": run["t_end"], "max_abs_beta": max(run["max_deflection"]),
+                     "max_tip_path_error_m": run["max_tip_path_error_m"],
+                     "rms_tip_path_error_m": run["rms_tip_path_error_m"],
+                     "max_torque": run["max_torque"], "wall_per_sim_s": run["wall_per_sim_s"]})
     return sorted(rows, key=lambda r: (r["controller"], r["reading"], r["path"]))
 
 
