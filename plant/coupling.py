@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .dynamics import Dynamics, speed_gain_matrix
+from .errors import IntegrationError
 from .integrators import Stepper, rk4_advance
 from .kinematics import forward_kinematics, tool_jacobian, tool_pose
 
@@ -49,6 +50,7 @@ class CoupledArm:
         self.nt, self.nq = dyn.nt, dyn.nq
         self.method = method
         self.internal_step = float(internal_step)
+        self.jacobian_fallbacks = 0  # sdirk2 steps redone with the difference Jacobian (see advance)
         self.data = dyn.model.create_data()
         self._lean = method == "rk4" and dyn.backend_name == "pinocchio"
         self._tool = None
@@ -84,8 +86,20 @@ class CoupledArm:
             if P is None:
                 return rk4_advance(f, t, x, h, self.internal_step)
             return rk4_advance(f, t, x[P], h, self.internal_step, components=P)[self._P_inv]
-        stepper = Stepper(self.rhs(tau0, dthd, dth), self.method, self.internal_step, jac=self._jacobian(dthd, dth))
-        return stepper.advance(t, x, h)
+        f = self.rhs(tau0, dthd, dth)
+        jac = self._jacobian(dthd, dth)
+        try:
+            return Stepper(f, self.method, self.internal_step, jac=jac).advance(t, x, h)
+        except IntegrationError:
+            if jac is None:
+                raise
+            # the Newton iteration with the linear-part Jacobian stopped contracting before the tolerance (1 step
+            # in 12452 of twolink-flexible-ced: there the difference Jacobian differs by 1.9e4 1/s2 in a modal
+            # row, the gravity and geometric terms left out, and the stiff velocity rows' round-off is near
+            # the 1e-10 tolerance): this step again with the difference Jacobian (every term of the arm); the
+            # result is the same to the Newton tolerance
+            self.jacobian_fallbacks += 1
+            return Stepper(f, self.method, self.internal_step).advance(t, x, h)
 
     def advance_with_integrals(self, t: float, x: np.ndarray, integrals: np.ndarray, h: float, integrand,
                                torque, dtau_dthd, dtau_dth, disturbance) -> tuple[np.ndarray, np.ndarray]:
