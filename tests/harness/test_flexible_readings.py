@@ -111,9 +111,12 @@ def test_one_second_at_1ms_is_bounded_and_agrees_with_the_continuous_reference(s
     assert run["status"] == "ok" and ref["status"] == "ok", (run["message"], ref["message"])
     assert run["t_end"] == pytest.approx(1.0)
     assert max(run["max_deflection"]) < 0.5
+    # the 1 ms sampling of the rest of the law, not the plant's integration (converged in its internal step
+    # to < 1e-5 m, docs/flexible-twolink.md): over 2 s 1.7e-5 m (CED) and 4.2e-4 m (CTC) from the continuous loop
+    tol = 1e-4 if name.endswith("ced") else 1e-3
     d = tip_distance(run, ref)
-    assert d < 1e-4, d  # sdirk2 at one 1 ms step against BDF at rtol 1e-8 (measured: ~1e-5 m)
-    assert abs(run["max_tip_path_error_m"] - ref["max_tip_path_error_m"]) < 1e-4
+    assert d < tol, d
+    assert abs(run["max_tip_path_error_m"] - ref["max_tip_path_error_m"]) < tol
 
 
 # ------------------------------------------------------------------------------------------- the paper's run
