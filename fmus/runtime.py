@@ -41,7 +41,7 @@ from .glue import (CONTROLLER_STATE as _CTRL_STATE, code, codes_text, controller
                    robot_of)
 
 __all__ = ["robot_of", "code", "codes_text", "require_psd", "declare_payload", "ControllerSlave",
-           "DEFAULT_INTERNAL_STEP", "DEFAULT_INTEGRATOR", "controller_state", "restore_controller", "OUTPUT_DELAYS",
+           "DEFAULT_INTERNAL_STEP", "controller_state", "restore_controller", "OUTPUT_DELAYS",
            "REGRESSION_QUADRATURES", "has_regression", "declare_regression_integrals", "regression_integrand",
            "publish_regression_integrals", "declare_regression_inputs", "regression_units", "regression_names"]
 
@@ -53,16 +53,12 @@ DEFAULT_INTERNAL_STEP = {
     "ch6-3link": 1e-3, "ch6-6link": 5e-4,
     # twolink-flexible: a controller's derivative gain handed to the plant (derivative_to_plant) acts on the
     # hub inertia inside the step, |lambda| up to 1.1e5 1/s for the CED Kv of Table 4 (6.5e4 CTC;
-    # harness.reference.flexible: 1.1e5 1/s undeflected, 4.9e4 at the static sag), so RK4 would need
-    # h < 2.4e-5 s; the L-stable sdirk2 (DEFAULT_INTEGRATOR) takes the 1 ms exchange as one step and agrees
-    # with the continuous loop to ~1e-5 m of tip position (docs/flexible-twolink.md, convergence table)
-    "twolink-rigid": 1e-3, "twolink-flexible": 1e-3,
+    # harness.reference.flexible: 1.1e5 1/s undeflected, 4.9e4 at the static sag), so RK4 needs h < 2.4e-5 s;
+    # the flexible scenarios select the L-stable sdirk2 at 1 ms instead (docs/flexible-twolink.md): the open
+    # arm's free-hub modes, which no controller damps, need the small RK4 step
+    "twolink-rigid": 1e-3, "twolink-flexible": 2e-5,
 }
-"""Default internal step of each plant FMU (s)."""
-
-DEFAULT_INTEGRATOR = {"twolink-flexible": "sdirk2"}
-"""Default internal integrator of a plant FMU (plant.coupling.INTEGRATORS) where it is not RK4: the stiff pole
-of a handed derivative gain, damped by an L-stable method at any step."""
+"""Default internal RK4 step of each plant FMU (s)."""
 
 OUTPUT_DELAYS = ("none", "one sample")
 """Codes of a controller FMU's ``output_delay`` parameter (samples between a command and its output)."""

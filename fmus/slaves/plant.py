@@ -102,8 +102,7 @@ class ArmPlant(FlexarmSlave):
         self.add_input("disturbance", size=nt, unit=fu, description=[f"external torque on {j}" for j in joints])
 
         declare_arm_parameters(self, info)
-        integrator = INTEGRATORS.index(rt.DEFAULT_INTEGRATOR.get(info.name, "rk4"))
-        self.add_parameter("integrator", unit="1", start=float(integrator), min=0.0, max=len(INTEGRATORS) - 1,
+        self.add_parameter("integrator", unit="1", start=0.0, min=0.0, max=len(INTEGRATORS) - 1,
                            description="internal integrator: " + rt.codes_text(INTEGRATORS))
         self.add_parameter("internal_step", unit="s", start=rt.DEFAULT_INTERNAL_STEP[info.name],
                            description="largest internal integration step (each doStep uses equal substeps)")

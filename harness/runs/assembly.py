@@ -172,6 +172,11 @@ SCENARIO_BACKEND = BACKENDS.index("auto")
 """The plant kernel code a scenario runs unless it sets ``plant.backend``."""
 
 
+CS_INTEGRATION = ("integrator", "internal_step")
+"""Plant parameters of the co-simulation FMU's own integration, which its Model Exchange twin does not have: a
+scenario may set them for its CS run and still run on the ME path."""
+
+
 def _set_parameters(sc: Scenario, system: System) -> None:
     """The scenario's parameter values (preset options were merged into plant/motors parameters by the
     scenario), each checked against the FMU's variables and declared range; a bad one is named by the
@@ -192,6 +197,9 @@ def _set_parameters(sc: Scenario, system: System) -> None:
             raise ConfigError(f"{sc.where}: parameters for instance {role!r}, which this scenario does not have")
         inst = system.instances[role]
         for name, value in params.items():
+            if role == "plant" and name in CS_INTEGRATION and name not in inst.info.variables \
+                    and sc.interface == "me":
+                continue  # how the CS plant integrates its step; the ME master integrates its twin itself
             origin = set_origin.get(f"{role}.{name}", sc.where)
             inst.parameters.update(_in_range(inst.info, role, _expand(inst.info, role, name, value, origin), origin))
 
