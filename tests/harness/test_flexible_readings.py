@@ -123,10 +123,13 @@ def test_one_second_at_1ms_is_bounded_and_agrees_with_the_continuous_reference(s
 @pytest.mark.slow
 @pytest.mark.parametrize("name", CASES)
 def test_the_papers_duration_at_1ms_and_under_continuous_control_stays_bounded(scenario_fmus, name):
+    """The paper's task: t_f = 20 s (Sec. IV, "reach the final orientations at 't = t_f = 20 second'"). The
+    scenarios hold 5 s more, in which the CTC loop's flexible fundamental (growing at +0.06 1/s with zero
+    structural damping and K_I = Kp Kv) reaches the 0.5 m bound at 23.5 s (docs/flexible-twolink.md)."""
     from harness.studies.flexible_study import continuous, cosim, tip_distance
 
-    run = cosim(name, [], scenario_fmus)
-    ref = continuous(name, [], scenario_fmus)
+    run = cosim(name, ["duration=20"], scenario_fmus)
+    ref = continuous(name, ["duration=20"], scenario_fmus)
     assert run["status"] == "ok", run["message"]
     assert ref["status"] == "ok", ref["message"]
     assert tip_distance(run, ref) < 1e-3
