@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .dynamics import Dynamics, speed_gain_matrix
+from .errors import IntegrationError
 from .integrators import Stepper, rk4_advance
 from .kinematics import forward_kinematics, tool_jacobian, tool_pose
 
@@ -49,6 +50,7 @@ class CoupledArm:
         self.nt, self.nq = dyn.nt, dyn.nq
         self.method = method
         self.internal_step = float(internal_step)
+        self.jacobian_fallbacks = 0  # sdirk2 steps redone with the difference Jacobian (see advance)
         self.data = dyn.model.create_data()
         self._lean = method == "rk4" and dyn.backend_name == "pinocchio"
         self._tool = None
@@ -84,8 +86,20 @@ class CoupledArm:
             if P is None:
                 return rk4_advance(f, t, x, h, self.internal_step)
             return rk4_advance(f, t, x[P], h, self.internal_step, components=P)[self._P_inv]
-        stepper = Stepper(self.rhs(tau0, dthd, dth), self.method, self.internal_step)
-        return stepper.advance(t, x, h)
+        f = self.rhs(tau0, dthd, dth)
+        jac = self._jacobian(dthd, dth)
+        try:
+            return Stepper(f, self.method, self.internal_step, jac=jac).advance(t, x, h)
+        except IntegrationError:
+            if jac is None:
+                raise
+            # the Newton iteration with the linear-part Jacobian stopped contracting before the tolerance (1 step
+            # in 12452 of twolink-flexible-ced: there the difference Jacobian differs by 1.9e4 1/s2 in a modal
+            # row, the gravity and geometric terms left out, and the stiff velocity rows' round-off is near
+            # the 1e-10 tolerance): this step again with the difference Jacobian (every term of the arm); the
+            # result is the same to the Newton tolerance
+            self.jacobian_fallbacks += 1
+            return Stepper(f, self.method, self.internal_step).advance(t, x, h)
 
     def advance_with_integrals(self, t: float, x: np.ndarray, integrals: np.ndarray, h: float, integrand,
                                torque, dtau_dthd, dtau_dth, disturbance) -> tuple[np.ndarray, np.ndarray]:
@@ -123,8 +137,39 @@ class CoupledArm:
         def G(t, z):
             xs = z[:n2]
             return np.concatenate((g(t, xs), integrand(xs)))
+        # the difference Jacobian here: its rows of the integrand make the integrals converge with the state
+        # (with zero rows they would lag the last Newton increment, ~1e-11 relative)
         z = Stepper(G, self.method, self.internal_step).advance(t, z, h)
         return z[:n2], z[n2:]
+
+    def _jacobian(self, dthd: np.ndarray, dth: np.ndarray):
+        """The iteration matrix's Jacobian for sdirk2 (None for RK4): the linear part of the state derivative,
+
+            d/dx [qd; qdd] ~ [[0, I], [I*(q)^-1 S]],   S = d(generalized force)/d[q; qd]
+                                                         = [[dth, 0, dthd, 0], [0, -K, 0, -D_s]],
+
+        i.e. the torque law's gains (the stiff handed derivative gain among them), the springs and the
+        structural damping, exactly; the configuration dependence of I* and of the Coriolis and gravity terms
+        is left out. Simplified Newton only needs an approximate Jacobian (the Newton tolerance, not J, sets
+        the accuracy: plant.integrators); this one costs one I*(q) and one solve per substep instead of the
+        2 nq + 1 state derivatives of the difference Jacobian, and it holds the stiff terms that matter."""
+        if self.method != "sdirk2":
+            return None
+        nt, nq, model = self.nt, self.nq, self.dyn.model
+        S = np.zeros((nq, 2 * nq))
+        S[:nt, :nt] = np.diag(dth)
+        S[:nt, nq:nq + nt] = dthd
+        S[nt:, nt:nq] = -model.K
+        S[nt:, nq + nt:] = -model.structural_damping
+        n = 2 * nq
+        mass = self.dyn.mass_matrix
+
+        def jac(t, x):
+            J = np.zeros((n, n))
+            J[:nq, nq:2 * nq] = np.eye(nq)
+            J[nq:2 * nq, :2 * nq] = np.linalg.solve(mass(x[:nq]), S)
+            return J
+        return jac
 
     def _lean_law(self, dthd: np.ndarray, dth: np.ndarray):
         """(constant term, state derivative) of the lean path in Pinocchio's order for these gains of the torque

@@ -135,7 +135,7 @@ class ArmPlant(FlexarmSlave):
         self._integrand = rt.regression_integrand(self, self._info)
 
     def initialize(self):
-        self._x[:] = arm_initial_state(self, self._info)
+        self._x[:] = arm_initial_state(self, self._info, self._arm.dyn)
         if self._integrand is not None:
             self._I[:] = 0.0  # running integrals from the start time
         self._publish()
