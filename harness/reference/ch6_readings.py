@@ -27,12 +27,13 @@ CH6_READINGS = (
 """(label, preset options, start from the static deflection?) of each reading, varied one at a time."""
 
 
-def ch6_loop(initial: str, options: dict, static_start: bool):
+def ch6_loop(initial: str, options: dict, static_start: bool, **controller_options):
     """(Dynamics of the true arm, the §6.4.6 controller with the ``initial`` estimate set, the Table 6.10
     trajectory, x0 = [q0; qd0]) of the ch6-6link preset with ``options``; ``static_start``: the joint
-    springs start at the quasi-static deflection of the start pose instead of undeflected."""
+    springs start at the quasi-static deflection of the start pose instead of undeflected;
+    ``controller_options`` go to the controller only (e.g. its termination threshold)."""
     dyn = Dynamics(preset("ch6-6link", **options))
-    ctrl = ch6_controller("ch6-6link", initial=initial, **options)
+    ctrl = ch6_controller("ch6-6link", initial=initial, **options, **controller_options)
     traj, _ = table_trajectory("ch6-6link")
     q0 = initial_configuration("ch6-6link", **options)
     if static_start:

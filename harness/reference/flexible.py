@@ -32,7 +32,8 @@ from plant.analysis import linearize, natural_frequencies, static_equilibrium
 from plant.dynamics import Dynamics
 from plant.kinematics import tip_position
 
-__all__ = ["static_equilibrium", "link_frequencies", "tip_sag", "sampled_loop_radius", "sampled_loop_matrix"]
+__all__ = ["static_equilibrium", "link_frequencies", "tip_sag", "sampled_loop_radius", "sampled_loop_matrix",
+           "desired_tips"]
 
 
 def link_frequencies(dyn: Dynamics, theta, beta=None) -> np.ndarray:
@@ -106,3 +107,13 @@ def sampled_loop_matrix(dyn: Dynamics, controller: Controller, theta, h: float, 
 def sampled_loop_radius(dyn: Dynamics, controller: Controller, theta, h: float, handoff: bool) -> float:
     """Spectral radius of :func:`sampled_loop_matrix` (< 1: the linearised sampled loop is stable)."""
     return float(np.max(np.abs(np.linalg.eigvals(sampled_loop_matrix(dyn, controller, theta, h, handoff)))))
+
+
+def desired_tips(prepared, reference: np.ndarray) -> np.ndarray:
+    """The rigid arm's tip at each reference joint vector (rows of ``reference``): the desired eq-28 path of a
+    prepared scenario's arm, against which its tip error is measured."""
+    from .monolithic import reference_plant
+
+    dyn, _, _ = reference_plant(prepared)
+    pad = np.zeros(dyn.nq - reference.shape[1])
+    return np.array([tip_position(dyn.model, np.concatenate([r, pad])) for r in reference])

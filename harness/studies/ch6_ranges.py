@@ -100,18 +100,16 @@ def _options(r: Reading) -> dict:
 
 def _loop(initial: str, r: Reading, **ctrl_kw):
     """(dyn, controller, trajectory, x0) of the ch6-6link arm under reading ``r``."""
-    from controllers.adaptive import ch6_controller
     from harness.reference.ch6_readings import ch6_loop
 
-    dyn, _, traj, x0 = ch6_loop(initial, _options(r), r["start"] == "static")
-    return dyn, ch6_controller("ch6-6link", initial=initial, **_options(r), **ctrl_kw), traj, x0
+    return ch6_loop(initial, _options(r), r["start"] == "static", **ctrl_kw)
 
 
 def _plant_stepping() -> tuple[str, int]:
     """(integrator, substeps per 1 ms) of the ch6-6link plant FMU (the sampled path's numerics)."""
     from fmus.catalog import INTEGRATORS
+    from harness.reference.monolithic import substep_count
     from harness.studies.continuous_study import prepare
-    from plant.integrators import substep_count
 
     p = prepare("ch6-6link-100hz-zero")
     return INTEGRATORS[int(p.value("plant", "integrator"))], substep_count(1e-3, p.value("plant", "internal_step"))

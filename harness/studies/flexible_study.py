@@ -28,11 +28,10 @@ from typing import Sequence
 import numpy as np
 
 from harness.reference.continuous import scenario_run
-from harness.reference.monolithic import reference_plant
+from harness.reference.flexible import desired_tips
 from harness.runs.assembly import build_system
 from harness.runs.run import run_scenario
 from harness.runs.scenarios import load_scenario
-from plant.kinematics import tip_position
 
 CASES = (("CED", "twolink-flexible-ced"), ("CTC", "twolink-flexible-ctc"))
 READINGS = (
@@ -42,13 +41,6 @@ READINGS = (
 )
 STEPS = (1e-3, 5e-4, 2.5e-4)
 REFERENCE = {"method": "BDF", "rtol": 1e-8, "atol": 1e-10}
-
-
-def _desired_tips(prepared, reference: np.ndarray) -> np.ndarray:
-    """The rigid tip at each reference joint vector (the desired eq-28 path)."""
-    dyn, _, _ = reference_plant(prepared)
-    pad = np.zeros(dyn.nq - reference.shape[1])
-    return np.array([tip_position(dyn.model, np.concatenate([r, pad])) for r in reference])
 
 
 def _records(path: Path) -> dict[str, np.ndarray]:
@@ -83,7 +75,7 @@ def continuous(name: str, sets: Sequence[str], build_dir=None) -> dict:
     """The continuous reference of the scenario with those overrides (REFERENCE solver)."""
     prepared = build_system(load_scenario(name, ["interface=cs", *sets]), build_dir)
     res = scenario_run(prepared, **REFERENCE)
-    err = np.linalg.norm(res.tip[:, :2] - _desired_tips(prepared, res.reference)[:, :2], axis=1)
+    err = np.linalg.norm(res.tip[:, :2] - desired_tips(prepared, res.reference)[:, :2], axis=1)
     return {"status": res.status, "message": res.message, "t_end": float(res.time[-1]),
             "wall_s": res.wall, "wall_per_sim_s": res.speed(),
             "max_deflection": np.max(np.abs(res.beta), axis=0).tolist(),

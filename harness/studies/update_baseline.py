@@ -21,6 +21,7 @@ import csv
 import io
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -46,6 +47,30 @@ COMPARED = (("rms_err_deg", "RMS err (deg)"), ("peak_err_deg", "peak err (deg)")
             ("final_estimate_error_norm", "final estimate error"))
 """(row key, heading) of the quantities the comparison gives per interval (adaptive-ch6.md §8 claims 9, 15,
 16 and §5.3's sweep list)."""
+
+
+_CTC_TOML = '''name = "ch6-6link-ctc"
+description = "Ch. 6 six-link arm, computed-torque baseline (controller FMU defaults) for the update-rate study"
+source = "update-rate study baseline (adaptive-ch6.md sec. 5.3)"
+robot = "ch6-6link"
+controller = "CTC"
+base_step = 1e-3
+duration = 10.0
+update_mode = "B"
+
+[bounds]
+tracking_error_deg = 90.0
+deflection = 0.1
+'''
+
+
+def ctc_scenario_file(folder: str | os.PathLike) -> Path:
+    """The CTC baseline as a scenario file (written into ``folder``, the scenario list is not edited)."""
+    p = Path(folder) / "ch6-6link-ctc.toml"
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if not p.exists() or p.read_text() != _CTC_TOML:
+        p.write_text(_CTC_TOML)
+    return p
 
 
 def baseline_sets(controller: str, duration: float) -> tuple[str, list[str]]:
@@ -124,7 +149,6 @@ def baseline_row(out_dir, controller: str, duration: float, *, rtol: float = BAS
         if old is not None and old.get("settings") == settings:
             return old["row"]
     if controller == "CTC":
-        from harness.studies.update_study import ctc_scenario_file
         name = str(ctc_scenario_file(Path(out_dir) / "scenarios"))
     prepared = prepare(name, sets, build_dir)
     ctrl = reference_controller(prepared)

@@ -37,7 +37,8 @@ from harness.engine.files import write_atomic
 
 from .claim_tools import Runs
 from .report_md import key_numbers, md, study_md
-from .update_baseline import T_MID, baseline_row, comparison_md, difference_rows, trace_at, write_tables
+from .update_baseline import (T_MID, baseline_row, comparison_md, ctc_scenario_file, difference_rows, trace_at,
+                              write_tables)
 
 __all__ = ["run_many", "ABLATION", "INTERVALS_MS", "MODES", "STABLE_ERROR_DEG", "sweep_tasks", "run_study",
            "stability_limits", "plot_summary", "ctc_scenario_file", "study", "REPRODUCTIONS"]
@@ -57,30 +58,6 @@ ABLATION = {  # 100 Hz without the §6.6 remedies: the §6.4 settings at a 10 ms
                                      ["controller.rho=1e-3", "controller.alpha1=1e-3", "controller.R0=1000.0",
                                       "controller.termination_threshold=0.0"]),
 }
-
-_CTC_TOML = '''name = "ch6-6link-ctc"
-description = "Ch. 6 six-link arm, computed-torque baseline (controller FMU defaults) for the update-rate study"
-source = "update-rate study baseline (adaptive-ch6.md sec. 5.3)"
-robot = "ch6-6link"
-controller = "CTC"
-base_step = 1e-3
-duration = 10.0
-update_mode = "B"
-
-[bounds]
-tracking_error_deg = 90.0
-deflection = 0.1
-'''
-
-
-def ctc_scenario_file(folder: str | os.PathLike) -> Path:
-    """The CTC baseline as a scenario file (written into ``folder``, the scenario list is not edited)."""
-    p = Path(folder) / "ch6-6link-ctc.toml"
-    p.parent.mkdir(parents=True, exist_ok=True)
-    if not p.exists() or p.read_text() != _CTC_TOML:
-        p.write_text(_CTC_TOML)
-    return p
-
 
 # ------------------------------------------------------------------------------------------------ running
 def _run_task(task) -> dict:
