@@ -43,7 +43,9 @@ from plant.kinematics import tip_position
 from plant.parameters import plant_description, robot_info
 
 __all__ = ["MODES", "ReferenceResult", "simulate_reference", "reference_run", "reference_controller",
-           "reference_plant", "parameter_values"]
+           "reference_plant", "parameter_values", "substep_count"]
+# substep_count (plant.integrators) is re-exported: the studies count the plant FMU's substeps through it,
+# since only harness.reference may import the physics
 
 MODES = ("continuous",) + UPDATE_MODES
 """How the reference samples the controller: continuously, or as update mode A, B or C."""

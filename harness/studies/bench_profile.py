@@ -148,7 +148,7 @@ def _timed(fn, acc: list, name: str):
 def _child(scenario: str, out: str, build_dir: str, sets: list[str]) -> None:
     """The profiled run (see the module doc): writes the stepping time and the per-FMU call timers to ``out``."""
     from harness.engine.observers import Observer
-    from harness.studies.bench_cosim import StepClock, ours_run, prepare
+    from harness.studies.bench_cosim import ours_run, prepare
 
     timers: dict[str, dict[str, list]] = {}
 
